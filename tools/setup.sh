@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# Installs what roadtwin needs, idempotently (a second run takes about a second):
+#   - Debian packages for the OpenCV bindings: libopencv-dev clang libclang-dev
+#   - a Python venv in .venv with onnxruntime (its libonnxruntime.so is what `ort` loads),
+#     the Rerun SDK (reads .rrd files back in tests) and trimesh (loads .glb files in tests)
+#   - the Khronos glTF validator from npm, in tools/node_modules
+# and writes tools/env.sh, which exports ORT_DYLIB_PATH and PATH for the venv and the validator.
+# Only the package registries are used (apt, PyPI, npm).
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+repo="$(dirname "$here")"
+cd "$repo"
+
+APT_PACKAGES=(libopencv-dev clang libclang-dev pkg-config)
+PY_PACKAGES=("onnxruntime==1.32.0" "rerun-sdk[datafusion]==0.36.3" "trimesh==4.8.3" "numpy<3")
+NPM_PACKAGES=("gltf-validator@2.0.0-dev.3.10")
+stamp_dir="$repo/.venv"
+
+log() { printf '[setup] %s\n' "$*" >&2; }
+
+# 1. Debian packages.
+missing=()
+for p in "${APT_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  log "apt-get install ${missing[*]}"
+  sudo_cmd=""
+  if [ "$(id -u)" -ne 0 ]; then sudo_cmd="sudo"; fi
+  $sudo_cmd apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+# 2. Python venv.
+py_stamp="$stamp_dir/.roadtwin-py-$(printf '%s ' "${PY_PACKAGES[@]}" | sha1sum | cut -c1-12)"
+if [ ! -f "$py_stamp" ]; then
+  python_bin="$(command -v python3)"
+  if [ ! -x "$stamp_dir/bin/python" ]; then
+    log "creating $stamp_dir"
+    "$python_bin" -m venv "$stamp_dir" || {
+      log "python3 -m venv failed; installing python3-venv"
+      apt-get install -y -qq python3-venv >/dev/null
+      "$python_bin" -m venv "$stamp_dir"
+    }
+  fi
+  log "pip install ${PY_PACKAGES[*]}"
+  "$stamp_dir/bin/python" -m pip install -q --disable-pip-version-check "${PY_PACKAGES[@]}"
+  rm -f "$stamp_dir"/.roadtwin-py-*
+  touch "$py_stamp"
+fi
+ort_lib="$(ls "$stamp_dir"/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so* 2>/dev/null | head -n1 || true)"
+if [ -z "$ort_lib" ]; then
+  log "error: onnxruntime is installed but libonnxruntime.so was not found under $stamp_dir"
+  exit 1
+fi
+
+# 3. npm: the Khronos glTF validator.
+npm_stamp="$here/node_modules/.roadtwin-$(printf '%s ' "${NPM_PACKAGES[@]}" | sha1sum | cut -c1-12)"
+if [ ! -f "$npm_stamp" ]; then
+  if command -v npm >/dev/null 2>&1; then
+    log "npm install ${NPM_PACKAGES[*]}"
+    (cd "$here" && npm install --silent --no-audit --no-fund --no-save "${NPM_PACKAGES[@]}" >/dev/null)
+    touch "$npm_stamp"
+  else
+    log "warning: npm not found; the glTF validator is not installed (apt-get install npm)"
+  fi
+fi
+
+# 4. The environment for the two commands.
+cat > "$here/env.sh" <<ENV
+# Written by tools/setup.sh; source it: . tools/env.sh
+export ORT_DYLIB_PATH="$ort_lib"
+export ROADTWIN_PYTHON="$stamp_dir/bin/python"
+export PATH="$stamp_dir/bin:$here/node_modules/.bin:\$PATH"
+ENV
+log "ready (ORT_DYLIB_PATH=$ort_lib)"
