@@ -1,0 +1,276 @@
+//! Domain vocabulary shared by every stage: road-user classes, identifiers, ground control points.
+//!
+//! Nothing here does I/O; the formats in [`crate::formats`] parse files straight into these types.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// The six road-user classes of Lu & Dai (2023), in the paper's order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RoadUserClass {
+    Car,
+    Bus,
+    Truck,
+    Pedestrian,
+    Bicyclist,
+    Motorcyclist,
+}
+
+impl RoadUserClass {
+    /// Every class, in the paper's order.
+    pub const ALL: [RoadUserClass; 6] = [
+        RoadUserClass::Car,
+        RoadUserClass::Bus,
+        RoadUserClass::Truck,
+        RoadUserClass::Pedestrian,
+        RoadUserClass::Bicyclist,
+        RoadUserClass::Motorcyclist,
+    ];
+
+    /// The lower-case name used in every file (`car`, `bus`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            RoadUserClass::Car => "car",
+            RoadUserClass::Bus => "bus",
+            RoadUserClass::Truck => "truck",
+            RoadUserClass::Pedestrian => "pedestrian",
+            RoadUserClass::Bicyclist => "bicyclist",
+            RoadUserClass::Motorcyclist => "motorcyclist",
+        }
+    }
+
+    /// Parses a class name as written in the bundle's files.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.name() == name)
+    }
+
+    /// The COCO category id that stands for this class in mask files
+    /// (1 person, 2 bicycle, 3 car, 4 motorcycle, 6 bus, 8 truck).
+    ///
+    /// COCO has no rider classes: a bicyclist is written as its bicycle (2) and a motorcyclist as
+    /// its motorcycle (4), which is what a COCO detector's merged rider+vehicle mask is labelled by.
+    pub fn coco_category_id(self) -> u32 {
+        match self {
+            RoadUserClass::Pedestrian => 1,
+            RoadUserClass::Bicyclist => 2,
+            RoadUserClass::Car => 3,
+            RoadUserClass::Motorcyclist => 4,
+            RoadUserClass::Bus => 6,
+            RoadUserClass::Truck => 8,
+        }
+    }
+
+    /// The class a COCO category id stands for; `None` for categories that are not road users.
+    pub fn from_coco_category_id(id: u32) -> Option<Self> {
+        Some(match id {
+            1 => RoadUserClass::Pedestrian,
+            2 => RoadUserClass::Bicyclist,
+            3 => RoadUserClass::Car,
+            4 => RoadUserClass::Motorcyclist,
+            6 => RoadUserClass::Bus,
+            8 => RoadUserClass::Truck,
+            _ => return None,
+        })
+    }
+
+    /// Whether this is a motor vehicle with a roughly cuboid body (the paper's Tables 4-5 split).
+    pub fn is_vehicle(self) -> bool {
+        matches!(
+            self,
+            RoadUserClass::Car | RoadUserClass::Bus | RoadUserClass::Truck
+        )
+    }
+}
+
+impl fmt::Display for RoadUserClass {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Identity of one road user (a track), stable over the whole scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct TrackId(pub u32);
+
+impl fmt::Display for TrackId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
+
+/// Index of a frame in one camera's video, from 0.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct FrameIdx(pub u32);
+
+impl fmt::Display for FrameIdx {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
+
+/// A point with a name and world (scene CRS) coordinates, in metres.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NamedPoint {
+    pub name: String,
+    /// x, y, z in the frame the file states (scene CRS or cloud frame).
+    pub xyz: [f64; 3],
+}
+
+/// One row of an OpenDroneMap `gcp_list.txt`: a GCP's world position observed at a pixel of one image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GcpObservation {
+    /// GCP position in the file's CRS (geo_x, geo_y, geo_z), metres for projected CRSs.
+    pub point_in_world: [f64; 3],
+    /// Pixel position (px_x, px_y) in the image, OpenCV convention (origin at the centre of the
+    /// top-left pixel, x right, y down).
+    pub px_in_image: [f64; 2],
+    /// The image file name the pixel refers to.
+    pub image_name: String,
+    /// The GCP's name; ODM files may omit it (old-style files), then it is `None`.
+    pub gcp_name: Option<String>,
+}
+
+/// A parsed `gcp_list.txt`: its CRS line and its observations.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GcpList {
+    /// The CRS header as written (`EPSG:32617`, a proj4 string, or old-style `WGS84 UTM 17N`).
+    pub crs: String,
+    pub observations: Vec<GcpObservation>,
+}
+
+impl GcpList {
+    /// Observations made in one image.
+    pub fn in_image<'a>(&'a self, image_name: &'a str) -> impl Iterator<Item = &'a GcpObservation> {
+        self.observations
+            .iter()
+            .filter(move |o| o.image_name == image_name)
+    }
+}
+
+/// One ground-truth observation of a road user: its footprint on the ground at one time.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FootprintSample {
+    /// Time on the scene clock, seconds.
+    pub time_s: f64,
+    pub id: TrackId,
+    pub class: RoadUserClass,
+    /// Footprint corners (x, y) in the world CRS, counter-clockwise seen from above, starting at
+    /// the front-left corner: front-left, rear-left, rear-right, front-right.
+    pub corners_xy: [[f64; 2]; 4],
+    /// Height of the ground under the road user, world CRS.
+    pub z: f64,
+    pub height_m: f64,
+}
+
+impl FootprintSample {
+    /// Centre of the footprint.
+    pub fn center_xy(&self) -> [f64; 2] {
+        let c = &self.corners_xy;
+        [
+            (c[0][0] + c[1][0] + c[2][0] + c[3][0]) / 4.0,
+            (c[0][1] + c[1][1] + c[2][1] + c[3][1]) / 4.0,
+        ]
+    }
+}
+
+/// A point cloud in one frame (the frame is the owner's to state): positions in f64 (UTM
+/// northings lose centimetres in f32), optional colours and semantic labels, one per point.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PointCloud {
+    pub positions: Vec<[f64; 3]>,
+    pub colors: Option<Vec<[u8; 3]>>,
+    /// Semantic labels ([`SemanticClass`] values for clouds roadtwin writes).
+    pub labels: Option<Vec<u8>>,
+}
+
+impl PointCloud {
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+}
+
+/// The nine semantic classes of the static scene (Lu & Dai 2023, section "Digitalization of Static
+/// Road Infrastructure"), with their numeric labels in point clouds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[repr(u8)]
+pub enum SemanticClass {
+    Road = 0,
+    Sidewalk = 1,
+    Crosswalk = 2,
+    RoadMarking = 3,
+    LaneDivision = 4,
+    TrafficSign = 5,
+    LampPole = 6,
+    TrafficLight = 7,
+    Other = 8,
+}
+
+impl SemanticClass {
+    pub const ALL: [SemanticClass; 9] = [
+        SemanticClass::Road,
+        SemanticClass::Sidewalk,
+        SemanticClass::Crosswalk,
+        SemanticClass::RoadMarking,
+        SemanticClass::LaneDivision,
+        SemanticClass::TrafficSign,
+        SemanticClass::LampPole,
+        SemanticClass::TrafficLight,
+        SemanticClass::Other,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            SemanticClass::Road => "road",
+            SemanticClass::Sidewalk => "sidewalk",
+            SemanticClass::Crosswalk => "crosswalk",
+            SemanticClass::RoadMarking => "road_marking",
+            SemanticClass::LaneDivision => "lane_division",
+            SemanticClass::TrafficSign => "traffic_sign",
+            SemanticClass::LampPole => "lamp_pole",
+            SemanticClass::TrafficLight => "traffic_light",
+            SemanticClass::Other => "other",
+        }
+    }
+
+    pub fn from_label(label: u8) -> Option<Self> {
+        Self::ALL.get(label as usize).copied()
+    }
+
+    /// Whether points of this class lie on the ground surface.
+    pub fn is_ground(self) -> bool {
+        !matches!(
+            self,
+            SemanticClass::TrafficSign | SemanticClass::LampPole | SemanticClass::TrafficLight
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn class_names_and_coco_ids_round_trip() {
+        for class in RoadUserClass::ALL {
+            assert_eq!(RoadUserClass::from_name(class.name()), Some(class));
+            assert_eq!(
+                RoadUserClass::from_coco_category_id(class.coco_category_id()),
+                Some(class)
+            );
+        }
+        assert_eq!(RoadUserClass::from_coco_category_id(5), None); // airplane
+        assert_eq!(RoadUserClass::from_name("Car"), None);
+        for (i, c) in SemanticClass::ALL.iter().enumerate() {
+            assert_eq!(*c as u8 as usize, i);
+            assert_eq!(SemanticClass::from_label(i as u8), Some(*c));
+        }
+        assert_eq!(SemanticClass::from_label(9), None);
+    }
+}

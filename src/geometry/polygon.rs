@@ -1,0 +1,100 @@
+//! Planar polygons: convex hulls, areas, containment.
+
+use nalgebra::Vector2;
+
+/// Twice the signed area of triangle (a, b, c): positive when counter-clockwise.
+pub fn cross3(a: Vector2<f64>, b: Vector2<f64>, c: Vector2<f64>) -> f64 {
+    (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x)
+}
+
+/// Convex hull, counter-clockwise, without collinear points (Andrew's monotone chain,
+/// O(n log n)). Fewer than three distinct points give what is left of them.
+pub fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    let mut pts: Vec<Vector2<f64>> = points
+        .iter()
+        .copied()
+        .filter(|p| p.x.is_finite() && p.y.is_finite())
+        .collect();
+    pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    pts.dedup();
+    if pts.len() < 3 {
+        return pts;
+    }
+    let mut hull: Vec<Vector2<f64>> = Vec::with_capacity(pts.len() * 2);
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> = if pass == 0 {
+            Box::new(pts.iter())
+        } else {
+            Box::new(pts.iter().rev())
+        };
+        for p in iter {
+            while hull.len() >= start + 2
+                && cross3(hull[hull.len() - 2], hull[hull.len() - 1], *p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(*p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Signed area (positive for counter-clockwise vertex order), shoelace formula.
+pub fn signed_area(poly: &[Vector2<f64>]) -> f64 {
+    let n = poly.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (poly[i], poly[(i + 1) % n]);
+            a.x * b.y - b.x * a.y
+        })
+        .sum::<f64>()
+        / 2.0
+}
+
+/// Whether `p` lies inside or on a counter-clockwise convex polygon.
+pub fn convex_contains(poly: &[Vector2<f64>], p: Vector2<f64>) -> bool {
+    let n = poly.len();
+    n >= 3 && (0..n).all(|i| cross3(poly[i], poly[(i + 1) % n], p) >= 0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn hull_of_a_square_with_inner_points() {
+        let mut pts = vec![
+            Vector2::new(0.0, 0.0),
+            Vector2::new(2.0, 0.0),
+            Vector2::new(2.0, 2.0),
+            Vector2::new(0.0, 2.0),
+            Vector2::new(1.0, 0.0), // collinear, dropped
+        ];
+        pts.push(Vector2::new(1.0, 1.0));
+        let hull = convex_hull(&pts);
+        assert_eq!(hull.len(), 4);
+        assert!((signed_area(&hull) - 4.0).abs() < 1e-12);
+        assert!(convex_contains(&hull, Vector2::new(1.0, 1.0)));
+        assert!(!convex_contains(&hull, Vector2::new(2.1, 1.0)));
+    }
+
+    #[test]
+    fn hull_contains_every_input_point() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..50 {
+            let pts: Vec<_> = (0..30)
+                .map(|_| Vector2::new(rng.gen_range(-5.0..5.0), rng.gen_range(-5.0..5.0)))
+                .collect();
+            let hull = convex_hull(&pts);
+            assert!(signed_area(&hull) > 0.0);
+            for p in &pts {
+                // Points on the hull count as contained; allow rounding on the edges.
+                let n = hull.len();
+                assert!((0..n).all(|i| cross3(hull[i], hull[(i + 1) % n], *p) >= -1e-9));
+            }
+        }
+    }
+}
