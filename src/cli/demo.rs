@@ -1,0 +1,71 @@
+//! `roadtwin demo`: simulates the default scene and runs every stage that exists on it.
+
+use roadtwin::scene::{validate::validate, SceneBundle};
+use roadtwin::sim::SimConfig;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Output folder: the bundle goes to <out>/bundle/, stage outputs beside it.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Scene length, seconds.
+    #[arg(long, default_value_t = SimConfig::default().duration_s)]
+    pub duration_s: f64,
+    /// Image scale (1 = 1920x1080).
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f64,
+    #[arg(long, default_value_t = SimConfig::default().seed)]
+    pub seed: u64,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        args.scale.is_finite() && args.scale > 0.0 && args.scale <= 4.0,
+        "--scale {} must be in (0, 4]",
+        args.scale
+    );
+    let mut cfg = SimConfig {
+        seed: args.seed,
+        duration_s: args.duration_s,
+        ..SimConfig::default()
+    }
+    .scaled(args.scale);
+    if args.scale == 1.0 {
+        cfg.width_px = 1920;
+        cfg.height_px = 1080;
+    }
+    cfg.validate()?;
+    let bundle_dir = args.out.join("bundle");
+    println!("[1/2] simulate: the default scene with exact ground truth");
+    let summary = super::simulate::simulate_into(&cfg, &bundle_dir)?;
+    super::simulate::print_summary(&summary, &bundle_dir);
+    println!("[2/2] validate: {}", bundle_dir.display());
+    let bundle = SceneBundle::open(&bundle_dir)?;
+    let report = validate(&bundle);
+    print!("{}", report.to_text());
+    if report.errors() > 0 {
+        return Ok(ExitCode::from(1));
+    }
+    println!();
+    println!("Done. Open the results:");
+    println!(
+        "  videos:       {}/cam1.avi, cam2.avi (any video player, e.g. `ffplay` or VLC)",
+        bundle_dir.display()
+    );
+    println!(
+        "  masks:        {}/masks/cam1.json (COCO results, RLE)",
+        bundle_dir.display()
+    );
+    println!(
+        "  point cloud:  {}/static/cloud.ply (CloudCompare, MeshLab)",
+        bundle_dir.display()
+    );
+    println!(
+        "  ground truth: {}/gt/uav_tracks.csv and truth.json",
+        bundle_dir.display()
+    );
+    println!("The replay files (scene.rrd, scene.glb), tracks and accuracy table come with the later pipeline stages.");
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,52 @@
+//! Command-line verbs, one file each. Raw arguments are resolved into validated configs here,
+//! before the library sees them.
+
+mod demo;
+mod simulate;
+mod validate;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "roadtwin",
+    version,
+    about = "Georegistered 3D digital twins of traffic scenes from roadside surveillance video",
+    long_about = "Georegistered 3D digital twins of traffic scenes from roadside surveillance video.\n\n\
+                  Start with `roadtwin demo`: it simulates a scene with exact ground truth and runs every stage on it."
+)]
+struct Cli {
+    #[command(subcommand)]
+    verb: Verb,
+}
+
+#[derive(Subcommand)]
+enum Verb {
+    /// Simulate a complete scene bundle with exact ground truth.
+    #[command(
+        after_help = "Example:\n  roadtwin simulate --out out/sim-a --seed 7 --preset highway --duration-s 10"
+    )]
+    Simulate(simulate::Args),
+    /// Check a scene bundle (files, GCP names, observations per camera, image sizes) and summarise it.
+    #[command(after_help = "Example:\n  roadtwin validate out/demo/bundle")]
+    Validate(validate::Args),
+    /// Simulate the default scene into out/demo/ and run every stage on it.
+    #[command(after_help = "Example:\n  roadtwin demo --out out/demo")]
+    Demo(demo::Args),
+}
+
+/// Default output folder of a verb that writes: `out/<scene>/` under the current folder.
+pub(crate) fn default_out(scene: &str) -> PathBuf {
+    PathBuf::from("out").join(scene)
+}
+
+pub fn run() -> anyhow::Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.verb {
+        Verb::Simulate(a) => simulate::run(a),
+        Verb::Validate(a) => validate::run(a),
+        Verb::Demo(a) => demo::run(a),
+    }
+}

@@ -1,0 +1,24 @@
+//! roadtwin: georegistered 3D digital twins of traffic scenes from roadside video.
+//!
+//! The pipeline (Lu & Dai 2023) in modules, dependencies pointing down:
+//!
+//! ```text
+//!   cli (binary)      simulate | validate | demo
+//!   sim               simulator with exact ground truth (test bed of every stage)
+//!   scene             a bundle on disk and its validation
+//!   formats           every file format, parsed at the edge into domain types
+//!   domain, geometry  vocabulary and pure math (no I/O)
+//! ```
+
+pub mod domain;
+pub mod formats;
+pub mod geometry;
+pub mod scene;
+pub mod sim;
+
+pub use domain::{
+    FrameIdx, GcpList, GcpObservation, NamedPoint, PointCloud, RoadUserClass, SemanticClass,
+    TrackId,
+};
+pub use scene::SceneBundle;
+pub use sim::{Preset, SimConfig};

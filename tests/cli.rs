@@ -1,0 +1,134 @@
+//! The command line as a user meets it: help with examples, simulate, validate, and clear errors
+//! on broken bundles.
+
+use std::path::Path;
+use std::process::Command;
+
+fn roadtwin(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_roadtwin"))
+        .args(args)
+        .output()
+        .expect("run roadtwin")
+}
+
+fn text(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn every_verb_has_an_example() {
+    for verb in ["simulate", "validate", "demo"] {
+        let o = roadtwin(&[verb, "--help"]);
+        assert!(o.status.success());
+        assert!(
+            text(&o).contains("Example:\n  roadtwin "),
+            "{verb}: {}",
+            text(&o)
+        );
+    }
+}
+
+fn simulate(dir: &Path) {
+    let o = roadtwin(&[
+        "simulate",
+        "--out",
+        dir.to_str().unwrap(),
+        "--seed",
+        "5",
+        "--scale",
+        "0.25",
+        "--duration-s",
+        "0.5",
+        "--cloud-points",
+        "5000",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("wrote scene bundle 'sim-intersection-5'"),
+        "{}",
+        text(&o)
+    );
+}
+
+#[test]
+fn simulate_then_validate_and_catch_broken_bundles() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("scene");
+    simulate(&dir);
+    let o = roadtwin(&["validate", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(
+        t.contains("0 error(s)")
+            && t.contains("camera cam1: 480x270")
+            && t.contains("ground truth:"),
+        "{t}"
+    );
+
+    // Too few GCP observations for one camera.
+    let gcp = dir.join("gcp_list.txt");
+    let original = std::fs::read_to_string(&gcp).unwrap();
+    let mut kept = 0;
+    let pruned: String = original
+        .lines()
+        .filter(|l| {
+            if l.contains(" cam2.png ") {
+                kept += 1;
+                kept <= 3
+            } else {
+                true
+            }
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&gcp, pruned).unwrap();
+    let o = roadtwin(&["validate", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o).contains("camera cam2: 3 GCP observation(s) of image 'cam2.png'"),
+        "{}",
+        text(&o)
+    );
+    std::fs::write(&gcp, &original).unwrap();
+
+    // Intrinsics for another image size, and a malformed GCP row.
+    let k = dir.join("calib/cam1.toml");
+    let kt = std::fs::read_to_string(&k).unwrap();
+    std::fs::write(&k, kt.replace("width = 480", "width = 640")).unwrap();
+    std::fs::write(&gcp, format!("{original}1 2 three 4 5 cam1.png gcpX\n")).unwrap();
+    let o = roadtwin(&["validate", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let t = text(&o);
+    assert!(
+        t.contains("camera cam1: intrinsics are for 640x270 but the image is 480x270"),
+        "{t}"
+    );
+    assert!(
+        t.contains("geo_z = 'three' is not a number") && t.contains("gcp_list.txt"),
+        "{t}"
+    );
+
+    // Not a bundle at all.
+    let o = roadtwin(&["validate", tmp.path().to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("no scene.toml here"), "{}", text(&o));
+}
+
+#[test]
+fn bad_settings_are_rejected_before_anything_is_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("x");
+    let o = roadtwin(&[
+        "simulate",
+        "--out",
+        dir.to_str().unwrap(),
+        "--duration-s=-1",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("duration_s = -1"), "{}", text(&o));
+    assert!(!dir.exists());
+}
