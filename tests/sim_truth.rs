@@ -163,6 +163,8 @@ fn apply(m: &Matrix4<f64>, p: [f64; 3]) -> Point3<f64> {
     Point3::from_homogeneous(m * Point3::new(p[0], p[1], p[2]).to_homogeneous()).unwrap()
 }
 
+/// Both presets, three seeds (one of each with lens distortion): every output is the stated
+/// projection of the truth.
 #[test]
 fn noise_free_observations_are_exact_projections_of_the_truth() {
     for (preset, seed) in [
@@ -175,8 +177,10 @@ fn noise_free_observations_are_exact_projections_of_the_truth() {
     ] {
         let dir = tempfile::tempdir().unwrap();
         let mut cfg = small(preset, seed).noise_free();
-        cfg.distortion_k1 = if seed == 2 { -0.08 } else { 0.0 };
-        write(&cfg, dir.path());
+        cfg.distortion_k1 = if seed == 2 { -0.1 } else { 0.0 };
+        let scene = write(&cfg, dir.path());
+        check_masks(dir.path(), &scene);
+        check_ground_truth(dir.path());
         let t = truth(dir.path());
         let off = f64s(&t["world_offset"]);
         let m = world_from_cloud(&t);
@@ -298,20 +302,15 @@ fn noisy_observations_carry_the_stated_noise() {
     );
 }
 
-#[test]
-fn rendered_masks_are_the_projected_true_shapes() {
-    for (preset, seed, k1) in [
-        (Preset::Intersection, 1, 0.0),
-        (Preset::Intersection, 4, -0.1),
-        (Preset::Highway, 2, 0.0),
-    ] {
-        let dir = tempfile::tempdir().unwrap();
-        let cfg = SimConfig {
-            distortion_k1: k1,
-            ..small(preset, seed)
-        };
-        let scene = write(&cfg, dir.path());
-        let t = truth(dir.path());
+/// Rendered masks against ray casting of the true shapes through the true cameras.
+fn check_masks(dir: &Path, scene: &sim::SimScene) {
+    let (preset, seed, k1) = (
+        scene.config.preset,
+        scene.config.seed,
+        scene.config.distortion_k1,
+    );
+    {
+        let t = truth(dir);
         let off = Vector3::from_column_slice(&f64s(&t["world_offset"]));
         let (mut checked, mut worst) = (0, 1.0f64);
         for (ci, cam) in t["cameras"].as_array().unwrap().iter().enumerate() {
@@ -320,7 +319,7 @@ fn rendered_masks_are_the_projected_true_shapes() {
                 cam["fps"].as_f64().unwrap(),
                 cam["start_s"].as_f64().unwrap(),
             );
-            let anns = coco::read(&dir.path().join(format!("masks/cam{}.json", ci + 1))).unwrap();
+            let anns = coco::read(&dir.join(format!("masks/cam{}.json", ci + 1))).unwrap();
             for a in anns.iter().filter(|a| a.frame.0 % 15 == 7) {
                 let Segmentation::Rle(rle) = &a.segmentation else {
                     panic!("RLE expected")
@@ -380,15 +379,12 @@ fn rendered_masks_are_the_projected_true_shapes() {
     }
 }
 
-#[test]
-fn ground_truth_is_consistent_and_the_bundle_validates() {
-    for preset in [Preset::Intersection, Preset::Highway] {
-        let dir = tempfile::tempdir().unwrap();
-        let cfg = small(preset, 3);
-        write(&cfg, dir.path());
-        let t = truth(dir.path());
+/// Ground truth rows against truth.json, and the bundle against `validate`.
+fn check_ground_truth(dir: &Path) {
+    {
+        let t = truth(dir);
         let off = f64s(&t["world_offset"]);
-        let gt = gt_tracks::read(&dir.path().join("gt/uav_tracks.csv")).unwrap();
+        let gt = gt_tracks::read(&dir.join("gt/uav_tracks.csv")).unwrap();
         assert!(!gt.is_empty());
         let users = t["road_users"].as_array().unwrap();
         for g in &gt {
@@ -412,7 +408,7 @@ fn ground_truth_is_consistent_and_the_bundle_validates() {
             let dz = g.z - off[2];
             assert!(dz.abs() < 1e-9 || (dz - 0.15).abs() < 1e-9);
         }
-        let report = validate(&SceneBundle::open(dir.path()).unwrap());
+        let report = validate(&SceneBundle::open(dir).unwrap());
         assert_eq!(report.errors(), 0, "{}", report.to_text());
     }
 }

@@ -506,6 +506,12 @@ pub fn simulate<R: Rng>(preset: Preset, end_s: f64, density: f64, rng: &mut R) -
         e.next_spawn_s = t_start + headway.sample(rng);
     }
     let mut agents: Vec<Agent> = Vec::new();
+    let mut owed = vec![
+        RoadUserClass::Bus,
+        RoadUserClass::Bicyclist,
+        RoadUserClass::Truck,
+        RoadUserClass::Motorcyclist,
+    ];
     // Pedestrians: some already walking at the start, more arriving.
     let n_peds = ((match preset {
         Preset::Intersection => 10.0,
@@ -569,6 +575,17 @@ pub fn simulate<R: Rng>(preset: Preset, end_s: f64, density: f64, rng: &mut R) -
                 if u <= acc {
                     route = p.clone();
                     break;
+                }
+            }
+            // Every class shows up early in the scene: the first spawns close to t = 0 take the
+            // rarer classes in turn (going straight, and bicycles only in the outer lane).
+            if t >= -6.0 {
+                if let Some(pos) = owed
+                    .iter()
+                    .position(|c| *c != RoadUserClass::Bicyclist || e.outer)
+                {
+                    class = owed.remove(pos);
+                    route = e.routes[0].0.clone();
                 }
             }
             let turning = !Arc::ptr_eq(&route, &e.routes[0].0);
@@ -777,7 +794,7 @@ mod tests {
             assert!(n >= 15, "{preset:?}: {n} road users");
             let classes: std::collections::BTreeSet<_> =
                 traffic.trajectories.iter().map(|t| t.class).collect();
-            assert!(classes.len() >= 4, "{preset:?}: {classes:?}");
+            assert_eq!(classes.len(), 6, "{preset:?}: {classes:?}");
             // Someone stops for several seconds; someone moves fast.
             let stopped = traffic.trajectories.iter().any(|t| {
                 (0..300)
