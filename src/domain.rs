@@ -182,6 +182,8 @@ impl FootprintSample {
 pub struct PointCloud {
     pub positions: Vec<[f64; 3]>,
     pub colors: Option<Vec<[u8; 3]>>,
+    /// Unit normals, when the source has them.
+    pub normals: Option<Vec<[f32; 3]>>,
     /// Semantic labels ([`SemanticClass`] values for clouds roadtwin writes).
     pub labels: Option<Vec<u8>>,
 }

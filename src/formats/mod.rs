@@ -5,9 +5,11 @@
 
 pub mod atomic;
 pub mod coco;
+pub mod colmap;
 pub mod gcp_list;
 pub mod gt_tracks;
 pub mod intrinsics;
+pub mod las;
 pub mod ply;
 pub mod points_csv;
 pub mod rle;

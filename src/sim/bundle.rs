@@ -190,6 +190,7 @@ pub fn write_bundle(
     let cloud = PointCloud {
         positions: site_cloud.points.iter().map(|p| to_cloud(*p)).collect(),
         colors: Some(site_cloud.colors),
+        normals: None,
         labels: Some(site_cloud.labels),
     };
     ply::write(
