@@ -5,6 +5,7 @@
 //! ```text
 //!   cli (binary)      simulate | validate | demo
 //!   sim               simulator with exact ground truth (test bed of every stage)
+//!   static_stage      world frame (CRS, ENU), georegistration, ground model
 //!   scene             a bundle on disk and its validation
 //!   formats           every file format, parsed at the edge into domain types
 //!   domain, geometry  vocabulary and pure math (no I/O)
@@ -15,6 +16,7 @@ pub mod formats;
 pub mod geometry;
 pub mod scene;
 pub mod sim;
+pub mod static_stage;
 
 pub use domain::{
     FrameIdx, GcpList, GcpObservation, NamedPoint, PointCloud, RoadUserClass, SemanticClass,

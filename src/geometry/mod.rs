@@ -15,10 +15,12 @@
 //!   `(a, b, c)` mean `a x + b y + c w = 0`.
 
 pub mod camera;
+pub mod geodesy;
 pub mod homogeneous;
 pub mod mesh;
 pub mod polygon;
 pub mod similarity;
+pub mod umeyama;
 
 pub use camera::{Camera, CameraError, Distortion, Intrinsics};
 pub use homogeneous::{HLine2, HPoint2};
