@@ -202,8 +202,21 @@ pub fn validate(b: &SceneBundle) -> ValidationReport {
             .iter()
             .map(|o| o.image_name.as_str())
             .collect();
+        let camera_images: BTreeSet<String> = c
+            .cameras
+            .iter()
+            .filter_map(|cam| {
+                Path::new(&cam.image)
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+            })
+            .collect();
+        let others = images
+            .iter()
+            .filter(|i| !camera_images.contains(**i))
+            .count();
         r.summary.push(format!(
-            "gcp: {} observations of {} named GCPs in {} image(s)",
+            "gcp: {} observations of {} named GCPs in {} image(s), {others} of them not a camera's (survey images)",
             g.observations.len(),
             world_by_name.len(),
             images.len()

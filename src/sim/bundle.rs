@@ -3,6 +3,8 @@
 //! ```text
 //! DIR/scene.toml                 written last: a folder without it is an unfinished bundle
 //! DIR/gcp_list.txt               GCP world coordinates and pixel observations (with pixel noise)
+//!                                in the cameras and in the survey UAV's image (uav_0001.jpg)
+//!                                in the cameras and in the survey UAV's image (uav_0001.jpg)
 //! DIR/cam1.png, cam2.png         reference frames (the empty road)
 //! DIR/cam1.avi, cam2.avi         rendered video (Motion-JPEG)
 //! DIR/calib/cam1.toml ...        true intrinsics
@@ -263,6 +265,21 @@ pub fn write_bundle(
             });
             per_camera[ci] += 1;
         }
+    }
+    // Every GCP in the survey UAV's image, as ODM's gcp_list.txt has them for the SfM images.
+    for g in &scene.gcps {
+        let px = scene
+            .uav_camera
+            .project(&g.point_in_site)
+            .expect("the UAV looks down at the site")
+            + Vector2::new(px_noise.sample(&mut nrng), px_noise.sample(&mut nrng));
+        let w = scene.world_from_site(&g.point_in_site);
+        observations.push(GcpObservation {
+            point_in_world: [w.x, w.y, w.z],
+            px_in_image: [px.x, px.y],
+            image_name: super::UAV_IMAGE.into(),
+            gcp_name: Some(g.name.clone()),
+        });
     }
     let gcps = GcpList {
         crs: scene.crs.clone(),

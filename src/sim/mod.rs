@@ -80,8 +80,11 @@ pub struct SimConfig {
     pub height_px: u32,
     /// Radial distortion k1 of both cameras (0 = ideal pinhole).
     pub distortion_k1: f64,
-    /// Number of ground control points (the paper used 11).
+    /// Number of ground control points in the cameras' views, for their ground homographies.
     pub gcp_count: usize,
+    /// Extra GCPs spread over the whole site for the cloud's georegistration (the paper added two
+    /// to its nine camera GCPs); they are observed in the survey UAV's image only.
+    pub survey_gcp_count: usize,
     /// Noise of the GCP pixel observations, pixels (per axis).
     pub gcp_px_sigma: f64,
     /// Noise of the GCP picks in the cloud, metres (per axis, before scaling into the cloud).
@@ -115,6 +118,7 @@ impl Default for SimConfig {
             height_px: 1080,
             distortion_k1: 0.0,
             gcp_count: 12,
+            survey_gcp_count: 8,
             gcp_px_sigma: 0.5,
             gcp_pick_sigma_m: 0.01,
             cloud_sigma_m: 0.01,
@@ -171,6 +175,13 @@ impl SimConfig {
                 "distortion_k1",
                 self.distortion_k1.to_string(),
                 "must be in [-0.3, 0.3]",
+            );
+        }
+        if self.survey_gcp_count > 100 {
+            return bad(
+                "survey_gcp_count",
+                self.survey_gcp_count.to_string(),
+                "must be at most 100",
             );
         }
         if !(4..=100).contains(&self.gcp_count) {
@@ -280,8 +291,67 @@ pub struct SimScene {
     pub light: render::Light,
     /// Maps world (CRS) coordinates into the cloud's arbitrary frame.
     pub cloud_from_world: Similarity3,
+    /// Camera GCPs first, then survey GCPs.
     pub gcps: Vec<SimGcp>,
     pub check_points: Vec<SimGcp>,
+    /// The survey UAV's nadir camera (site frame) in whose image every GCP is observed.
+    pub uav_camera: Camera,
+}
+
+/// Name of the survey UAV image that `gcp_list.txt` refers to (the image itself is SfM input and
+/// not part of the bundle).
+pub const UAV_IMAGE: &str = "uav_0001.jpg";
+
+/// A nadir camera 100 m above the site centre: 3840x2160 with a focal length that covers the
+/// site (image x east, image y south).
+fn uav_camera() -> Camera {
+    let intrinsics = Intrinsics {
+        width_px: 3840,
+        height_px: 2160,
+        fx_px: 1700.0,
+        fy_px: 1700.0,
+        cx_px: 1919.5,
+        cy_px: 1079.5,
+        distortion: Distortion::default(),
+    };
+    // Columns of world_from_camera: camera x = east, y = south, z = down.
+    let r = nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
+    Camera {
+        intrinsics,
+        world_from_camera: Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, 100.0),
+            UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(r)),
+        ),
+    }
+}
+
+/// Survey GCPs around the edge of the site: the corners first, then the middles of the edges,
+/// then the same again further in.
+fn place_survey_gcps(cfg: &SimConfig, site: &Site, first_index: usize) -> Vec<SimGcp> {
+    let mut rng = stream(cfg.seed, STREAM_GCP + 200);
+    let e = site.extent;
+    let spots = [
+        (1.0, 1.0),
+        (-1.0, -1.0),
+        (-1.0, 1.0),
+        (1.0, -1.0),
+        (1.0, 0.0),
+        (-1.0, 0.0),
+        (0.0, 1.0),
+        (0.0, -1.0),
+    ];
+    (0..cfg.survey_gcp_count)
+        .map(|i| {
+            let (sx, sy) = spots[i % spots.len()];
+            let f = 0.85 - 0.25 * (i / spots.len()) as f64;
+            let x = sx * e.x1 * f + rng.gen_range(-2.0..2.0);
+            let y = sy * e.y1 * f + rng.gen_range(-2.0..2.0);
+            SimGcp {
+                name: format!("gcp{:02}", first_index + i + 1),
+                point_in_site: Point3::new(x, y, site.ground_height(x, y)),
+            }
+        })
+        .collect()
 }
 
 /// Independent random streams, so that changing one setting (say, the cloud size) leaves the
@@ -551,7 +621,9 @@ pub fn simulate(cfg: &SimConfig) -> Result<(SimScene, Vec<render::CameraView>), 
             .map(|h| h.join().expect("background thread"))
             .collect()
     });
-    let gcps = place_gcps(cfg, &site, &views)?;
+    let mut gcps = place_gcps(cfg, &site, &views)?;
+    let survey = place_survey_gcps(cfg, &site, gcps.len());
+    gcps.extend(survey);
     let mut crng = stream(cfg.seed, STREAM_GCP + 100);
     let e = site.extent;
     let check_points = (0..6)
@@ -584,6 +656,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<(SimScene, Vec<render::CameraView>), 
             cloud_from_world,
             gcps,
             check_points,
+            uav_camera: uav_camera(),
         },
         views,
     ))

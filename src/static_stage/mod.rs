@@ -6,3 +6,4 @@
 //! latitude and longitude.
 
 pub mod crs;
+pub mod register;
