@@ -245,41 +245,35 @@ pub fn write_bundle(
     let mut nrng = stream(cfg.seed, STREAM_NOISE);
     let px_noise = Normal::new(0.0, cfg.gcp_px_sigma).expect("sigma >= 0");
     let mut observations = Vec::new();
+    // The GCP's projection (with distortion) plus pixel noise, as one row of gcp_list.txt.
+    let mut observe = |camera: &crate::geometry::Camera, g: &super::SimGcp, image_name: String| {
+        let px = camera
+            .project(&g.point_in_site)
+            .expect("GCPs are observed only in front of the camera")
+            + Vector2::new(px_noise.sample(&mut nrng), px_noise.sample(&mut nrng));
+        let w = scene.world_from_site(&g.point_in_site);
+        GcpObservation {
+            point_in_world: [w.x, w.y, w.z],
+            px_in_image: [px.x, px.y],
+            image_name,
+            gcp_name: Some(g.name.clone()),
+        }
+    };
     let mut per_camera = vec![0; scene.cameras.len()];
     for (ci, cam) in scene.cameras.iter().enumerate() {
-        for g in &scene.gcps {
+        // The camera GCPs only: survey GCPs are for the cloud (far away, they would make poor
+        // homography points), as in the paper's field test.
+        for g in &scene.gcps[..cfg.gcp_count] {
             if !super::gcp_visible(&views[ci], &g.point_in_site) {
                 continue;
             }
-            let px = cam
-                .camera
-                .project(&g.point_in_site)
-                .expect("visible means in front")
-                + Vector2::new(px_noise.sample(&mut nrng), px_noise.sample(&mut nrng));
-            let w = scene.world_from_site(&g.point_in_site);
-            observations.push(GcpObservation {
-                point_in_world: [w.x, w.y, w.z],
-                px_in_image: [px.x, px.y],
-                image_name: format!("{}.png", cam.name),
-                gcp_name: Some(g.name.clone()),
-            });
+            observations.push(observe(&cam.camera, g, format!("{}.png", cam.name)));
             per_camera[ci] += 1;
         }
     }
     // Every GCP in the survey UAV's image, as ODM's gcp_list.txt has them for the SfM images.
     for g in &scene.gcps {
-        let px = scene
-            .uav_camera
-            .project(&g.point_in_site)
-            .expect("the UAV looks down at the site")
-            + Vector2::new(px_noise.sample(&mut nrng), px_noise.sample(&mut nrng));
-        let w = scene.world_from_site(&g.point_in_site);
-        observations.push(GcpObservation {
-            point_in_world: [w.x, w.y, w.z],
-            px_in_image: [px.x, px.y],
-            image_name: super::UAV_IMAGE.into(),
-            gcp_name: Some(g.name.clone()),
-        });
+        observations.push(observe(&scene.uav_camera, g, super::UAV_IMAGE.into()));
     }
     let gcps = GcpList {
         crs: scene.crs.clone(),
