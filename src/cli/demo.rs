@@ -38,16 +38,23 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     cfg.validate()?;
     let bundle_dir = args.out.join("bundle");
-    println!("[1/2] simulate: the default scene with exact ground truth");
+    println!("[1/3] simulate: the default scene with exact ground truth");
     let summary = super::simulate::simulate_into(&cfg, &bundle_dir)?;
     super::simulate::print_summary(&summary, &bundle_dir);
-    println!("[2/2] validate: {}", bundle_dir.display());
+    println!("[2/3] validate: {}", bundle_dir.display());
     let bundle = SceneBundle::open(&bundle_dir)?;
     let report = validate(&bundle);
     print!("{}", report.to_text());
     if report.errors() > 0 {
         return Ok(ExitCode::from(1));
     }
+    println!("[3/3] georegister: the static stage");
+    let opts = roadtwin::static_stage::pipeline::StaticOptions::default();
+    let result = roadtwin::static_stage::pipeline::run(&bundle, &opts)?;
+    print!(
+        "{}",
+        roadtwin::static_stage::pipeline::write(&result, &bundle, &args.out, &opts)?
+    );
     println!();
     println!("Done. Open the results:");
     println!(

@@ -2,6 +2,7 @@
 //! before the library sees them.
 
 mod demo;
+mod georegister;
 mod simulate;
 mod validate;
 
@@ -32,6 +33,9 @@ enum Verb {
     /// Check a scene bundle (files, GCP names, observations per camera, image sizes) and summarise it.
     #[command(after_help = "Example:\n  roadtwin validate out/demo/bundle")]
     Validate(validate::Args),
+    /// Register the site's point cloud to the world with GCPs and model its ground.
+    #[command(after_help = "Example:\n  roadtwin georegister out/demo/bundle --out out/demo")]
+    Georegister(georegister::Args),
     /// Simulate the default scene into out/demo/ and run every stage on it.
     #[command(after_help = "Example:\n  roadtwin demo --out out/demo")]
     Demo(demo::Args),
@@ -47,6 +51,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
     match cli.verb {
         Verb::Simulate(a) => simulate::run(a),
         Verb::Validate(a) => validate::run(a),
+        Verb::Georegister(a) => georegister::run(a),
         Verb::Demo(a) => demo::run(a),
     }
 }

@@ -5,5 +5,8 @@
 //! at every boundary (UTM northings lose centimetres in f32), so that every output can also give
 //! latitude and longitude.
 
+pub mod check;
 pub mod crs;
+pub mod ground;
+pub mod pipeline;
 pub mod register;

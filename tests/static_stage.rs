@@ -1,0 +1,214 @@
+//! The static stage end to end on simulated bundles: registered cloud in ENU, ground model,
+//! automatic labels, the Table 3 check, and a cloud that is already georeferenced.
+
+use roadtwin::domain::SemanticClass;
+use roadtwin::formats::{ply, scene_toml};
+use roadtwin::geometry::Similarity3;
+use roadtwin::scene::SceneBundle;
+use roadtwin::sim::{self, SimConfig};
+use roadtwin::static_stage::pipeline::{run, write, StaticOptions};
+use std::path::Path;
+
+fn bundle(dir: &Path, seed: u64) -> serde_json::Value {
+    let cfg = SimConfig {
+        seed,
+        duration_s: 0.2,
+        cloud_points: 60_000,
+        ..SimConfig::default()
+    }
+    .scaled(0.25);
+    let (scene, views) = sim::simulate(&cfg).unwrap();
+    sim::bundle::write_bundle(&scene, &views, dir, &|_, _, _| {}).unwrap();
+    serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn registers_models_the_ground_and_checks_accuracy() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("bundle");
+    let truth = bundle(&dir, 2);
+    let b = SceneBundle::open(&dir).unwrap();
+    let opts = StaticOptions::default();
+    let r = run(&b, &opts).unwrap();
+    assert!(r.registration.gcps.iter().all(|g| g.inlier) && r.registration.gcps.len() == 20);
+    assert!(r.labels_from_file);
+    // The ENU origin sits at the GCPs' centroid on the road: road points are at z ~ 0.
+    let labels = r.cloud_enu.labels.clone().unwrap();
+    let mut road_z: Vec<f64> = r
+        .cloud_enu
+        .positions
+        .iter()
+        .zip(&labels)
+        .filter(|(_, l)| **l == SemanticClass::Road as u8)
+        .map(|(p, _)| p[2])
+        .collect();
+    road_z.sort_by(f64::total_cmp);
+    let median = road_z[road_z.len() / 2];
+    assert!(median.abs() < 0.01, "road median height {median} m");
+    assert!(
+        r.ground.plane.tilt_deg() < 0.02,
+        "tilt {}",
+        r.ground.plane.tilt_deg()
+    );
+    // The height field sees the curb: a sidewalk point is 15 cm above the road.
+    let off: Vec<f64> = truth["world_offset"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let sidewalk = r
+        .frame
+        .enu_from_crs([off[0] + 30.0, off[1] + 8.5, off[2] + 0.15])
+        .unwrap();
+    let road = r
+        .frame
+        .enu_from_crs([off[0] + 30.0, off[1] + 3.0, off[2]])
+        .unwrap();
+    let dh = r.ground.height_at(sidewalk.x, sidewalk.y) - r.ground.height_at(road.x, road.y);
+    assert!((dh - 0.15).abs() < 0.03, "curb step {dh} m");
+    let (per, overall) = r.check_points.clone().expect("check points");
+    assert_eq!(per.len(), 6);
+    assert!(overall < 0.0005, "Table 3 overall {}%", overall * 100.0);
+    // Outputs.
+    let out = tmp.path().join("out");
+    let summary = write(
+        &r,
+        &b,
+        &out,
+        &StaticOptions {
+            viewer_points: 10_000,
+            ..opts
+        },
+    )
+    .unwrap();
+    assert!(summary.contains("GCP RMS (inliers)"), "{summary}");
+    let enu = ply::read(&out.join("static/cloud_enu.ply")).unwrap();
+    assert_eq!(enu.len(), 60_000);
+    let viewer = ply::read(&out.join("static/cloud_viewer.ply")).unwrap();
+    assert!(
+        viewer.len() <= 10_000 && viewer.len() > 2_000,
+        "{}",
+        viewer.len()
+    );
+    let j: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("static/georegistration.json")).unwrap(),
+    )
+    .unwrap();
+    let m: Vec<f64> = j["world_from_cloud"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let fitted = Similarity3::from_matrix(&nalgebra::Matrix4::from_row_slice(&m)).unwrap();
+    let t: Vec<f64> = truth["world_from_cloud"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let gt = Similarity3::from_matrix(&nalgebra::Matrix4::from_row_slice(&t)).unwrap();
+    assert!(fitted.rotation.angle_to(&gt.rotation).to_degrees() < 0.01);
+    assert!(
+        j["enu_origin"]["lat_deg"].as_f64().unwrap() > 39.0
+            && j["gcp_rms_cm"].as_f64().unwrap() < 3.0
+    );
+    assert_eq!(j["gcps"].as_array().unwrap().len(), 20);
+}
+
+#[test]
+fn unlabelled_clouds_get_ground_and_marking_labels() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("bundle");
+    bundle(&dir, 3);
+    let truth_cloud = ply::read(&dir.join("static/cloud.ply")).unwrap();
+    let truth_labels = truth_cloud.labels.clone().unwrap();
+    let mut stripped = truth_cloud.clone();
+    stripped.labels = None;
+    ply::write(&dir.join("static/cloud.ply"), &stripped, &[]).unwrap();
+    let r = run(&SceneBundle::open(&dir).unwrap(), &StaticOptions::default()).unwrap();
+    assert!(!r.labels_from_file);
+    let auto = r.cloud_enu.labels.unwrap();
+    // Automatic labels: ground is road or road marking, non-ground is `other`; the simulator's
+    // `other` is grass, which is ground.
+    let is_ground = |l: u8| SemanticClass::from_label(l).unwrap().is_ground();
+    let auto_ground = |l: u8| l != SemanticClass::Other as u8;
+    let agree = auto
+        .iter()
+        .zip(&truth_labels)
+        .filter(|(a, t)| auto_ground(**a) == is_ground(**t))
+        .count();
+    let frac = agree as f64 / auto.len() as f64;
+    let mut conf = std::collections::BTreeMap::new();
+    for (a, t) in auto.iter().zip(&truth_labels) {
+        *conf.entry((auto_ground(*a), *t)).or_insert(0) += 1;
+    }
+    eprintln!("confusion (auto ground?, true label): {conf:?}");
+    assert!(frac > 0.97, "ground / non-ground agreement {frac}");
+    let paint = [
+        SemanticClass::Crosswalk as u8,
+        SemanticClass::RoadMarking as u8,
+        SemanticClass::LaneDivision as u8,
+    ];
+    let painted = truth_labels.iter().filter(|t| paint.contains(t)).count();
+    let found = auto
+        .iter()
+        .zip(&truth_labels)
+        .filter(|(a, t)| **a == SemanticClass::RoadMarking as u8 && paint.contains(t))
+        .count();
+    let flagged = auto
+        .iter()
+        .filter(|a| **a == SemanticClass::RoadMarking as u8)
+        .count();
+    eprintln!("markings: recall {found}/{painted}, precision {found}/{flagged}");
+    // A first, colour-only marking detector: most paint is found; curb stones and sunlit
+    // concrete next to asphalt are its false positives (measured on this scene: recall 77%).
+    assert!(
+        found as f64 > 0.7 * painted as f64,
+        "marking recall {found}/{painted}"
+    );
+    assert!(
+        found as f64 > 0.5 * flagged as f64,
+        "marking precision {found}/{flagged}"
+    );
+}
+
+#[test]
+fn a_georeferenced_cloud_is_verified() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("bundle");
+    let truth = bundle(&dir, 1);
+    let t: Vec<f64> = truth["world_from_cloud"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let gt = Similarity3::from_matrix(&nalgebra::Matrix4::from_row_slice(&t)).unwrap();
+    let mut cloud = ply::read(&dir.join("static/cloud.ply")).unwrap();
+    for p in cloud.positions.iter_mut() {
+        *p = gt
+            .transform_point(&nalgebra::Point3::from(*p))
+            .coords
+            .into();
+    }
+    ply::write(&dir.join("static/cloud.ply"), &cloud, &[]).unwrap();
+    let mut s = scene_toml::read(&dir.join("scene.toml")).unwrap();
+    s.static_.cloud_gcp = None;
+    s.static_.check_points = None;
+    std::fs::write(dir.join("scene.toml"), scene_toml::to_string(&s)).unwrap();
+    let r = run(&SceneBundle::open(&dir).unwrap(), &StaticOptions::default()).unwrap();
+    assert!(r.registration.verified_only);
+    assert_eq!(r.registration.world_from_cloud, Similarity3::identity());
+    // The cloud's height at each GCP agrees with the survey to the cloud's noise (1 cm).
+    assert_eq!(r.registration.gcps.len(), 20);
+    assert!(
+        r.registration
+            .gcps
+            .iter()
+            .all(|g| g.inlier && g.residual_m < 0.03),
+        "{:?}",
+        r.registration.gcps
+    );
+}
