@@ -21,7 +21,7 @@ fn text(o: &std::process::Output) -> String {
 
 #[test]
 fn every_verb_has_an_example() {
-    for verb in ["simulate", "validate", "demo"] {
+    for verb in ["simulate", "validate", "georegister", "demo"] {
         let o = roadtwin(&[verb, "--help"]);
         assert!(o.status.success());
         assert!(
@@ -68,6 +68,24 @@ fn simulate_then_validate_and_catch_broken_bundles() {
             && t.contains("ground truth:"),
         "{t}"
     );
+
+    // The static stage on it.
+    let out = tmp.path().join("out");
+    let o = roadtwin(&[
+        "georegister",
+        dir.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("GCP RMS (inliers)") && text(&o).contains("checking points (Table 3)"),
+        "{}",
+        text(&o)
+    );
+    for f in ["cloud_enu.ply", "cloud_viewer.ply", "georegistration.json"] {
+        assert!(out.join("static").join(f).exists(), "{f}");
+    }
 
     // Too few GCP observations for one camera.
     let gcp = dir.join("gcp_list.txt");

@@ -48,6 +48,12 @@ fn world_frame_round_trips_through_enu() {
             ((e.x * e.x + e.y * e.y).sqrt() - (dx * dx + dy * dy).sqrt()).abs()
                 < 0.05 * (dx.abs() + dy.abs()) + 1e-3
         );
+        let mut batch = [p];
+        w.enu_from_crs_batch(&mut batch).unwrap();
+        assert!(
+            (nalgebra::Vector3::from(batch[0]) - e).norm() < 1e-9,
+            "batch and single agree"
+        );
         let back = w.crs_from_enu(&e).unwrap();
         for k in 0..3 {
             assert!((back[k] - p[k]).abs() < 1e-6, "{back:?} vs {p:?}");

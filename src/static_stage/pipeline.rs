@@ -141,11 +141,12 @@ pub fn run(b: &SceneBundle, opts: &StaticOptions) -> Result<StaticResult, Static
         WorldFrame::epsg(&b.config.crs, anchor)?
     };
     let t = registration.world_from_cloud;
-    let mut positions = Vec::with_capacity(cloud.len());
-    for p in &cloud.positions {
-        let w = t.transform_point(&Point3::from(*p));
-        positions.push(frame.enu_from_crs([w.x, w.y, w.z])?.into());
-    }
+    let mut positions: Vec<[f64; 3]> = cloud
+        .positions
+        .iter()
+        .map(|p| t.transform_point(&Point3::from(*p)).coords.into())
+        .collect();
+    frame.enu_from_crs_batch(&mut positions)?;
     let labels_from_file = cloud.labels.is_some();
     // Labels that name a paved ground surface select ground points; `other` (grass, but also
     // buildings or trees) is left to the geometric test against the plane.
@@ -219,7 +220,17 @@ pub fn voxel_downsample(c: &PointCloud, budget: usize) -> (PointCloud, f64) {
     if c.len() <= budget || c.is_empty() {
         return (c.clone(), 0.0);
     }
-    let mut voxel = 0.05;
+    // Start from the voxel that would meet the budget if the points covered their bounding box's
+    // footprint evenly (a road cloud is mostly ground), then grow.
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for q in &c.positions {
+        for k in 0..2 {
+            lo[k] = lo[k].min(q[k]);
+            hi[k] = hi[k].max(q[k]);
+        }
+    }
+    let area = ((hi[0] - lo[0]) * (hi[1] - lo[1])).max(1e-6);
+    let mut voxel = (area / budget as f64).sqrt() * 0.8;
     loop {
         let mut seen = std::collections::HashSet::with_capacity(budget * 2);
         let keep: Vec<usize> = (0..c.len())
