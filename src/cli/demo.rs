@@ -66,8 +66,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         bundle_dir.display()
     );
     println!(
-        "  point cloud:  {}/static/cloud.ply (CloudCompare, MeshLab)",
-        bundle_dir.display()
+        "  point cloud:  {}/static/cloud_enu.ply and cloud_viewer.ply, georegistered in local ENU (CloudCompare, MeshLab)",
+        args.out.display()
+    );
+    println!(
+        "  registration: {}/static/georegistration.json (transform, GCP residuals, ground model, Table 3)",
+        args.out.display()
     );
     println!(
         "  ground truth: {}/gt/uav_tracks.csv and truth.json",
