@@ -7,7 +7,15 @@ use roadtwin::formats::ply;
 
 fn cloud(n: usize) -> PointCloud {
     PointCloud {
-        positions: (0..n).map(|i| [i as f64 * 0.01, (i % 1000) as f64, 290.0 + (i % 7) as f64 * 0.01]).collect(),
+        positions: (0..n)
+            .map(|i| {
+                [
+                    i as f64 * 0.01,
+                    (i % 1000) as f64,
+                    290.0 + (i % 7) as f64 * 0.01,
+                ]
+            })
+            .collect(),
         colors: Some((0..n).map(|i| [(i % 256) as u8, 100, 50]).collect()),
         normals: None,
         labels: Some((0..n).map(|i| (i % 9) as u8).collect()),
@@ -22,7 +30,9 @@ fn read_ply(c: &mut Criterion) {
         let path = dir.path().join(format!("c{n}.ply"));
         ply::write(&path, &cloud(n), &[]).expect("write");
         assert_eq!(ply::read(&path).expect("read").len(), n);
-        group.bench_with_input(BenchmarkId::new("typed", n), &path, |b, p| b.iter(|| ply::read(p).expect("read")));
+        group.bench_with_input(BenchmarkId::new("typed", n), &path, |b, p| {
+            b.iter(|| ply::read(p).expect("read"))
+        });
         group.bench_with_input(BenchmarkId::new("generic_elements", n), &path, |b, p| {
             b.iter(|| {
                 let mut f = std::io::BufReader::new(std::fs::File::open(p).expect("open"));
