@@ -9,6 +9,17 @@ use roadtwin::sim::{self, SimConfig};
 use roadtwin::static_stage::pipeline::{run, write, StaticOptions};
 use std::path::Path;
 
+/// A 4x4 row-major similarity stored as a JSON array.
+fn similarity(v: &serde_json::Value) -> Similarity3 {
+    let m: Vec<f64> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    Similarity3::from_matrix(&nalgebra::Matrix4::from_row_slice(&m)).unwrap()
+}
+
 fn bundle(dir: &Path, seed: u64) -> serde_json::Value {
     let cfg = SimConfig {
         seed,
@@ -95,20 +106,8 @@ fn registers_models_the_ground_and_checks_accuracy() {
         &std::fs::read_to_string(out.join("static/georegistration.json")).unwrap(),
     )
     .unwrap();
-    let m: Vec<f64> = j["world_from_cloud"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
-    let fitted = Similarity3::from_matrix(&nalgebra::Matrix4::from_row_slice(&m)).unwrap();
-    let t: Vec<f64> = truth["world_from_cloud"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
-    let gt = Similarity3::from_matrix(&nalgebra::Matrix4::from_row_slice(&t)).unwrap();
+    let fitted = similarity(&j["world_from_cloud"]);
+    let gt = similarity(&truth["world_from_cloud"]);
     assert!(fitted.rotation.angle_to(&gt.rotation).to_degrees() < 0.01);
     assert!(
         j["enu_origin"]["lat_deg"].as_f64().unwrap() > 39.0
@@ -179,13 +178,7 @@ fn a_georeferenced_cloud_is_verified() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("bundle");
     let truth = bundle(&dir, 1);
-    let t: Vec<f64> = truth["world_from_cloud"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
-    let gt = Similarity3::from_matrix(&nalgebra::Matrix4::from_row_slice(&t)).unwrap();
+    let gt = similarity(&truth["world_from_cloud"]);
     let mut cloud = ply::read(&dir.join("static/cloud.ply")).unwrap();
     for p in cloud.positions.iter_mut() {
         *p = gt
