@@ -60,6 +60,17 @@ pub struct StaticResult {
     pub labels_from_file: bool,
     pub ground: GroundModel,
     pub check_points: Option<(Vec<CheckPointError>, f64)>,
+    /// The SfM images' cameras when the cloud is a COLMAP model (for viewers), in ENU.
+    pub sfm_cameras: Vec<SfmCamera>,
+}
+
+/// A camera of the SfM reconstruction, registered: its centre and optical axis in ENU.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SfmCamera {
+    pub name: String,
+    pub center_enu: [f64; 3],
+    /// Unit vector of the optical axis (camera +z) in ENU.
+    pub axis_enu: [f64; 3],
 }
 
 /// Reads a cloud of any supported kind.
@@ -92,7 +103,16 @@ pub fn run(b: &SceneBundle, opts: &StaticOptions) -> Result<StaticResult, Static
             world.entry(n.clone()).or_insert(o.point_in_world);
         }
     }
-    let cloud = read_cloud(&b.resolve(&st.cloud))?;
+    let cloud_path = b.resolve(&st.cloud);
+    let colmap_model = if cloud_path.is_dir() {
+        Some(colmap::read_model(&cloud_path)?)
+    } else {
+        None
+    };
+    let cloud = match &colmap_model {
+        Some(m) => m.to_point_cloud(),
+        None => read_cloud(&cloud_path)?,
+    };
     let registration = match &st.cloud_gcp {
         Some(p) => register(&points_csv::read(&b.resolve(p))?, &world, &opts.register)?,
         None => {
@@ -200,6 +220,24 @@ pub fn run(b: &SceneBundle, opts: &StaticOptions) -> Result<StaticResult, Static
             relative_distance_errors(&pts)
         }
     };
+    // SfM cameras: centre C = -R^T t and axis R^T z of COLMAP's camera_from_world, mapped like
+    // the points (the axis through a point one cloud unit ahead of the centre).
+    let mut sfm_cameras = Vec::new();
+    for im in colmap_model.iter().flat_map(|m| &m.images) {
+        let [w, x, y, z] = im.qvec_wxyz;
+        let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        let c = -(r.inverse() * Vector3::from(im.tvec));
+        let ahead = c + r.inverse() * Vector3::z();
+        let mut pts =
+            [c, ahead].map(|p| -> [f64; 3] { t.transform_point(&Point3::from(p)).coords.into() });
+        frame.enu_from_crs_batch(&mut pts)?;
+        let axis = (Vector3::from(pts[1]) - Vector3::from(pts[0])).normalize();
+        sfm_cameras.push(SfmCamera {
+            name: im.name.clone(),
+            center_enu: pts[0],
+            axis_enu: axis.into(),
+        });
+    }
     Ok(StaticResult {
         registration,
         frame,
@@ -207,6 +245,7 @@ pub fn run(b: &SceneBundle, opts: &StaticOptions) -> Result<StaticResult, Static
         labels_from_file,
         ground,
         check_points,
+        sfm_cameras,
     })
 }
 
@@ -330,6 +369,7 @@ pub fn write(
                              "covered_cells": g.field.covered_cells(), "rms_cm": g.field_rms_m * 100.0},
             "ground_points": g.ground_points,
         },
+        "sfm_cameras": r.sfm_cameras.iter().map(|c| json!({"name": c.name, "center_enu": c.center_enu, "axis_enu": c.axis_enu})).collect::<Vec<_>>(),
         "check_points": r.check_points.as_ref().map(|(per, overall)| json!({
             "overall_relative_error_percent": overall * 100.0,
             "points": per.iter().map(|e| json!({"name": e.name, "relative_error_percent": e.mean_relative_error * 100.0})).collect::<Vec<_>>(),
