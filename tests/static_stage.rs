@@ -205,3 +205,92 @@ fn a_georeferenced_cloud_is_verified() {
         r.registration.gcps
     );
 }
+
+#[test]
+fn a_colmap_model_keeps_its_cameras() {
+    use nalgebra::{Point3, UnitQuaternion, Vector3};
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    std::fs::create_dir_all(d.join("sparse")).unwrap();
+    // A flat 30 m x 30 m patch of points and two cameras looking at it.
+    let mut pts = String::new();
+    let mut id = 1;
+    for i in 0..30 {
+        for j in 0..30 {
+            pts.push_str(&format!("{id} {i}.0 {j}.0 0.0 128 128 128 0.5\n"));
+            id += 1;
+        }
+    }
+    std::fs::write(d.join("sparse/points3D.txt"), pts).unwrap();
+    std::fs::write(
+        d.join("sparse/cameras.txt"),
+        "1 SIMPLE_PINHOLE 100 100 50 50 50\n",
+    )
+    .unwrap();
+    let poses = [
+        (
+            UnitQuaternion::from_euler_angles(2.5, 0.1, 0.3),
+            Vector3::new(1.0, 2.0, 20.0),
+        ),
+        (
+            UnitQuaternion::from_euler_angles(3.0, -0.2, 1.0),
+            Vector3::new(-3.0, 0.5, 25.0),
+        ),
+    ];
+    let mut images = String::new();
+    for (k, (q, t)) in poses.iter().enumerate() {
+        images.push_str(&format!(
+            "{} {} {} {} {} {} {} {} 1 img{k}.jpg\n\n",
+            k + 1,
+            q.w,
+            q.i,
+            q.j,
+            q.k,
+            t.x,
+            t.y,
+            t.z
+        ));
+    }
+    std::fs::write(d.join("sparse/images.txt"), images).unwrap();
+    // World = a similarity of the model frame, in UTM 17N.
+    let s = Similarity3::new(
+        2.0,
+        UnitQuaternion::from_euler_angles(0.0, 0.0, 0.5),
+        Vector3::new(587_000.0, 4_390_000.0, 290.0),
+    )
+    .unwrap();
+    let picks = [
+        (0.0, 0.0),
+        (29.0, 0.0),
+        (0.0, 29.0),
+        (29.0, 29.0),
+        (15.0, 15.0),
+    ];
+    let mut csv = String::from("name,x,y,z\n");
+    let mut gcp = String::from("EPSG:32617\n");
+    for (k, (x, y)) in picks.iter().enumerate() {
+        csv.push_str(&format!("g{k},{x},{y},0\n"));
+        let w = s.transform_point(&Point3::new(*x, *y, 0.0));
+        gcp.push_str(&format!("{} {} {} 10 10 cam1.png g{k}\n", w.x, w.y, w.z));
+    }
+    std::fs::write(d.join("cloud_gcp.csv"), csv).unwrap();
+    std::fs::write(d.join("gcp_list.txt"), gcp).unwrap();
+    std::fs::write(d.join("scene.toml"), "name = \"colmap\"\ncrs = \"EPSG:32617\"\n[static]\ncloud = \"sparse\"\ncloud_gcp = \"cloud_gcp.csv\"\ngcp = \"gcp_list.txt\"\n[[camera]]\nname = \"cam1\"\nimage = \"cam1.png\"\nvideo = \"cam1.avi\"\n").unwrap();
+    let r = run(&SceneBundle::open(d).unwrap(), &StaticOptions::default()).unwrap();
+    assert!(r.registration.rms_m() < 1e-6);
+    assert!((r.registration.world_from_cloud.scale - 2.0).abs() < 1e-9);
+    assert_eq!(r.sfm_cameras.len(), 2);
+    for ((q, t), cam) in poses.iter().zip(&r.sfm_cameras) {
+        let c = -(q.inverse() * t);
+        let w = s.transform_point(&Point3::from(c));
+        let expected = r.frame.enu_from_crs([w.x, w.y, w.z]).unwrap();
+        assert!(
+            (Vector3::from(cam.center_enu) - expected).norm() < 1e-6,
+            "{cam:?}"
+        );
+        // The axis is the camera's +z turned by the similarity's rotation (ENU and UTM grid differ
+        // by the meridian convergence, under a degree here).
+        let axis = s.rotation * (q.inverse() * Vector3::z());
+        assert!(Vector3::from(cam.axis_enu).angle(&axis).to_degrees() < 1.5);
+    }
+}
