@@ -17,6 +17,7 @@
 pub mod camera;
 pub mod geodesy;
 pub mod homogeneous;
+pub mod homography;
 pub mod mesh;
 pub mod polygon;
 pub mod similarity;
