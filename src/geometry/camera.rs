@@ -259,6 +259,34 @@ impl Camera {
         Ok(self.world_from_camera.rotation * Vector3::new(n.x, n.y, 1.0).normalize())
     }
 
+    /// Vanishing point of a world direction: `v ~ K R d` (R = camera_from_world's rotation), at
+    /// infinity when the direction is parallel to the image plane. Distortion is not applied:
+    /// vanishing points live in the ideal (undistorted) image.
+    pub fn vanishing_point(&self, dir_in_world: &Vector3<f64>) -> super::HPoint2 {
+        let d = self.camera_from_world().rotation * dir_in_world;
+        super::HPoint2(self.intrinsics.k() * d)
+    }
+
+    /// The horizon: the image of the line at infinity of planes with normal `normal_in_world`
+    /// (the ground: +z), `l ~ K^-T R n`; every ground direction's vanishing point lies on it.
+    pub fn horizon(&self, normal_in_world: &Vector3<f64>) -> super::HLine2 {
+        let n = self.camera_from_world().rotation * normal_in_world;
+        let k_inv_t = self
+            .intrinsics
+            .k()
+            .try_inverse()
+            .expect("fx, fy > 0")
+            .transpose();
+        super::HLine2(k_inv_t * n)
+    }
+
+    /// The image of the absolute conic, `w = K^-T K^-1`: orthogonal directions have vanishing
+    /// points with `v_i^T w v_j = 0`.
+    pub fn image_of_absolute_conic(&self) -> Matrix3<f64> {
+        let k_inv = self.intrinsics.k().try_inverse().expect("fx, fy > 0");
+        k_inv.transpose() * k_inv
+    }
+
     /// The ideal (distortion-free) projection matrix `P = K [R | t]` with `world_offset`
     /// subtracted from world points first (`x ~ P (X - offset)`), row-major 3x4.
     pub fn image_from_world(&self, world_offset: &Vector3<f64>) -> Matrix3x4<f64> {
@@ -330,6 +358,55 @@ mod tests {
         // World up projects upwards in the image (smaller v).
         let above = cam.project(&(target + Vector3::z())).expect("in front");
         assert!(above.y < px.y);
+    }
+
+    #[test]
+    fn vanishing_points_are_orthogonal_under_the_iac_and_lie_on_the_horizon() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        for _ in 0..200 {
+            let mut k = intrinsics(Distortion::default());
+            k.fx_px = rng.gen_range(800.0..3000.0);
+            k.fy_px = k.fx_px * rng.gen_range(0.98..1.02);
+            let cam = Camera::look_at(
+                k,
+                Point3::new(0.0, 0.0, rng.gen_range(3.0..15.0)),
+                Point3::new(rng.gen_range(5.0..40.0), rng.gen_range(-20.0..20.0), 0.0),
+                rng.gen_range(-0.1..0.1),
+            );
+            // Traffic direction, its perpendicular on the road, and the vertical.
+            let a: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
+            let dirs = [
+                Vector3::new(a.cos(), a.sin(), 0.0),
+                Vector3::new(-a.sin(), a.cos(), 0.0),
+                Vector3::z(),
+            ];
+            let v = dirs.map(|d| cam.vanishing_point(&d).normalized().0);
+            let w = cam.image_of_absolute_conic();
+            for i in 0..3 {
+                for j in i + 1..3 {
+                    let c = (v[i].transpose() * w * v[j])[0];
+                    let scale = ((v[i].transpose() * w * v[i])[0]
+                        * (v[j].transpose() * w * v[j])[0])
+                        .sqrt();
+                    assert!(c.abs() < 1e-9 * scale, "v{i} . v{j} under w = {c}");
+                }
+            }
+            let l = cam.horizon(&Vector3::z()).0.normalize();
+            assert!(l.dot(&v[0]).abs() < 1e-9 && l.dot(&v[1]).abs() < 1e-9);
+            // A finite vanishing point is where a far point along the direction projects.
+            if let Some(e) = super::super::HPoint2(v[0])
+                .to_euclidean()
+                .filter(|e| e.norm() < 4000.0)
+            {
+                let far = cam.center_in_world()
+                    + dirs[0] * 1e7
+                    + Vector3::new(0.0, 0.0, -cam.center_in_world().z);
+                if let Some(px) = cam.project(&Point3::from(far.coords)) {
+                    assert!((px - e).norm() < 0.05, "{px} vs {e}");
+                }
+            }
+        }
     }
 
     #[test]
