@@ -126,7 +126,15 @@ fn check_cloud(b: &SceneBundle, r: &mut ValidationReport) {
             Err(e) => r.error(e.to_string()),
         },
         "las" | "laz" => {
-            let sig = std::fs::read(&path).map(|b| b.get(..4) == Some(b"LASF"));
+            // The signature alone: a LAS file may be gigabytes.
+            let sig = std::fs::File::open(&path).and_then(|mut f| {
+                let mut magic = [0u8; 4];
+                match std::io::Read::read_exact(&mut f, &mut magic) {
+                    Ok(()) => Ok(&magic == b"LASF"),
+                    Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => Ok(false),
+                    Err(e) => Err(e),
+                }
+            });
             match sig {
                 Ok(true) => {
                     r.summary

@@ -86,25 +86,25 @@ fn render_camera(
     let mut coco = CocoWriter::new(&mut masks_file).map_err(wrap_io(&masks_path))?;
     let mut noise = SensorNoise::new(cfg.sensor_noise_dn, 0);
     let mut annotations = 0;
+    let camera_from_world = view.camera.camera_from_world();
+    let cam_center = view.camera.center_in_world();
     for f in 0..cam.frame_count {
         let t = cam.frame_time_s(f);
-        let present = scene.meshes_at(t);
-        let cam_center = view.camera.center_in_world();
         // Skip road users far behind the camera or out of range before rasterising.
-        let present: Vec<(usize, crate::geometry::Mesh)> = present
+        let (ids, meshes): (Vec<usize>, Vec<crate::geometry::Mesh>) = scene
+            .meshes_at(t)
             .into_iter()
             .filter(|(_, m)| {
-                m.part_vertices.iter().flatten().any(|v| {
-                    let q = view.camera.camera_from_world() * v;
-                    q.z > 0.05 && (v - cam_center).norm() < 400.0
-                })
+                m.part_vertices
+                    .iter()
+                    .flatten()
+                    .any(|v| (camera_from_world * v).z > 0.05 && (v - cam_center).norm() < 400.0)
             })
-            .collect();
-        let meshes: Vec<_> = present.iter().map(|(_, m)| m.clone()).collect();
+            .unzip();
         noise.reseed(frame_noise_seed(cfg.seed, ci, f));
         let frame = view.render(&meshes, &mut noise);
         sink.write_bgr(&frame.bgr)?;
-        for (slot, (k, _)) in present.iter().enumerate() {
+        for (slot, k) in ids.iter().enumerate() {
             let st = frame.stats[slot];
             let Some(bbox) = st.bbox else { continue };
             let id = (slot + 1) as u16;
