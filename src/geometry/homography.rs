@@ -20,6 +20,12 @@ pub enum HomographyError {
     LengthMismatch { src: usize, dst: usize },
     #[error("the points are collinear or nearly so (conditioning {ratio:.2e}); a homography is undetermined")]
     Degenerate { ratio: f64 },
+    #[error("no consensus: at best {best} of {n} correspondences agree within {threshold} px")]
+    NoConsensus {
+        best: usize,
+        n: usize,
+        threshold: f64,
+    },
 }
 
 fn normalizer(p: &[Vector2<f64>]) -> Matrix3<f64> {
@@ -157,6 +163,173 @@ pub fn refine(h0: &Matrix3<f64>, src: &[Vector2<f64>], dst: &[Vector2<f64>]) -> 
         }
     }
     to_m(&p)
+}
+
+/// Maps a point through a homography; `None` when it maps to infinity.
+pub fn map_point(h: &Matrix3<f64>, p: &Vector2<f64>) -> Option<Vector2<f64>> {
+    let q = h * Vector3::new(p.x, p.y, 1.0);
+    (q.z.abs() > 1e-12 * q.norm()).then(|| Vector2::new(q.x / q.z, q.y / q.z))
+}
+
+/// Spread of a planar point set: the ratio of the smaller to the larger standard deviation
+/// along the principal axes (0 for collinear points, 1 for an isotropic spread).
+pub fn spread_ratio(p: &[Vector2<f64>]) -> f64 {
+    let n = p.len().max(1) as f64;
+    let c = p.iter().sum::<Vector2<f64>>() / n;
+    let mut m = nalgebra::Matrix2::<f64>::zeros();
+    for q in p {
+        let d = q - c;
+        m += d * d.transpose();
+    }
+    let e = m.symmetric_eigenvalues();
+    let (lo, hi) = (e.min(), e.max());
+    if hi <= 0.0 {
+        0.0
+    } else {
+        (lo.max(0.0) / hi).sqrt()
+    }
+}
+
+/// Settings of [`fit_robust`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RobustOptions {
+    /// A correspondence is an inlier when its destination residual is below this (pixels).
+    pub threshold: f64,
+    /// Random minimal samples (every 4-subset is tried when there are fewer).
+    pub iterations: usize,
+    pub seed: u64,
+}
+
+impl Default for RobustOptions {
+    fn default() -> Self {
+        RobustOptions {
+            threshold: 3.0,
+            iterations: 1000,
+            seed: 0,
+        }
+    }
+}
+
+/// A robust homography: DLT + LM on the consensus set, with the inlier flags.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobustHomography {
+    pub h: Matrix3<f64>,
+    pub inliers: Vec<bool>,
+}
+
+fn residual(h: &Matrix3<f64>, s: &Vector2<f64>, d: &Vector2<f64>) -> f64 {
+    map_point(h, s).map_or(f64::INFINITY, |q| (q - d).norm())
+}
+
+/// DLT + LM on all points when there are exactly four; otherwise RANSAC over minimal samples
+/// (samples with three nearly collinear points skipped), the largest consensus set (ties to the
+/// smaller truncated residual sum), then DLT + LM on it, iterated until the inlier set settles.
+pub fn fit_robust(
+    src: &[Vector2<f64>],
+    dst: &[Vector2<f64>],
+    opts: &RobustOptions,
+) -> Result<RobustHomography, HomographyError> {
+    let h_all = refine(&dlt(src, dst)?, src, dst);
+    let n = src.len();
+    if n == 4 {
+        return Ok(RobustHomography {
+            h: h_all,
+            inliers: vec![true; 4],
+        });
+    }
+    let score = |h: &Matrix3<f64>| {
+        let mut k = 0;
+        let mut cost = 0.0;
+        let inl: Vec<bool> = src
+            .iter()
+            .zip(dst)
+            .map(|(s, d)| {
+                let r = residual(h, s, d);
+                cost += r.min(opts.threshold);
+                let i = r < opts.threshold;
+                k += i as usize;
+                i
+            })
+            .collect();
+        (k, cost, inl)
+    };
+    let (mut best_k, mut best_cost, mut best_inl) = score(&h_all);
+    let collinear = |idx: &[usize]| {
+        for a in 0..4 {
+            for b in a + 1..4 {
+                for c in b + 1..4 {
+                    let (p, q, r) = (src[idx[a]], src[idx[b]], src[idx[c]]);
+                    let area = ((q - p).perp(&(r - p))).abs();
+                    let scale = (q - p).norm().max((r - p).norm()).powi(2);
+                    if area <= 1e-3 * scale {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    };
+    let mut try_sample = |idx: &[usize]| {
+        if collinear(idx) {
+            return;
+        }
+        let s: Vec<_> = idx.iter().map(|&i| src[i]).collect();
+        let d: Vec<_> = idx.iter().map(|&i| dst[i]).collect();
+        if let Ok(h) = dlt(&s, &d) {
+            let (k, c, inl) = score(&h);
+            if k > best_k || (k == best_k && c < best_cost) {
+                (best_k, best_cost, best_inl) = (k, c, inl);
+            }
+        }
+    };
+    let subsets = n * (n - 1) * (n - 2) * (n - 3) / 24;
+    if subsets <= opts.iterations {
+        for a in 0..n {
+            for b in a + 1..n {
+                for c in b + 1..n {
+                    for d in c + 1..n {
+                        try_sample(&[a, b, c, d]);
+                    }
+                }
+            }
+        }
+    } else {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
+        for _ in 0..opts.iterations {
+            let v = rand::seq::index::sample(&mut rng, n, 4).into_vec();
+            try_sample(&v);
+        }
+    }
+    if best_k < 4 {
+        return Err(HomographyError::NoConsensus {
+            best: best_k,
+            n,
+            threshold: opts.threshold,
+        });
+    }
+    let mut inliers = best_inl;
+    let mut h = h_all;
+    for _ in 0..10 {
+        let (s, d): (Vec<_>, Vec<_>) = src
+            .iter()
+            .zip(dst)
+            .zip(&inliers)
+            .filter(|(_, i)| **i)
+            .map(|((s, d), _)| (*s, *d))
+            .unzip();
+        h = refine(&dlt(&s, &d)?, &s, &d);
+        let next: Vec<bool> = src
+            .iter()
+            .zip(dst)
+            .map(|(s, d)| residual(&h, s, d) < opts.threshold)
+            .collect();
+        if next == inliers || next.iter().filter(|b| **b).count() < 4 {
+            break;
+        }
+        inliers = next;
+    }
+    Ok(RobustHomography { h, inliers })
 }
 
 #[cfg(test)]

@@ -20,8 +20,10 @@ pub mod homogeneous;
 pub mod homography;
 pub mod mesh;
 pub mod polygon;
+pub mod resection;
 pub mod similarity;
 pub mod umeyama;
+pub mod vanishing;
 
 pub use camera::{Camera, CameraError, Distortion, Intrinsics};
 pub use homogeneous::{HLine2, HPoint2};
