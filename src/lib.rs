@@ -11,6 +11,7 @@
 //!   domain, geometry  vocabulary and pure math (no I/O)
 //! ```
 
+pub mod calibration;
 pub mod domain;
 pub mod formats;
 pub mod geometry;

@@ -38,22 +38,28 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     cfg.validate()?;
     let bundle_dir = args.out.join("bundle");
-    println!("[1/3] simulate: the default scene with exact ground truth");
+    println!("[1/4] simulate: the default scene with exact ground truth");
     let summary = super::simulate::simulate_into(&cfg, &bundle_dir)?;
     super::simulate::print_summary(&summary, &bundle_dir);
-    println!("[2/3] validate: {}", bundle_dir.display());
+    println!("[2/4] validate: {}", bundle_dir.display());
     let bundle = SceneBundle::open(&bundle_dir)?;
     let report = validate(&bundle);
     print!("{}", report.to_text());
     if report.errors() > 0 {
         return Ok(ExitCode::from(1));
     }
-    println!("[3/3] georegister: the static stage");
+    println!("[3/4] georegister: the static stage");
     let opts = roadtwin::static_stage::pipeline::StaticOptions::default();
     let result = roadtwin::static_stage::pipeline::run(&bundle, &opts)?;
     print!(
         "{}",
         roadtwin::static_stage::pipeline::write(&result, &bundle, &args.out, &opts)?
+    );
+    println!("[4/4] calibrate: ground homography, camera model, vanishing points (GCPs and video)");
+    let cal = roadtwin::calibration::pipeline::run(&bundle, None, &Default::default())?;
+    print!(
+        "{}",
+        roadtwin::calibration::pipeline::write(&cal, &bundle.config.name, &args.out)?
     );
     println!();
     println!("Done. Open the results:");
@@ -72,6 +78,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     println!(
         "  registration: {}/static/georegistration.json (transform, GCP residuals, ground model, Table 3)",
         args.out.display()
+    );
+    println!(
+        "  calibration:  {}/calib/{}/cam1.toml, .report.json, .overlay.png (GCPs, grid, horizon, vanishing lines)",
+        args.out.display(),
+        bundle.config.name
     );
     println!(
         "  ground truth: {}/gt/uav_tracks.csv and truth.json",

@@ -1,6 +1,7 @@
 //! Command-line verbs, one file each. Raw arguments are resolved into validated configs here,
 //! before the library sees them.
 
+mod calibrate;
 mod demo;
 mod georegister;
 mod simulate;
@@ -36,6 +37,16 @@ enum Verb {
     /// Register the site's point cloud to the world with GCPs and model its ground.
     #[command(after_help = "Example:\n  roadtwin georegister out/demo/bundle --out out/demo")]
     Georegister(georegister::Args),
+    /// Calibrate each camera: ground homography, camera model, three vanishing points.
+    #[command(
+        after_help = "Example:\n  roadtwin calibrate out/demo/bundle --root out/demo\n  (writes out/demo/calib/<scene>/<camera>.toml, .report.json and .overlay.png)"
+    )]
+    Calibrate(calibrate::Args),
+    /// Calibrate a camera from two vanishing points and a scale (BrnoCompSpeed style).
+    #[command(
+        after_help = "Example:\n  roadtwin calibrate-vps session0_center.json --width 1920 --height 1080 --out calib/brno/session0_center.toml"
+    )]
+    CalibrateVps(calibrate::VpArgs),
     /// Simulate the default scene into out/demo/ and run every stage on it.
     #[command(after_help = "Example:\n  roadtwin demo --out out/demo")]
     Demo(demo::Args),
@@ -52,6 +63,8 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Verb::Simulate(a) => simulate::run(a),
         Verb::Validate(a) => validate::run(a),
         Verb::Georegister(a) => georegister::run(a),
+        Verb::Calibrate(a) => calibrate::run(a),
+        Verb::CalibrateVps(a) => calibrate::run_vps(a),
         Verb::Demo(a) => demo::run(a),
     }
 }

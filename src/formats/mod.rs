@@ -4,6 +4,8 @@
 //! that every error names the file, the line (or JSON path) and the offending value.
 
 pub mod atomic;
+pub mod brno_json;
+pub mod calib_toml;
 pub mod coco;
 pub mod colmap;
 pub mod gcp_list;
