@@ -5,23 +5,8 @@
 use roadtwin::formats::{colmap, gcp_list, las, ply};
 use std::path::PathBuf;
 
-fn fixtures() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures");
-    if p.is_dir() {
-        Some(p)
-    } else if std::env::var_os("CI").is_some() {
-        panic!(
-            "{} is missing, and CI must run the fixture tests",
-            p.display()
-        );
-    } else {
-        eprintln!(
-            "skipping: {} not found (fixture tests run where ../shared is present)",
-            p.display()
-        );
-        None
-    }
-}
+mod common;
+use common::fixtures;
 
 fn fixture(rel: &str) -> Option<PathBuf> {
     let p = fixtures()?.join(rel);

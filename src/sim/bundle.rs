@@ -264,7 +264,7 @@ pub fn write_bundle(
         // The camera GCPs only: survey GCPs are for the cloud (far away, they would make poor
         // homography points), as in the paper's field test.
         for g in &scene.gcps[..cfg.gcp_count] {
-            if !super::gcp_visible(&views[ci], &g.point_in_site) {
+            if !super::gcp_visible(&views[ci], &g.point_in_site, cfg.gcp_max_depth_m) {
                 continue;
             }
             observations.push(observe(&cam.camera, g, format!("{}.png", cam.name)));

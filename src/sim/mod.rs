@@ -82,6 +82,10 @@ pub struct SimConfig {
     pub distortion_k1: f64,
     /// Number of ground control points in the cameras' views, for their ground homographies.
     pub gcp_count: usize,
+    /// Camera GCPs are placed within this depth of the camera, metres (surveyors put targets
+    /// where a pixel covers a few centimetres of road: at 18 m a 6 m high camera with
+    /// f ~ 1400 px resolves ~3 cm/px along the range).
+    pub gcp_max_depth_m: f64,
     /// Extra GCPs spread over the whole site for the cloud's georegistration (the paper added two
     /// to its nine camera GCPs); they are observed in the survey UAV's image only.
     pub survey_gcp_count: usize,
@@ -118,6 +122,7 @@ impl Default for SimConfig {
             height_px: 1080,
             distortion_k1: 0.0,
             gcp_count: 12,
+            gcp_max_depth_m: 60.0,
             survey_gcp_count: 8,
             gcp_px_sigma: 0.5,
             gcp_pick_sigma_m: 0.01,
@@ -182,6 +187,13 @@ impl SimConfig {
                 "survey_gcp_count",
                 self.survey_gcp_count.to_string(),
                 "must be at most 100",
+            );
+        }
+        if !(self.gcp_max_depth_m.is_finite() && self.gcp_max_depth_m > 2.0) {
+            return bad(
+                "gcp_max_depth_m",
+                self.gcp_max_depth_m.to_string(),
+                "must be more than 2 m",
             );
         }
         if !(4..=100).contains(&self.gcp_count) {
@@ -528,7 +540,10 @@ fn place_gcps(
             continue;
         }
         let p = Point3::new(x, y, 0.0);
-        let visible: Vec<bool> = views.iter().map(|v| gcp_visible(v, &p)).collect();
+        let visible: Vec<bool> = views
+            .iter()
+            .map(|v| gcp_visible(v, &p, cfg.gcp_max_depth_m))
+            .collect();
         // Balance: the point must be seen by the camera that has the fewest so far.
         let neediest = (0..views.len()).min_by_key(|&i| seen_by[i]).unwrap_or(0);
         if !visible[neediest] {
@@ -552,7 +567,7 @@ fn place_gcps(
 }
 
 /// Whether a ground point is inside the image with a margin and not hidden by street furniture.
-pub(crate) fn gcp_visible(view: &render::CameraView, p: &Point3<f64>) -> bool {
+pub(crate) fn gcp_visible(view: &render::CameraView, p: &Point3<f64>, max_depth_m: f64) -> bool {
     let cam = &view.camera;
     let Some(px) = cam.project(p) else {
         return false;
@@ -569,7 +584,7 @@ pub(crate) fn gcp_visible(view: &render::CameraView, p: &Point3<f64>) -> bool {
     let depth = (cam.camera_from_world() * p).z;
     let idx = px.y.round() as usize * view.width() + px.x.round() as usize;
     // Several pixels of clearance: a GCP target is a painted patch, not a point.
-    view.background_depth()[idx] as f64 > depth - 0.05 && depth < 60.0
+    view.background_depth()[idx] as f64 > depth - 0.05 && depth < max_depth_m
 }
 
 /// Builds the whole scene in memory (cameras' backgrounds included).
