@@ -221,9 +221,8 @@ fn residual(h: &Matrix3<f64>, s: &Vector2<f64>, d: &Vector2<f64>) -> f64 {
     map_point(h, s).map_or(f64::INFINITY, |q| (q - d).norm())
 }
 
-/// DLT + LM on all points when there are exactly four; otherwise RANSAC over minimal samples
-/// (samples with three nearly collinear points skipped), the largest consensus set (ties to the
-/// smaller truncated residual sum), then DLT + LM on it, iterated until the inlier set settles.
+/// DLT + LM on all points when there are exactly four; otherwise [`super::ransac`] over minimal
+/// samples (those with three nearly collinear points skipped) with DLT + LM refits.
 pub fn fit_robust(
     src: &[Vector2<f64>],
     dst: &[Vector2<f64>],
@@ -237,23 +236,6 @@ pub fn fit_robust(
             inliers: vec![true; 4],
         });
     }
-    let score = |h: &Matrix3<f64>| {
-        let mut k = 0;
-        let mut cost = 0.0;
-        let inl: Vec<bool> = src
-            .iter()
-            .zip(dst)
-            .map(|(s, d)| {
-                let r = residual(h, s, d);
-                cost += r.min(opts.threshold);
-                let i = r < opts.threshold;
-                k += i as usize;
-                i
-            })
-            .collect();
-        (k, cost, inl)
-    };
-    let (mut best_k, mut best_cost, mut best_inl) = score(&h_all);
     let collinear = |idx: &[usize]| {
         for a in 0..4 {
             for b in a + 1..4 {
@@ -269,66 +251,44 @@ pub fn fit_robust(
         }
         false
     };
-    let mut try_sample = |idx: &[usize]| {
-        if collinear(idx) {
-            return;
-        }
-        let s: Vec<_> = idx.iter().map(|&i| src[i]).collect();
-        let d: Vec<_> = idx.iter().map(|&i| dst[i]).collect();
-        if let Ok(h) = dlt(&s, &d) {
-            let (k, c, inl) = score(&h);
-            if k > best_k || (k == best_k && c < best_cost) {
-                (best_k, best_cost, best_inl) = (k, c, inl);
-            }
-        }
+    let pick = |idx: &[usize]| -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
+        idx.iter().map(|&i| (src[i], dst[i])).unzip()
     };
-    let subsets = n * (n - 1) * (n - 2) * (n - 3) / 24;
-    if subsets <= opts.iterations {
-        for a in 0..n {
-            for b in a + 1..n {
-                for c in b + 1..n {
-                    for d in c + 1..n {
-                        try_sample(&[a, b, c, d]);
-                    }
-                }
+    let (h, inliers) = super::ransac::consensus(
+        &super::ransac::Problem {
+            n,
+            k: 4,
+            threshold: opts.threshold,
+            iterations: opts.iterations,
+            seed: opts.seed,
+        },
+        h_all,
+        |idx| {
+            if collinear(idx) {
+                return None;
             }
-        }
-    } else {
-        use rand::SeedableRng;
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
-        for _ in 0..opts.iterations {
-            let v = rand::seq::index::sample(&mut rng, n, 4).into_vec();
-            try_sample(&v);
-        }
-    }
-    if best_k < 4 {
-        return Err(HomographyError::NoConsensus {
-            best: best_k,
+            let (s, d) = pick(idx);
+            dlt(&s, &d).ok()
+        },
+        |idx| {
+            let (s, d) = pick(idx);
+            Ok(refine(&dlt(&s, &d)?, &s, &d))
+        },
+        |h| {
+            src.iter()
+                .zip(dst)
+                .map(|(s, d)| residual(h, s, d))
+                .collect()
+        },
+    )
+    .map_err(|e| match e {
+        super::ransac::ConsensusError::TooFew { best } => HomographyError::NoConsensus {
+            best,
             n,
             threshold: opts.threshold,
-        });
-    }
-    let mut inliers = best_inl;
-    let mut h = h_all;
-    for _ in 0..10 {
-        let (s, d): (Vec<_>, Vec<_>) = src
-            .iter()
-            .zip(dst)
-            .zip(&inliers)
-            .filter(|(_, i)| **i)
-            .map(|((s, d), _)| (*s, *d))
-            .unzip();
-        h = refine(&dlt(&s, &d)?, &s, &d);
-        let next: Vec<bool> = src
-            .iter()
-            .zip(dst)
-            .map(|(s, d)| residual(&h, s, d) < opts.threshold)
-            .collect();
-        if next == inliers || next.iter().filter(|b| **b).count() < 4 {
-            break;
-        }
-        inliers = next;
-    }
+        },
+        super::ransac::ConsensusError::Fit(e) => e,
+    })?;
     Ok(RobustHomography { h, inliers })
 }
 

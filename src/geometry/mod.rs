@@ -20,6 +20,7 @@ pub mod homogeneous;
 pub mod homography;
 pub mod mesh;
 pub mod polygon;
+pub(crate) mod ransac;
 pub mod resection;
 pub mod similarity;
 pub mod umeyama;

@@ -14,10 +14,9 @@
 //! planar or noisy. Points are centred before anything is multiplied: UTM northings are ~4.4e6 m,
 //! and their squares would lose the centimetres we are after.
 
+use super::ransac;
 use super::Similarity3;
 use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
-use rand::seq::index::sample;
-use rand::SeedableRng;
 use thiserror::Error;
 
 /// Errors of similarity estimation.
@@ -141,8 +140,8 @@ fn residuals(t: &Similarity3, src: &[Point3<f64>], dst: &[Point3<f64>]) -> Vec<f
         .collect()
 }
 
-/// RANSAC over minimal samples, then Umeyama on the largest consensus set (ties broken by the
-/// smaller residual sum), iterated until the inlier set is stable.
+/// RANSAC over minimal triples ([`super::ransac`]), then Umeyama on the largest consensus set (ties
+/// to the smaller truncated residual sum), iterated until the inlier set is stable.
 pub fn fit_robust(
     src: &[Point3<f64>],
     dst: &[Point3<f64>],
@@ -150,71 +149,36 @@ pub fn fit_robust(
 ) -> Result<RobustFit, FitError> {
     let all = umeyama(src, dst)?; // validates sizes and degeneracy of the whole set
     let n = src.len();
-    let score = |t: &Similarity3| {
-        let r = residuals(t, src, dst);
-        let inl: Vec<bool> = r.iter().map(|x| *x < opts.threshold_m).collect();
-        let cost: f64 = r.iter().map(|x| x.min(opts.threshold_m)).sum();
-        (inl.iter().filter(|b| **b).count(), cost, inl)
+    let pick = |idx: &[usize]| -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
+        idx.iter().map(|&i| (src[i], dst[i])).unzip()
     };
-    let (mut best_n, mut best_cost, mut best_inl) = score(&all);
-    let try_sample =
-        |idx: [usize; 3], best_n: &mut usize, best_cost: &mut f64, best_inl: &mut Vec<bool>| {
-            let s: Vec<_> = idx.iter().map(|&i| src[i]).collect();
-            let d: Vec<_> = idx.iter().map(|&i| dst[i]).collect();
-            if let Ok(t) = umeyama(&s, &d) {
-                let (k, c, inl) = score(&t);
-                if k > *best_n || (k == *best_n && c < *best_cost) {
-                    (*best_n, *best_cost, *best_inl) = (k, c, inl);
-                }
-            }
-        };
-    if n * (n - 1) * (n - 2) / 6 <= opts.iterations {
-        for a in 0..n {
-            for b in a + 1..n {
-                for c in b + 1..n {
-                    try_sample([a, b, c], &mut best_n, &mut best_cost, &mut best_inl);
-                }
-            }
-        }
-    } else {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
-        for _ in 0..opts.iterations {
-            let v = sample(&mut rng, n, 3).into_vec();
-            try_sample(
-                [v[0], v[1], v[2]],
-                &mut best_n,
-                &mut best_cost,
-                &mut best_inl,
-            );
-        }
-    }
-    if best_n < 3 {
-        return Err(FitError::NoConsensus {
-            best: best_n,
+    let (transform, inliers) = ransac::consensus(
+        &ransac::Problem {
+            n,
+            k: 3,
+            threshold: opts.threshold_m,
+            iterations: opts.iterations,
+            seed: opts.seed,
+        },
+        all,
+        |idx| {
+            let (s, d) = pick(idx);
+            umeyama(&s, &d).ok()
+        },
+        |idx| {
+            let (s, d) = pick(idx);
+            umeyama(&s, &d)
+        },
+        |t| residuals(t, src, dst),
+    )
+    .map_err(|e| match e {
+        ransac::ConsensusError::TooFew { best } => FitError::NoConsensus {
+            best,
             n,
             threshold_m: opts.threshold_m,
-        });
-    }
-    let mut inliers = best_inl;
-    let mut transform = all;
-    for _ in 0..10 {
-        let (s, d): (Vec<_>, Vec<_>) = src
-            .iter()
-            .zip(dst)
-            .zip(&inliers)
-            .filter(|(_, i)| **i)
-            .map(|((s, d), _)| (*s, *d))
-            .unzip();
-        transform = umeyama(&s, &d)?;
-        let next: Vec<bool> = residuals(&transform, src, dst)
-            .iter()
-            .map(|x| *x < opts.threshold_m)
-            .collect();
-        if next == inliers || next.iter().filter(|b| **b).count() < 3 {
-            break;
-        }
-        inliers = next;
-    }
+        },
+        ransac::ConsensusError::Fit(e) => e,
+    })?;
     Ok(RobustFit {
         residuals_m: residuals(&transform, src, dst),
         transform,
@@ -248,7 +212,7 @@ pub fn leave_one_out(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::Rng;
+    use rand::{Rng, SeedableRng};
     use rand_distr::{Distribution, Normal};
 
     fn random_similarity(rng: &mut impl Rng) -> Similarity3 {
