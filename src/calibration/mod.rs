@@ -268,15 +268,21 @@ pub struct Calibration {
     pub traffic_heading_source: String,
 }
 
-/// Summary figures of a calibration's GCP residuals.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Summary figures of a calibration's GCP residuals (the calibration file's `[residuals]` and the
+/// report's `residuals`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ResidualSummary {
     pub gcp_count: usize,
     pub inliers: usize,
+    /// Ground homography (RANSAC + DLT + LM): RMS reprojection, pixels.
     pub homography_rms_px: f64,
+    /// Ground homography: RMS ground error at the GCPs, centimetres.
     pub homography_ground_rms_cm: f64,
+    /// Leave-one-out ground error, RMS and maximum, centimetres.
     pub loo_ground_rms_cm: f64,
     pub loo_ground_max_cm: f64,
+    /// Full camera model: RMS reprojection (pixels) and ground error (centimetres).
     pub camera_rms_px: f64,
     pub camera_ground_rms_cm: f64,
 }
@@ -310,26 +316,22 @@ impl Calibration {
         }
     }
 
-    /// Ground point (offset frame) of an ideal pixel through the camera model; `None` above the
-    /// horizon.
+    /// Ground point (offset frame) of an ideal pixel through the camera model; `None` at or above
+    /// the horizon (the ray meets the ground behind the camera, or not at all).
     pub fn ground_from_ideal_px(&self, px: Vector2<f64>) -> Option<Point3<f64>> {
         let hi = self.image_from_ground.try_inverse()?;
         let g = homography::map_point(&hi, &px)?;
-        // Points beyond the horizon map to the ground behind the camera.
-        let w = (hi * Vector3::new(px.x, px.y, 1.0)).z;
-        let w0 = (hi * self.camera_centre_image_side()).z;
-        (w * w0 > 0.0).then(|| Point3::new(g.x, g.y, self.plane.z_at(g.x, g.y)))
+        let p = Point3::new(g.x, g.y, self.plane.z_at(g.x, g.y));
+        ((self.camera.camera_from_world() * p).z > 0.0).then_some(p)
     }
 
-    /// A pixel known to see the ground (the image of the ground point below the optical axis).
-    fn camera_centre_image_side(&self) -> Vector3<f64> {
-        let g = self
-            .gcps
-            .iter()
-            .find(|g| g.inlier)
-            .map(|g| g.px_ideal)
-            .unwrap_or_default();
-        Vector3::new(g.x, g.y, 1.0)
+    /// Sets the traffic direction of v1 and recomputes the route-1 vanishing points (the camera
+    /// model does not depend on it).
+    pub fn with_heading(mut self, heading: Heading) -> Calibration {
+        self.vps = VanishingPoints::from_camera(&self.camera, &self.plane, heading.rad);
+        self.traffic_heading_rad = heading.rad;
+        self.traffic_heading_source = heading.source;
+        self
     }
 
     /// Metric height of an object standing on the ground from its imaged base and top (ideal

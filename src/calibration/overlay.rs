@@ -101,36 +101,41 @@ pub fn draw(reference: &RgbImage, c: &Calibration) -> RgbImage {
     );
     let white = Rgb([255, 255, 255]);
     let in_view = |px: &Vector2<f64>| px.x > -w && px.x < 2.0 * w && px.y > -h && px.y < 2.0 * h;
-    let polyline = |img: &mut RgbImage, pts: Vec<Point3<f64>>, thick: i64| {
-        let px: Vec<Option<Vector2<f64>>> =
-            pts.iter().map(|p| project(p).filter(in_view)).collect();
+    // A grid line from ground point a to b, sampled so that distortion bends it; the axes of the
+    // frame (x = 0, y = 0) thicker.
+    let grid_line = |img: &mut RgbImage, a: Vector2<f64>, b: Vector2<f64>, thick: i64| {
+        let steps = 40;
+        let px: Vec<Option<Vector2<f64>>> = (0..=steps)
+            .map(|i| {
+                let g = a + (b - a) * (i as f64 / steps as f64);
+                project(&Point3::new(g.x, g.y, c.plane.z_at(g.x, g.y))).filter(in_view)
+            })
+            .collect();
         for pair in px.windows(2) {
             if let (Some(a), Some(b)) = (pair[0], pair[1]) {
                 segment(img, a, b, thick, white);
             }
         }
     };
-    let steps = 40;
+    let thickness = |v: f64| if v.abs() < 1e-9 { 3 } else { 1 };
     let mut x = x0;
     while x <= x1 + 1e-9 {
-        let pts = (0..=steps)
-            .map(|i| {
-                let y = y0 + (y1 - y0) * i as f64 / steps as f64;
-                Point3::new(x, y, c.plane.z_at(x, y))
-            })
-            .collect();
-        polyline(&mut img, pts, if x.abs() < 1e-9 { 3 } else { 1 });
+        grid_line(
+            &mut img,
+            Vector2::new(x, y0),
+            Vector2::new(x, y1),
+            thickness(x),
+        );
         x += 5.0;
     }
     let mut y = y0;
     while y <= y1 + 1e-9 {
-        let pts = (0..=steps)
-            .map(|i| {
-                let x = x0 + (x1 - x0) * i as f64 / steps as f64;
-                Point3::new(x, y, c.plane.z_at(x, y))
-            })
-            .collect();
-        polyline(&mut img, pts, if y.abs() < 1e-9 { 3 } else { 1 });
+        grid_line(
+            &mut img,
+            Vector2::new(x0, y),
+            Vector2::new(x1, y),
+            thickness(y),
+        );
         y += 5.0;
     }
     // Horizon: where it crosses the image (ideal pixels; distortion is not applied to a line at

@@ -144,48 +144,41 @@ pub fn run(
             .map(|n| n.to_string_lossy().to_string())
             .unwrap_or_else(|| cam.image.clone());
         let obs: Vec<_> = gcps.in_image(&image_name).collect();
-        // First pass: the camera model (the heading only changes v1 and v2).
-        let first = calibrate(
+        let given_heading = opts.traffic_heading_rad.map(|rad| Heading {
+            rad,
+            source: "given (--traffic-heading-deg)".into(),
+        });
+        let has_given_heading = given_heading.is_some();
+        let mut calibration = calibrate(
             &cam.name,
             &image_name,
             &obs,
             &offset,
             &source,
-            None,
+            given_heading,
             &opts.calibration,
         )?;
         let mut video_result = None;
-        let mut heading = opts.traffic_heading_rad.map(|rad| Heading {
-            rad,
-            source: "given (--traffic-heading-deg)".into(),
-        });
         if opts.use_video {
-            let rgb_to_bgr = reference.as_ref().map(|r| {
-                let mut b = r.as_raw().clone();
-                for px in b.chunks_exact_mut(3) {
-                    px.swap(0, 2);
-                }
-                (b, r.width(), r.height())
-            });
-            let k_ideal = first.camera.intrinsics;
+            let k_ideal = calibration.camera.intrinsics;
             let ev = video::collect_evidence(
                 &cam.name,
                 &bundle.resolve(&cam.video),
-                rgb_to_bgr.as_ref().map(|(b, w, h)| (b.as_slice(), *w, *h)),
+                reference.as_ref(),
                 Some(&k_ideal),
                 &opts.video,
             )?;
             let pp = Vector2::new(k_ideal.cx_px, k_ideal.cy_px);
             let vv = video::vps_from_evidence(&cam.name, &ev, pp, opts.video.seed);
-            if heading.is_none() {
+            if !has_given_heading {
                 // The dominant direction is the one route 2 picked for v1 (the flow seen over
                 // most of the video); its tracks, lifted to the ground through the GCP
                 // calibration, give the heading. Without route 2, all straight tracks vote.
-                if let Some(hi) = first.image_from_ground.try_inverse() {
+                if let Some(hi) = calibration.image_from_ground.try_inverse() {
                     let only = vv.as_ref().ok().map(|v| v.v1_inliers.as_slice());
                     let hs = video::track_headings(&ev, only, &hi);
                     if let Some(rad) = dominant_heading(&hs) {
-                        heading = Some(Heading {
+                        calibration = calibration.with_heading(Heading {
                             rad,
                             source: format!(
                                 "video: ground heading of the {} straight feature tracks of the dominant flow",
@@ -197,15 +190,6 @@ pub fn run(
             }
             video_result = Some(vv.map_err(|e| e.to_string()));
         }
-        let calibration = calibrate(
-            &cam.name,
-            &image_name,
-            &obs,
-            &offset,
-            &source,
-            heading,
-            &opts.calibration,
-        )?;
         let vp_agreement_deg = match &video_result {
             Some(Ok(v)) => Some(compare_vps(
                 &calibration.camera.intrinsics.k(),
@@ -245,15 +229,7 @@ pub fn report_json(r: &CameraResult) -> serde_json::Value {
         "ground_plane": [c.plane.a, c.plane.b, c.plane.c],
         "traffic_heading_deg": c.traffic_heading_rad.to_degrees(),
         "traffic_heading_source": c.traffic_heading_source,
-        "residuals": {
-            "gcp_count": s.gcp_count, "inliers": s.inliers,
-            "homography_rms_px": s.homography_rms_px,
-            "homography_ground_rms_cm": s.homography_ground_rms_cm,
-            "loo_ground_rms_cm": s.loo_ground_rms_cm,
-            "loo_ground_max_cm": s.loo_ground_max_cm,
-            "camera_rms_px": s.camera_rms_px,
-            "camera_ground_rms_cm": s.camera_ground_rms_cm,
-        },
+        "residuals": serde_json::to_value(s).expect("plain numbers"),
         "gcps": c.gcps.iter().map(|g| json!({
             "name": g.name,
             "inlier": g.inlier,

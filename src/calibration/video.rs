@@ -137,7 +137,7 @@ fn track_line(points: &[Vector2<f64>]) -> Option<LineEvidence> {
 pub fn collect_evidence(
     camera: &str,
     video_path: &Path,
-    reference_bgr: Option<(&[u8], u32, u32)>,
+    reference: Option<&image::RgbImage>,
     intrinsics: Option<&Intrinsics>,
     opts: &VideoVpOptions,
 ) -> Result<VideoEvidence, CalibrationError> {
@@ -166,17 +166,19 @@ pub fn collect_evidence(
         height_px: h,
         ..Default::default()
     };
-    let to_gray = |bgr: &[u8], fw: u32, fh: u32| -> opencv::Result<Mat> {
-        let m = Mat::new_rows_cols_with_data(fh as i32, (fw * 3) as i32, bgr)?;
+    // Packed 8-bit colour (BGR from the video, RGB from the reference image) to processing-size
+    // grey.
+    let to_gray = |px: &[u8], fw: u32, fh: u32, code: i32| -> opencv::Result<Mat> {
+        let m = Mat::new_rows_cols_with_data(fh as i32, (fw * 3) as i32, px)?;
         let m = m.reshape(3, fh as i32)?;
         let mut g = Mat::default();
-        imgproc::cvt_color(&m, &mut g, imgproc::COLOR_BGR2GRAY, 0)?;
+        imgproc::cvt_color(&m, &mut g, code, 0)?;
         let mut r = Mat::default();
         imgproc::resize(&g, &mut r, Size::new(pw, ph), 0.0, 0.0, imgproc::INTER_AREA)?;
         Ok(r)
     };
-    if let Some((bgr, fw, fh)) = reference_bgr {
-        let g = to_gray(bgr, fw, fh).map_err(err)?;
+    if let Some(r) = reference {
+        let g = to_gray(r.as_raw(), r.width(), r.height(), imgproc::COLOR_RGB2GRAY).map_err(err)?;
         for (a, b) in lsd_segments(&g, 2.0 * min_seg).map_err(err)? {
             ev.static_segments.extend(segment(a, b));
         }
@@ -199,7 +201,7 @@ pub fn collect_evidence(
         let Some(bgr) = src.next_bgr().map_err(|e| cv_err(camera, e))? else {
             break;
         };
-        let gray = to_gray(bgr, w, h).map_err(err)?;
+        let gray = to_gray(bgr, w, h, imgproc::COLOR_BGR2GRAY).map_err(err)?;
         ev.frames_read += 1;
         let mut fg = Mat::default();
         opencv::prelude::BackgroundSubtractorMOG2Trait::apply(&mut mog, &gray, &mut fg, -1.0)

@@ -39,24 +39,6 @@ use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuatern
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// `[residuals]`.
-#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ResidualsToml {
-    pub gcp_count: usize,
-    pub inliers: usize,
-    /// Ground homography (RANSAC + DLT + LM): RMS reprojection, pixels.
-    pub homography_rms_px: f64,
-    /// Ground homography: RMS ground error at the GCPs, centimetres.
-    pub homography_ground_rms_cm: f64,
-    /// Leave-one-out ground error, RMS and maximum, centimetres.
-    pub loo_ground_rms_cm: f64,
-    pub loo_ground_max_cm: f64,
-    /// Full camera model: RMS reprojection (pixels) and ground error (centimetres).
-    pub camera_rms_px: f64,
-    pub camera_ground_rms_cm: f64,
-}
-
 /// The whole file.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -91,7 +73,7 @@ pub struct CalibToml {
     #[serde(default = "default_focal_source")]
     pub focal_source: String,
     #[serde(default)]
-    pub residuals: ResidualsToml,
+    pub residuals: ResidualSummary,
 }
 
 fn default_focal_source() -> String {
@@ -105,7 +87,6 @@ fn row_major<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -
 impl CalibToml {
     pub fn from_calibration(c: &Calibration, crs: &str) -> CalibToml {
         let k = &c.camera.intrinsics;
-        let s: ResidualSummary = c.summary();
         let v = |p: &HPoint2| [p.0.x, p.0.y, p.0.z];
         CalibToml {
             camera: c.camera_name.clone(),
@@ -130,16 +111,7 @@ impl CalibToml {
             traffic_heading_rad: c.traffic_heading_rad,
             traffic_heading_source: c.traffic_heading_source.clone(),
             focal_source: c.focal_source.name().into(),
-            residuals: ResidualsToml {
-                gcp_count: s.gcp_count,
-                inliers: s.inliers,
-                homography_rms_px: s.homography_rms_px,
-                homography_ground_rms_cm: s.homography_ground_rms_cm,
-                loo_ground_rms_cm: s.loo_ground_rms_cm,
-                loo_ground_max_cm: s.loo_ground_max_cm,
-                camera_rms_px: s.camera_rms_px,
-                camera_ground_rms_cm: s.camera_ground_rms_cm,
-            },
+            residuals: c.summary(),
         }
     }
 
