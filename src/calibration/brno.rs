@@ -220,6 +220,17 @@ mod tests {
             );
             let k = cam.intrinsics.k();
             assert!(ray_angle_rad(&k, &c.vps.vp1, &v1) < 1e-9);
+            // Metric heights work without GCPs (the ground lift needs no GCP pixel).
+            let base = Point3::new(20.0, 1.0, 0.0);
+            let top = base + Vector3::z() * 1.5;
+            let hgt = c.height_m(cam.project(&base).unwrap(), cam.project(&top).unwrap());
+            let (hc, bc) = (c.camera.center_in_world(), cam.center_in_world());
+            // c's world frame is its own (origin below the camera, x along vp1): same heights.
+            assert!((hc.z - bc.z).abs() < 1e-7);
+            assert!(
+                (hgt.expect("below the horizon") - 1.5).abs() < 1e-6,
+                "{hgt:?}"
+            );
             assert!(ray_angle_rad(&k, &c.vps.vp3, &cam.vanishing_point(&Vector3::z())) < 1e-9);
         }
         Ok(())
