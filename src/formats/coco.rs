@@ -21,6 +21,27 @@ pub enum Segmentation {
     Polygons(Vec<Vec<[f64; 2]>>),
 }
 
+impl Segmentation {
+    /// The mask as RLE on a `height x width` frame: polygons are rasterised as pycocotools does;
+    /// an RLE of another size is an error (the caller names the file).
+    pub fn to_rle(&self, height: u32, width: u32) -> Result<Rle, String> {
+        match self {
+            Segmentation::Rle(r) if (r.height, r.width) == (height, width) => Ok(r.clone()),
+            Segmentation::Rle(r) => Err(format!(
+                "mask size {}x{} (h x w) differs from the frame's {height}x{width}",
+                r.height, r.width
+            )),
+            Segmentation::Polygons(polys) => {
+                let parts: Vec<Rle> = polys
+                    .iter()
+                    .map(|p| Rle::from_polygon(height, width, p))
+                    .collect();
+                Ok(Rle::union(height, width, &parts))
+            }
+        }
+    }
+}
+
 /// One instance of one frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MaskAnnotation {

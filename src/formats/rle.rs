@@ -245,6 +245,134 @@ impl Rle {
         Ok(rle)
     }
 
+    /// Rasterises one polygon (pixel coordinates `[x, y]`) exactly as pycocotools' `rleFrPoly`
+    /// does (`mask.frPyObjects` with a polygon): the boundary is traced on a 5x upsampled grid and
+    /// a pixel is set when its centre lies inside, with pycocotools' rounding at edges.
+    pub fn from_polygon(height: u32, width: u32, xy: &[[f64; 2]]) -> Rle {
+        let (h, w) = (height as i64, width as i64);
+        let k = xy.len();
+        if k == 0 || h == 0 || w == 0 {
+            return Rle {
+                height,
+                width,
+                counts: vec![(h * w) as u32],
+            };
+        }
+        const SCALE: f64 = 5.0;
+        // C's (int)(v + .5): truncation towards zero.
+        let mut x: Vec<i64> = xy.iter().map(|p| (SCALE * p[0] + 0.5) as i64).collect();
+        let mut y: Vec<i64> = xy.iter().map(|p| (SCALE * p[1] + 0.5) as i64).collect();
+        x.push(x[0]);
+        y.push(y[0]);
+        let (mut u, mut v) = (Vec::new(), Vec::new());
+        for j in 0..k {
+            let (mut xs, mut xe, mut ys, mut ye) = (x[j], x[j + 1], y[j], y[j + 1]);
+            let (dx, dy) = ((xe - xs).abs(), (ys - ye).abs());
+            let flip = (dx >= dy && xs > xe) || (dx < dy && ys > ye);
+            if flip {
+                std::mem::swap(&mut xs, &mut xe);
+                std::mem::swap(&mut ys, &mut ye);
+            }
+            if dx >= dy {
+                let s = if dx == 0 {
+                    0.0
+                } else {
+                    (ye - ys) as f64 / dx as f64
+                };
+                for d in 0..=dx {
+                    let t = if flip { dx - d } else { d };
+                    u.push(t + xs);
+                    v.push((ys as f64 + s * t as f64 + 0.5) as i64);
+                }
+            } else {
+                let s = (xe - xs) as f64 / dy as f64;
+                for d in 0..=dy {
+                    let t = if flip { dy - d } else { d };
+                    v.push(t + ys);
+                    u.push((xs as f64 + s * t as f64 + 0.5) as i64);
+                }
+            }
+        }
+        // Points on the y-boundary, downsampled.
+        let mut a: Vec<u64> = Vec::new();
+        for j in 1..u.len() {
+            if u[j] == u[j - 1] {
+                continue;
+            }
+            let xd = if u[j] < u[j - 1] { u[j] } else { u[j] - 1 } as f64;
+            let xd = (xd + 0.5) / SCALE - 0.5;
+            if xd.floor() != xd || xd < 0.0 || xd > (w - 1) as f64 {
+                continue;
+            }
+            let yd = if v[j] < v[j - 1] { v[j] } else { v[j - 1] } as f64;
+            let yd = ((yd + 0.5) / SCALE - 0.5).clamp(0.0, h as f64).ceil();
+            a.push(xd as u64 * h as u64 + yd as u64);
+        }
+        a.push((h * w) as u64);
+        a.sort_unstable();
+        let mut prev = 0u64;
+        for t in a.iter_mut() {
+            let cur = *t;
+            *t -= prev;
+            prev = cur;
+        }
+        // Zero-length runs merge their neighbours, as rleFrPoly does.
+        let mut b: Vec<u32> = vec![a[0] as u32];
+        let mut j = 1;
+        while j < a.len() {
+            if a[j] > 0 {
+                b.push(a[j] as u32);
+                j += 1;
+            } else {
+                j += 1;
+                if j < a.len() {
+                    *b.last_mut().expect("non-empty") += a[j] as u32;
+                    j += 1;
+                }
+            }
+        }
+        Rle {
+            height,
+            width,
+            counts: b,
+        }
+    }
+
+    /// Union of masks of the same size (pycocotools' `merge`); an empty list gives an empty mask.
+    pub fn union(height: u32, width: u32, masks: &[Rle]) -> Rle {
+        let n = height as usize * width as usize;
+        let mut acc = vec![false; n];
+        for m in masks {
+            let mut p = 0usize;
+            for (i, &c) in m.counts.iter().enumerate() {
+                let c = c as usize;
+                if i % 2 == 1 {
+                    for q in acc.iter_mut().skip(p).take(c) {
+                        *q = true;
+                    }
+                }
+                p += c;
+            }
+        }
+        // `acc` is in column-major order already: encode its runs directly.
+        let mut counts = Vec::new();
+        let (mut cur, mut run) = (false, 0u32);
+        for &b in &acc {
+            if b != cur {
+                counts.push(run);
+                run = 0;
+                cur = b;
+            }
+            run += 1;
+        }
+        counts.push(run);
+        Rle {
+            height,
+            width,
+            counts,
+        }
+    }
+
     /// Intersection over union with another mask of the same size (0 when both are empty).
     pub fn iou(&self, other: &Rle) -> f64 {
         let a = self.to_row_major();
@@ -321,6 +449,59 @@ mod tests {
             Rle::from_compressed_string(h, w, expected)?.to_row_major(),
             m
         );
+        Ok(())
+    }
+
+    #[test]
+    fn polygons_rasterise_as_pycocotools_does() -> Result<(), RleError> {
+        // pycocotools 2.0.10: `mask.merge(mask.frPyObjects(polys, h, w))` gave these strings.
+        type Case = (u32, u32, Vec<Vec<[f64; 2]>>, &'static str, u64);
+        let cases: Vec<Case> = vec![
+            (
+                20,
+                30,
+                vec![vec![[2.3, 3.1], [25.7, 5.2], [12.4, 17.9]]],
+                "o12b01O2O0O2N1O2N1O2N1OO1O1O1O1O2N1O1O1O1O1O1OP3",
+                161,
+            ),
+            (
+                16,
+                16,
+                vec![vec![[-2.0, -2.0], [18.0, 0.0], [15.5, 15.5], [0.0, 14.0]]],
+                "0>2000000001O0000000000000000001",
+                236,
+            ),
+            (
+                25,
+                40,
+                vec![vec![
+                    [1.0, 1.0],
+                    [38.0, 2.0],
+                    [38.0, 23.0],
+                    [20.0, 8.0],
+                    [2.0, 22.0],
+                ]],
+                "j0:?;EO1O1O1O100O1O1O100O1O1O1O100O1O1O2O01O1O1O1O1O001O1O1O1O1O001O1O1O1O1_1",
+                504,
+            ),
+            (
+                20,
+                30,
+                vec![
+                    vec![[1.0, 1.0], [8.0, 1.0], [8.0, 8.0], [1.0, 8.0]],
+                    vec![[10.2, 10.6], [28.9, 11.1], [20.0, 19.4]],
+                ],
+                "e07=00000000000V2JPN1O001O1O1O1O1O1O00O1O1O1O1O1O1O109",
+                124,
+            ),
+        ];
+        for (h, w, polys, expected, area) in cases {
+            let parts: Vec<Rle> = polys.iter().map(|p| Rle::from_polygon(h, w, p)).collect();
+            let rle = Rle::union(h, w, &parts);
+            rle.validate()?;
+            assert_eq!(rle.to_compressed_string(), expected, "{polys:?}");
+            assert_eq!(rle.area(), area);
+        }
         Ok(())
     }
 
