@@ -3,8 +3,10 @@
 //! The pipeline (Lu & Dai 2023) in modules, dependencies pointing down:
 //!
 //! ```text
-//!   cli (binary)      simulate | validate | demo
+//!   cli (binary)      simulate | validate | georegister | calibrate | masks | demo
 //!   sim               simulator with exact ground truth (test bed of every stage)
+//!   masks             per-frame road-user instances (background model, ONNX, mask files)
+//!   calibration       per-camera homography, camera model, vanishing points
 //!   static_stage      world frame (CRS, ENU), georegistration, ground model
 //!   scene             a bundle on disk and its validation
 //!   formats           every file format, parsed at the edge into domain types
@@ -15,6 +17,7 @@ pub mod calibration;
 pub mod domain;
 pub mod formats;
 pub mod geometry;
+pub mod masks;
 pub mod scene;
 pub mod sim;
 pub mod static_stage;

@@ -4,7 +4,7 @@
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
-tools/setup.sh
+tools/setup.sh --test
 . tools/env.sh
 cargo fmt --check
 cargo clippy --locked --all-targets --quiet -- -D warnings

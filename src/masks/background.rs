@@ -1,0 +1,986 @@
+//! The default mask source: a background model for a fixed roadside camera.
+//!
+//! Per frame, at the processing resolution ([`ProcessingScale`], half by default):
+//!
+//! 1. **MOG2** (OpenCV, colour, shadow detection on) classifies each pixel as background,
+//!    shadow or foreground against the model *without learning* (`learningRate = 0`).
+//! 2. **Shadows** are dropped: MOG2 marks a pixel as shadow when it is a darker copy of the
+//!    background (brightness ratio in `[tau, 1]`, small colour distortion; Prati et al. 2003).
+//!    A road user's own dark parts (windows, tyres, a dark roof over grey asphalt) pass the same
+//!    test, so shadow pixels enclosed by foreground along their row or column are taken back
+//!    ([`sandwich_shadows`]); a cast shadow on the road is reached through background and stays
+//!    out.
+//! 3. **Morphology**: an opening removes sensor-noise speckle, a closing joins a road user's
+//!    parts split by background-coloured paint; holes are filled.
+//! 4. **Blobs** are 8-connected components, checked against the [`AreaPrior`]: the plausible
+//!    pixel area of one road user at that ground position, from the calibration (a pedestrian's
+//!    silhouette at the small end, an articulated bus's at the large end), not a fixed number of
+//!    pixels.
+//! 5. **Touching road users** are split where the silhouette has a neck: the distance transform
+//!    of the blob is thresholded at rising depths until it falls into two or more cores, each of
+//!    a plausible area and at least twice as deep as the neck, and the blob's pixels go to the
+//!    geodesically nearest core. Road users that *overlap* in the image (a car in front of a
+//!    truck in a queue, pedestrians walking abreast) have no neck, and a background model has no
+//!    cue that separates them: a blob larger than the largest road user there, or larger than a
+//!    car and far from convex, that does not split is kept whole and marked
+//!    [`Provenance::Unsplit`] (the box stage then treats it with care; an ONNX model, or a
+//!    detector combined with this model, separates them).
+//! 6. **The model learns** from a copy of the frame in which the pixels of this frame's road
+//!    users (dilated) are replaced by the model's own background image: a car waiting at a red
+//!    light never enters the background, however long it waits, while the rest of the scene
+//!    follows slow lighting changes at MOG2's rate. A pixel that stays covered for longer than
+//!    `max_stationary_s` is learned normally, so that a parked car (or a ghost left by a car
+//!    present when the model started) is absorbed at last.
+//!
+//! Masks are brought back to full resolution by bilinear interpolation of the blob's binary
+//! mask, thresholded at one half (smoother than nearest-neighbour blocks).
+//!
+//! The model starts from a background image when one is given ([`BackgroundModel::seed`], the
+//! bundle's reference frame of the camera); otherwise from the first frame, and road users present
+//! then are ghosts until `max_stationary_s` passes.
+
+use super::{CropMask, FrameRef, Instance, MaskError, MaskSource, Provenance};
+use crate::calibration::Calibration;
+use crate::formats::rle::PixelBox;
+use crate::geometry::polygon::{convex_hull, signed_area};
+use nalgebra::{Point3, Vector2, Vector3};
+use opencv::core::{self as cv, Mat, Ptr, Size};
+use opencv::prelude::*;
+use opencv::{imgproc, video};
+use std::collections::VecDeque;
+
+/// The resolution the background model works at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProcessingScale {
+    Full,
+    Half,
+    Quarter,
+}
+
+impl ProcessingScale {
+    /// Full-resolution pixels per processing pixel, along each axis.
+    pub fn factor(self) -> u32 {
+        match self {
+            ProcessingScale::Full => 1,
+            ProcessingScale::Half => 2,
+            ProcessingScale::Quarter => 4,
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<ProcessingScale, MaskError> {
+        match s {
+            "full" => Ok(ProcessingScale::Full),
+            "half" => Ok(ProcessingScale::Half),
+            "quarter" => Ok(ProcessingScale::Quarter),
+            _ => Err(MaskError::Config(format!(
+                "processing scale {s:?}: expected full, half or quarter"
+            ))),
+        }
+    }
+}
+
+/// Settings of the background model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BackgroundOptions {
+    pub scale: ProcessingScale,
+    /// MOG2's history, frames (its learning rate is 1 / history once warmed up).
+    pub history_frames: i32,
+    /// MOG2's squared Mahalanobis distance for a pixel to match a background mode.
+    pub var_threshold: f64,
+    /// MOG2's shadow threshold `tau`: a shadow is at least this fraction of the background's
+    /// brightness.
+    pub shadow_tau: f64,
+    /// MOG2's shadow detection (off: shadows are foreground, for comparison).
+    pub detect_shadows: bool,
+    /// Keep the background frozen under this frame's road users (see the module comment).
+    pub freeze_under_road_users: bool,
+    /// A pixel covered for longer than this is learned normally, seconds.
+    pub max_stationary_s: f64,
+    /// Frame rate, for `max_stationary_s`.
+    pub fps: f64,
+    /// Split touching road users.
+    pub split_blobs: bool,
+    /// Smallest blob without a calibration (full-resolution pixels).
+    pub min_area_px: u64,
+    /// Diameter of the opening (speckle removal) and closing (gap filling) disks, processing
+    /// pixels. Larger closings fill more of a road user that looks like the road but merge road
+    /// users walking side by side (measured on the simulator: 3 is best at half of 1080p).
+    pub open_px: u32,
+    pub close_px: u32,
+    /// Take shadow pixels enclosed by foreground as foreground ([`sandwich_shadows`]).
+    pub fill_enclosed_shadows: bool,
+}
+
+impl Default for BackgroundOptions {
+    fn default() -> Self {
+        BackgroundOptions {
+            scale: ProcessingScale::Half,
+            history_frames: 500,
+            var_threshold: 16.0,
+            shadow_tau: 0.5,
+            detect_shadows: true,
+            freeze_under_road_users: true,
+            max_stationary_s: 60.0,
+            fps: 30.0,
+            split_blobs: true,
+            min_area_px: 64,
+            open_px: 3,
+            close_px: 3,
+            fill_enclosed_shadows: true,
+        }
+    }
+}
+
+/// Sizes (length, width, height in metres) that bound one road user's silhouette: the smallest
+/// (a child-sized pedestrian seen from any side), a car, and the largest (an articulated bus).
+const SMALLEST_M: [f64; 3] = [0.4, 0.4, 1.2];
+const CAR_M: [f64; 3] = [4.6, 1.85, 1.5];
+const LARGEST_M: [f64; 3] = [18.0, 2.6, 3.4];
+
+/// Plausible pixel areas of one road user, by the image position of its lowest point.
+#[derive(Clone, Debug)]
+pub struct AreaPrior {
+    step_px: u32,
+    cols: u32,
+    rows: u32,
+    /// Per grid node: (smallest, car, largest) silhouette areas in full-resolution pixels;
+    /// NaN where the pixel does not see the ground.
+    areas: Vec<[f32; 3]>,
+}
+
+impl AreaPrior {
+    /// Projects boxes of the bounding sizes standing at the ground point of each grid node, at
+    /// headings every 30 degrees, and keeps the smallest silhouette of the smallest size and the
+    /// largest of the others.
+    pub fn from_calibration(cal: &Calibration) -> AreaPrior {
+        let k = &cal.camera.intrinsics;
+        let step_px = 16;
+        let (cols, rows) = (
+            k.width_px.div_ceil(step_px) + 1,
+            k.height_px.div_ceil(step_px) + 1,
+        );
+        let c = cal.camera.center_in_world();
+        let plane = cal.plane;
+        let mut areas = Vec::with_capacity((cols * rows) as usize);
+        for r in 0..rows {
+            for q in 0..cols {
+                let px = Vector2::new((q * step_px) as f64, (r * step_px) as f64);
+                let ground = cal.camera.ray_in_world(px).ok().and_then(|d| {
+                    let denom = d.z - plane.a * d.x - plane.b * d.y;
+                    let t = (plane.c + plane.a * c.x + plane.b * c.y - c.z) / denom;
+                    (t.is_finite() && t > 0.0).then(|| c + d * t)
+                });
+                let Some(g) = ground else {
+                    areas.push([f32::NAN; 3]);
+                    continue;
+                };
+                let silhouette = |size: [f64; 3], heading: f64| -> Option<f64> {
+                    let (s, co) = heading.sin_cos();
+                    let (ax, ay) = (Vector3::new(co, s, 0.0), Vector3::new(-s, co, 0.0));
+                    let mut pts = Vec::with_capacity(8);
+                    for (i, j, h) in [
+                        (-1.0, -1.0, 0.0),
+                        (1.0, -1.0, 0.0),
+                        (1.0, 1.0, 0.0),
+                        (-1.0, 1.0, 0.0),
+                        (-1.0, -1.0, 1.0),
+                        (1.0, -1.0, 1.0),
+                        (1.0, 1.0, 1.0),
+                        (-1.0, 1.0, 1.0),
+                    ] {
+                        let p: Point3<f64> = g
+                            + ax * (i * size[0] / 2.0)
+                            + ay * (j * size[1] / 2.0)
+                            + Vector3::z() * (h * size[2]);
+                        pts.push(cal.camera.project(&p)?);
+                    }
+                    Some(signed_area(&convex_hull(&pts)).abs())
+                };
+                let over = |size: [f64; 3]| {
+                    (0..6)
+                        .filter_map(|i| silhouette(size, i as f64 * std::f64::consts::PI / 6.0))
+                        .collect::<Vec<_>>()
+                };
+                let small = over(SMALLEST_M).into_iter().fold(f64::INFINITY, f64::min);
+                let car = over(CAR_M).into_iter().fold(0.0, f64::max);
+                let large = over(LARGEST_M).into_iter().fold(0.0, f64::max);
+                if small.is_finite() && large > 0.0 {
+                    areas.push([small as f32, car as f32, large as f32]);
+                } else {
+                    areas.push([f32::NAN; 3]);
+                }
+            }
+        }
+        AreaPrior {
+            step_px,
+            cols,
+            rows,
+            areas,
+        }
+    }
+
+    /// (smallest, car, largest) areas at a full-resolution pixel; `None` where the pixel does not
+    /// see the ground.
+    pub fn at(&self, x: f64, y: f64) -> Option<[f64; 3]> {
+        let q = ((x / self.step_px as f64).round().max(0.0) as u32).min(self.cols - 1);
+        let r = ((y / self.step_px as f64).round().max(0.0) as u32).min(self.rows - 1);
+        let a = self.areas[(r * self.cols + q) as usize];
+        (!a[0].is_nan()).then(|| a.map(|v| v as f64))
+    }
+}
+
+/// MOG2 with the post-processing of the module comment.
+pub struct BackgroundModel {
+    opts: BackgroundOptions,
+    mog: Ptr<video::BackgroundSubtractorMOG2>,
+    prior: Option<AreaPrior>,
+    /// Full and processing sizes.
+    size: (u32, u32),
+    proc: (u32, u32),
+    frames: u64,
+    background: Mat,
+    /// Per processing pixel: consecutive frames it has been frozen.
+    stationary: Vec<u16>,
+    open_kernel: Mat,
+    close_kernel: Mat,
+    freeze_kernel: Mat,
+    /// Blobs from the last frame that were split or kept unsplit (for statistics).
+    pub last_stats: FrameStats,
+}
+
+/// What the last frame's post-processing did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameStats {
+    pub blobs: usize,
+    pub rejected_small: usize,
+    pub rejected_large: usize,
+    pub split: usize,
+    pub unsplit: usize,
+}
+
+fn cv_err(e: opencv::Error) -> MaskError {
+    MaskError::OpenCv(e)
+}
+
+impl BackgroundModel {
+    /// A model for `width x height` frames; `calibration` gives the area prior (without one,
+    /// blobs are kept from `min_area_px` up).
+    pub fn new(
+        width: u32,
+        height: u32,
+        calibration: Option<&Calibration>,
+        opts: BackgroundOptions,
+    ) -> Result<BackgroundModel, MaskError> {
+        let f = opts.scale.factor();
+        if width < 8 * f || height < 8 * f {
+            return Err(MaskError::Config(format!(
+                "frames of {width}x{height} are too small for processing at 1/{f}"
+            )));
+        }
+        if let Some(c) = calibration {
+            let k = &c.camera.intrinsics;
+            if (k.width_px, k.height_px) != (width, height) {
+                return Err(MaskError::Config(format!(
+                    "the calibration of {} is for {}x{} frames, the video is {width}x{height}",
+                    c.camera_name, k.width_px, k.height_px
+                )));
+            }
+        }
+        let proc = (width / f, height / f);
+        let mut mog = video::create_background_subtractor_mog2(
+            opts.history_frames,
+            opts.var_threshold,
+            opts.detect_shadows,
+        )
+        .map_err(cv_err)?;
+        mog.set_shadow_threshold(opts.shadow_tau).map_err(cv_err)?;
+        let ellipse = |d: i32| {
+            imgproc::get_structuring_element(
+                imgproc::MORPH_ELLIPSE,
+                Size::new(d, d),
+                cv::Point::new(-1, -1),
+            )
+        };
+        let (open, close) = (opts.open_px as i32, opts.close_px as i32);
+        Ok(BackgroundModel {
+            prior: calibration.map(AreaPrior::from_calibration),
+            size: (width, height),
+            proc,
+            frames: 0,
+            background: Mat::default(),
+            stationary: vec![0; (proc.0 * proc.1) as usize],
+            open_kernel: ellipse(open).map_err(cv_err)?,
+            close_kernel: ellipse(close).map_err(cv_err)?,
+            freeze_kernel: ellipse(close + 4).map_err(cv_err)?,
+            mog,
+            opts,
+            last_stats: FrameStats::default(),
+        })
+    }
+
+    /// Starts the model from a background image (packed BGR, full size): the camera's reference
+    /// frame without road users.
+    pub fn seed(&mut self, bgr: &[u8]) -> Result<(), MaskError> {
+        let small = self.to_processing(bgr)?;
+        let mut fg = Mat::default();
+        // Once at rate 1 (the model becomes the image), then a few times at the warm-up rate so
+        // that the modes settle.
+        BackgroundSubtractorMOG2Trait::apply(&mut self.mog, &small, &mut fg, 1.0)
+            .map_err(cv_err)?;
+        for _ in 0..10 {
+            BackgroundSubtractorMOG2Trait::apply(&mut self.mog, &small, &mut fg, -1.0)
+                .map_err(cv_err)?;
+        }
+        self.mog
+            .get_background_image(&mut self.background)
+            .map_err(cv_err)?;
+        self.frames = 1;
+        Ok(())
+    }
+
+    fn to_processing(&self, bgr: &[u8]) -> Result<Mat, MaskError> {
+        let (w, h) = self.size;
+        if bgr.len() != (w * h * 3) as usize {
+            return Err(MaskError::Config(format!(
+                "a frame of {} bytes is not {w}x{h} BGR",
+                bgr.len()
+            )));
+        }
+        let m = Mat::new_rows_cols_with_data(h as i32, (w * 3) as i32, bgr).map_err(cv_err)?;
+        let m = m.reshape(3, h as i32).map_err(cv_err)?;
+        if self.opts.scale == ProcessingScale::Full {
+            return m.try_clone().map_err(cv_err);
+        }
+        let mut r = Mat::default();
+        imgproc::resize(
+            &m,
+            &mut r,
+            Size::new(self.proc.0 as i32, self.proc.1 as i32),
+            0.0,
+            0.0,
+            imgproc::INTER_AREA,
+        )
+        .map_err(cv_err)?;
+        Ok(r)
+    }
+
+    /// Foreground (255), shadow (127) and background (0) of one processing-size frame.
+    fn classify(&mut self, small: &Mat, learn: bool) -> Result<Mat, MaskError> {
+        let mut fg = Mat::default();
+        let rate = if learn { -1.0 } else { 0.0 };
+        BackgroundSubtractorMOG2Trait::apply(&mut self.mog, small, &mut fg, rate)
+            .map_err(cv_err)?;
+        Ok(fg)
+    }
+
+    /// The cleaned binary foreground: shadows dropped, opened, closed, holes filled.
+    fn clean(&self, fg: &Mat) -> Result<Mat, MaskError> {
+        let border = imgproc::morphology_default_border_value().map_err(cv_err)?;
+        let mut bin = Mat::default();
+        imgproc::threshold(fg, &mut bin, 200.0, 255.0, imgproc::THRESH_BINARY).map_err(cv_err)?;
+        if self.opts.fill_enclosed_shadows {
+            let mut comps = Mat::default();
+            imgproc::connected_components(&bin, &mut comps, 8, cv::CV_32S).map_err(cv_err)?;
+            let labels: &[u8] = fg.data_typed().map_err(cv_err)?;
+            let c: &[i32] = comps.data_typed().map_err(cv_err)?;
+            let out: &mut [u8] = bin.data_typed_mut().map_err(cv_err)?;
+            sandwich_shadows(labels, c, out, self.proc.0 as usize, self.proc.1 as usize);
+        }
+        let mut opened = Mat::default();
+        imgproc::morphology_ex(
+            &bin,
+            &mut opened,
+            imgproc::MORPH_OPEN,
+            &self.open_kernel,
+            cv::Point::new(-1, -1),
+            1,
+            cv::BORDER_CONSTANT,
+            border,
+        )
+        .map_err(cv_err)?;
+        let mut closed = Mat::default();
+        imgproc::morphology_ex(
+            &opened,
+            &mut closed,
+            imgproc::MORPH_CLOSE,
+            &self.close_kernel,
+            cv::Point::new(-1, -1),
+            1,
+            cv::BORDER_CONSTANT,
+            border,
+        )
+        .map_err(cv_err)?;
+        // Holes: background not reachable from outside the image.
+        let mut padded = Mat::default();
+        cv::copy_make_border(
+            &closed,
+            &mut padded,
+            1,
+            1,
+            1,
+            1,
+            cv::BORDER_CONSTANT,
+            cv::Scalar::all(0.0),
+        )
+        .map_err(cv_err)?;
+        let mut rect = cv::Rect::default();
+        imgproc::flood_fill(
+            &mut padded,
+            cv::Point::new(0, 0),
+            cv::Scalar::all(128.0),
+            Some(&mut rect),
+            cv::Scalar::all(0.0),
+            cv::Scalar::all(0.0),
+            4,
+        )
+        .map_err(cv_err)?;
+        let (pw, ph) = (self.proc.0 as i32, self.proc.1 as i32);
+        let inner = Mat::roi(&padded, cv::Rect::new(1, 1, pw, ph)).map_err(cv_err)?;
+        let mut filled = Mat::default();
+        // 0 = hole, 128 = outside, 255 = foreground: everything but the outside is foreground.
+        imgproc::threshold(&inner, &mut filled, 200.0, 255.0, imgproc::THRESH_BINARY)
+            .map_err(cv_err)?;
+        let mut holes = Mat::default();
+        cv::compare(&inner, &cv::Scalar::all(0.0), &mut holes, cv::CMP_EQ).map_err(cv_err)?;
+        let mut out = Mat::default();
+        cv::bitwise_or(&filled, &holes, &mut out, &cv::no_array()).map_err(cv_err)?;
+        Ok(out)
+    }
+
+    /// Blobs of the cleaned foreground as processing-resolution pixel lists, split and checked.
+    fn blobs(&mut self, bin: &Mat) -> Result<Vec<Blob>, MaskError> {
+        let mut labels = Mat::default();
+        let mut stats = Mat::default();
+        let mut centroids = Mat::default();
+        let n = imgproc::connected_components_with_stats(
+            bin,
+            &mut labels,
+            &mut stats,
+            &mut centroids,
+            8,
+            cv::CV_32S,
+        )
+        .map_err(cv_err)?;
+        let (pw, ph) = self.proc;
+        let lab: &[i32] = labels.data_typed().map_err(cv_err)?;
+        let mut pixels: Vec<Vec<u32>> = vec![Vec::new(); n.max(1) as usize];
+        for (i, &l) in lab.iter().enumerate() {
+            if l > 0 {
+                pixels[l as usize].push(i as u32);
+            }
+        }
+        let f = self.opts.scale.factor() as f64;
+        let s2 = f * f;
+        let mut out = Vec::new();
+        let mut st = FrameStats::default();
+        for px in pixels.into_iter().skip(1) {
+            if px.is_empty() {
+                continue;
+            }
+            st.blobs += 1;
+            let blob = Blob::new(px, pw);
+            let area_full = blob.pixels.len() as f64 * s2;
+            let touches = blob.bbox.x0 == 0
+                || blob.bbox.y0 == 0
+                || blob.bbox.x1 + 1 == pw
+                || blob.bbox.y1 + 1 == ph;
+            let Some(prior) = &self.prior else {
+                if area_full >= self.opts.min_area_px as f64 {
+                    out.push(blob);
+                } else {
+                    st.rejected_small += 1;
+                }
+                continue;
+            };
+            let (bx, by) = blob.base_px(f);
+            let Some([small, car, large]) = prior.at(bx, by) else {
+                st.rejected_large += 1;
+                continue;
+            };
+            if area_full < 0.5 * small {
+                st.rejected_small += 1;
+                continue;
+            }
+            if area_full > 2.0 * large && !touches {
+                st.rejected_large += 1;
+                continue;
+            }
+            let suspicious =
+                area_full > 1.3 * large || (area_full > 1.2 * car && blob.solidity() < 0.8);
+            if self.opts.split_blobs && area_full > 2.0 * small {
+                let plausible = |a: usize, x: f64, y: f64| {
+                    prior
+                        .at(x * f, y * f)
+                        .is_some_and(|p| a as f64 * s2 >= 0.8 * p[0].max(0.1 * p[1]))
+                };
+                let parts = blob.split(&plausible);
+                if parts.len() > 1 {
+                    st.split += 1;
+                    let k = parts.len() as u32;
+                    out.extend(parts.into_iter().map(|mut b| {
+                        b.provenance = Provenance::Split { parts: k };
+                        b
+                    }));
+                    continue;
+                }
+            }
+            let mut blob = blob;
+            if suspicious {
+                st.unsplit += 1;
+                blob.provenance = Provenance::Unsplit;
+            }
+            out.push(blob);
+        }
+        self.last_stats = st;
+        Ok(out)
+    }
+
+    /// The model's learning step: road users' pixels (dilated) replaced by the background image.
+    fn learn(&mut self, small: &Mat, blobs: &[Blob]) -> Result<(), MaskError> {
+        let (pw, ph) = self.proc;
+        let n = (pw * ph) as usize;
+        if !self.opts.freeze_under_road_users || self.background.empty() {
+            self.classify(small, true)?;
+            return Ok(());
+        }
+        let mut cover = Mat::zeros(ph as i32, pw as i32, cv::CV_8UC1)
+            .map_err(cv_err)?
+            .to_mat()
+            .map_err(cv_err)?;
+        {
+            let c: &mut [u8] = cover.data_typed_mut().map_err(cv_err)?;
+            for b in blobs {
+                for &p in &b.pixels {
+                    c[p as usize] = 255;
+                }
+            }
+        }
+        let mut frozen = Mat::default();
+        imgproc::dilate(
+            &cover,
+            &mut frozen,
+            &self.freeze_kernel,
+            cv::Point::new(-1, -1),
+            1,
+            cv::BORDER_CONSTANT,
+            imgproc::morphology_default_border_value().map_err(cv_err)?,
+        )
+        .map_err(cv_err)?;
+        let limit = (self.opts.max_stationary_s * self.opts.fps).clamp(1.0, u16::MAX as f64) as u16;
+        let mut update = small.try_clone().map_err(cv_err)?;
+        {
+            let fz: &[u8] = frozen.data_typed().map_err(cv_err)?;
+            let bg: &[u8] = self.background.data_bytes().map_err(cv_err)?;
+            let up: &mut [u8] = update.data_bytes_mut().map_err(cv_err)?;
+            for i in 0..n {
+                if fz[i] == 0 {
+                    self.stationary[i] = 0;
+                    continue;
+                }
+                self.stationary[i] = self.stationary[i].saturating_add(1);
+                if self.stationary[i] < limit {
+                    up[3 * i..3 * i + 3].copy_from_slice(&bg[3 * i..3 * i + 3]);
+                }
+            }
+        }
+        self.classify(&update, true)?;
+        Ok(())
+    }
+
+    /// A blob's mask at full resolution: bilinear interpolation of its binary mask, at one half.
+    fn full_mask(&self, blob: &Blob) -> Option<CropMask> {
+        let f = self.opts.scale.factor();
+        let (pw, _) = self.proc;
+        let b = blob.bbox;
+        if f == 1 {
+            let set: std::collections::HashSet<u32> = blob.pixels.iter().copied().collect();
+            return CropMask::from_fn(b, |x, y| set.contains(&(y * pw + x)));
+        }
+        // The blob's mask with a one-pixel margin, as 0/1.
+        let (x0, y0) = (b.x0 as i64 - 1, b.y0 as i64 - 1);
+        let (bw, bh) = ((b.x1 - b.x0 + 3) as i64, (b.y1 - b.y0 + 3) as i64);
+        let mut m = vec![0u8; (bw * bh) as usize];
+        for &p in &blob.pixels {
+            let (x, y) = ((p % pw) as i64, (p / pw) as i64);
+            m[((y - y0) * bw + (x - x0)) as usize] = 1;
+        }
+        let at = |x: i64, y: i64| -> f32 {
+            if x < 0 || y < 0 || x >= bw || y >= bh {
+                0.0
+            } else {
+                m[(y * bw + x) as usize] as f32
+            }
+        };
+        let (w, h) = self.size;
+        let fb = PixelBox {
+            x0: (b.x0 * f).saturating_sub(f / 2),
+            y0: (b.y0 * f).saturating_sub(f / 2),
+            x1: ((b.x1 + 1) * f + f / 2).min(w - 1),
+            y1: ((b.y1 + 1) * f + f / 2).min(h - 1),
+        };
+        let ff = f as f32;
+        CropMask::from_fn(fb, |x, y| {
+            // Processing-pixel coordinates of the full pixel's centre.
+            let sx = (x as f32 + 0.5) / ff - 0.5 - x0 as f32;
+            let sy = (y as f32 + 0.5) / ff - 0.5 - y0 as f32;
+            let (ix, iy) = (sx.floor(), sy.floor());
+            let (tx, ty) = (sx - ix, sy - iy);
+            let (ix, iy) = (ix as i64, iy as i64);
+            let v = (1.0 - ty) * ((1.0 - tx) * at(ix, iy) + tx * at(ix + 1, iy))
+                + ty * ((1.0 - tx) * at(ix, iy + 1) + tx * at(ix + 1, iy + 1));
+            v >= 0.5
+        })
+    }
+}
+
+impl MaskSource for BackgroundModel {
+    fn describe(&self) -> String {
+        format!(
+            "background model (MOG2, {:?} resolution, {})",
+            self.opts.scale,
+            if self.prior.is_some() {
+                "calibrated area prior"
+            } else {
+                "no calibration"
+            }
+        )
+        .to_lowercase()
+    }
+
+    fn instances(&mut self, frame: &FrameRef) -> Result<Vec<Instance>, MaskError> {
+        if (frame.width, frame.height) != self.size {
+            return Err(MaskError::Frame {
+                frame: frame.index,
+                message: format!(
+                    "frame is {}x{}, the model was made for {}x{}",
+                    frame.width, frame.height, self.size.0, self.size.1
+                ),
+            });
+        }
+        let small = self.to_processing(frame.bgr)?;
+        let blobs = if self.frames == 0 {
+            // Nothing to compare with yet: the first frame starts the model.
+            self.classify(&small, true)?;
+            self.mog
+                .get_background_image(&mut self.background)
+                .map_err(cv_err)?;
+            Vec::new()
+        } else {
+            let fg = self.classify(&small, false)?;
+            let bin = self.clean(&fg)?;
+            let blobs = self.blobs(&bin)?;
+            self.learn(&small, &blobs)?;
+            if self.frames.is_multiple_of(15) {
+                self.mog
+                    .get_background_image(&mut self.background)
+                    .map_err(cv_err)?;
+            }
+            blobs
+        };
+        self.frames += 1;
+        Ok(blobs
+            .iter()
+            .filter_map(|b| {
+                Some(Instance {
+                    class: None,
+                    label: "foreground".into(),
+                    score: 1.0,
+                    mask: self.full_mask(b)?,
+                    track_id: None,
+                    provenance: b.provenance,
+                })
+            })
+            .collect())
+    }
+}
+
+/// Shadow pixels enclosed by a road user are its dark parts (windows, a dark roof or tyres,
+/// which MOG2 takes for shadow over grey asphalt), not a shadow on the ground: a shadow-labelled
+/// pixel becomes foreground when, along its row or its column, it lies between two pixels of the
+/// *same* connected foreground component with nothing but shadow between them. A cast shadow on
+/// the road lies beside the road user or between two of them (in a queue), so it stays a shadow.
+///
+/// `labels` is MOG2's output (0 background, 127 shadow, 255 foreground), `components` the
+/// 8-connected component of each foreground pixel (0 elsewhere), `bin` the foreground (0 / 255),
+/// all `width x height` row-major; `bin` is updated in place.
+pub fn sandwich_shadows(
+    labels: &[u8],
+    components: &[i32],
+    bin: &mut [u8],
+    width: usize,
+    height: usize,
+) {
+    const SHADOW: u8 = 127;
+    let mut fill = vec![false; width * height];
+    let mut scan = |idx: &dyn Fn(usize) -> usize, n: usize| {
+        // The last foreground pixel seen, if only shadow followed it.
+        let mut last: Option<(usize, i32)> = None;
+        for k in 0..n {
+            let i = idx(k);
+            let c = components[i];
+            if c > 0 {
+                if let Some((s, cs)) = last {
+                    if cs == c {
+                        for j in s + 1..k {
+                            fill[idx(j)] = true;
+                        }
+                    }
+                }
+                last = Some((k, c));
+            } else if labels[i] != SHADOW {
+                last = None;
+            }
+        }
+    };
+    for y in 0..height {
+        scan(&|k| y * width + k, width);
+    }
+    for x in 0..width {
+        scan(&|k| k * width + x, height);
+    }
+    for (b, f) in bin.iter_mut().zip(&fill) {
+        if *f {
+            *b = 255;
+        }
+    }
+}
+
+/// One connected blob at processing resolution.
+#[derive(Clone, Debug)]
+struct Blob {
+    /// Linear indices `y * width + x`.
+    pixels: Vec<u32>,
+    /// Width of the processing frame (for the indices).
+    width: u32,
+    bbox: PixelBox,
+    provenance: Provenance,
+}
+
+impl Blob {
+    fn new(pixels: Vec<u32>, width: u32) -> Blob {
+        let mut b = PixelBox {
+            x0: u32::MAX,
+            y0: u32::MAX,
+            x1: 0,
+            y1: 0,
+        };
+        for &p in &pixels {
+            let (x, y) = (p % width, p / width);
+            b.x0 = b.x0.min(x);
+            b.y0 = b.y0.min(y);
+            b.x1 = b.x1.max(x);
+            b.y1 = b.y1.max(y);
+        }
+        Blob {
+            pixels,
+            width,
+            bbox: b,
+            provenance: Provenance::Single,
+        }
+    }
+
+    /// Full-resolution pixel of the blob's lowest point (bottom of the box, middle column): where
+    /// a road user meets the ground.
+    fn base_px(&self, f: f64) -> (f64, f64) {
+        let b = self.bbox;
+        (
+            ((b.x0 + b.x1) as f64 / 2.0 + 0.5) * f - 0.5,
+            (b.y1 as f64 + 1.0) * f - 0.5,
+        )
+    }
+
+    /// Area over the area of its convex hull.
+    fn solidity(&self) -> f64 {
+        let w = self.width;
+        let pts: Vec<Vector2<f64>> = self
+            .pixels
+            .iter()
+            .flat_map(|&p| {
+                let (x, y) = ((p % w) as f64, (p / w) as f64);
+                [
+                    Vector2::new(x - 0.5, y - 0.5),
+                    Vector2::new(x + 0.5, y + 0.5),
+                    Vector2::new(x - 0.5, y + 0.5),
+                    Vector2::new(x + 0.5, y - 0.5),
+                ]
+            })
+            .collect();
+        let hull = signed_area(&convex_hull(&pts)).abs();
+        if hull <= 0.0 {
+            1.0
+        } else {
+            (self.pixels.len() as f64 / hull).min(1.0)
+        }
+    }
+
+    /// Splits the blob at necks (see the module comment); `plausible(area, x, y)` says whether a
+    /// part of `area` processing pixels based at processing pixel `(x, y)` can be one road user.
+    fn split(&self, plausible: &impl Fn(usize, f64, f64) -> bool) -> Vec<Blob> {
+        let width = self.width;
+        let b = self.bbox;
+        let (bw, bh) = ((b.x1 - b.x0 + 3) as usize, (b.y1 - b.y0 + 3) as usize);
+        let idx = |p: u32| -> usize {
+            let (x, y) = (p % width, p / width);
+            (y - b.y0 + 1) as usize * bw + (x - b.x0 + 1) as usize
+        };
+        let mut inside = vec![false; bw * bh];
+        for &p in &self.pixels {
+            inside[idx(p)] = true;
+        }
+        // Chamfer (3-4) distance to the outside, in processing pixels.
+        let mut d = vec![0f32; bw * bh];
+        for (i, v) in d.iter_mut().enumerate() {
+            if inside[i] {
+                *v = f32::INFINITY;
+            }
+        }
+        for y in 1..bh - 1 {
+            for x in 1..bw - 1 {
+                let i = y * bw + x;
+                if inside[i] {
+                    let m = (d[i - 1] + 1.0)
+                        .min(d[i - bw] + 1.0)
+                        .min(d[i - bw - 1] + std::f32::consts::SQRT_2)
+                        .min(d[i - bw + 1] + std::f32::consts::SQRT_2);
+                    d[i] = d[i].min(m);
+                }
+            }
+        }
+        for y in (1..bh - 1).rev() {
+            for x in (1..bw - 1).rev() {
+                let i = y * bw + x;
+                if inside[i] {
+                    let m = (d[i + 1] + 1.0)
+                        .min(d[i + bw] + 1.0)
+                        .min(d[i + bw + 1] + std::f32::consts::SQRT_2)
+                        .min(d[i + bw - 1] + std::f32::consts::SQRT_2);
+                    d[i] = d[i].min(m);
+                }
+            }
+        }
+        let dmax = d
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(0.0f32, f32::max);
+        if dmax < 3.0 {
+            return vec![self.clone()];
+        }
+        let neighbours = |i: usize| {
+            [
+                i - 1,
+                i + 1,
+                i - bw,
+                i + bw,
+                i - bw - 1,
+                i - bw + 1,
+                i + bw - 1,
+                i + bw + 1,
+            ]
+        };
+        let mut t = 1.0f32;
+        while t < 0.5 * dmax {
+            // Cores: components of d > t.
+            let mut core = vec![0u32; bw * bh];
+            let mut cores: Vec<(Vec<usize>, f32)> = Vec::new();
+            for s in 0..bw * bh {
+                if d[s] <= t || core[s] != 0 {
+                    continue;
+                }
+                let id = cores.len() as u32 + 1;
+                let mut stack = vec![s];
+                core[s] = id;
+                let (mut members, mut depth) = (Vec::new(), 0.0f32);
+                while let Some(i) = stack.pop() {
+                    members.push(i);
+                    depth = depth.max(d[i]);
+                    for j in neighbours(i) {
+                        if d[j] > t && core[j] == 0 {
+                            core[j] = id;
+                            stack.push(j);
+                        }
+                    }
+                }
+                cores.push((members, depth));
+            }
+            // Deep cores only (twice the neck): shallow ones are bumps of the outline.
+            let deep: Vec<usize> = (0..cores.len())
+                .filter(|&c| cores[c].1 >= 2.0 * t + 1.0)
+                .collect();
+            if deep.len() >= 2 {
+                // Grow the deep cores back over the blob, breadth first (geodesic nearest core).
+                let mut owner = vec![0u32; bw * bh];
+                let mut queue = VecDeque::new();
+                for (k, &c) in deep.iter().enumerate() {
+                    for &i in &cores[c].0 {
+                        owner[i] = k as u32 + 1;
+                        queue.push_back(i);
+                    }
+                }
+                while let Some(i) = queue.pop_front() {
+                    for j in neighbours(i) {
+                        if inside[j] && owner[j] == 0 {
+                            owner[j] = owner[i];
+                            queue.push_back(j);
+                        }
+                    }
+                }
+                let mut parts: Vec<Vec<u32>> = vec![Vec::new(); deep.len()];
+                for &p in &self.pixels {
+                    let o = owner[idx(p)];
+                    if o > 0 {
+                        parts[o as usize - 1].push(p);
+                    }
+                }
+                let blobs: Vec<Blob> = parts
+                    .into_iter()
+                    .filter(|p| !p.is_empty())
+                    .map(|p| Blob::new(p, width))
+                    .collect();
+                if blobs.len() >= 2
+                    && blobs.iter().all(|bl| {
+                        let (x, y) = bl.base_px(1.0);
+                        plausible(bl.pixels.len(), x, y) && bl.pixels.len() * 8 >= self.pixels.len()
+                    })
+                {
+                    return blobs;
+                }
+            }
+            t += 1.0;
+        }
+        vec![self.clone()]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_discs_joined_by_a_neck_split_and_one_disc_does_not() {
+        let (w, h) = (80u32, 40u32);
+        let disc =
+            |cx: i64, cy: i64, r: i64, x: i64, y: i64| (x - cx).pow(2) + (y - cy).pow(2) <= r * r;
+        let two: Vec<u32> = (0..w * h)
+            .filter(|&p| {
+                let (x, y) = ((p % w) as i64, (p / w) as i64);
+                disc(20, 20, 12, x, y)
+                    || disc(52, 20, 12, x, y)
+                    || ((30..=44).contains(&x) && (19..=21).contains(&y))
+            })
+            .collect();
+        let blob = Blob::new(two, w);
+        let parts = blob.split(&|a, _, _| a > 50);
+        assert_eq!(parts.len(), 2);
+        let total: usize = parts.iter().map(|p| p.pixels.len()).sum();
+        assert_eq!(total, blob.pixels.len(), "every pixel goes to a part");
+        let one: Vec<u32> = (0..w * h)
+            .filter(|&p| disc(40, 20, 15, (p % w) as i64, (p / w) as i64))
+            .collect();
+        assert_eq!(Blob::new(one, w).split(&|a, _, _| a > 50).len(), 1);
+        // Parts that are not plausible road users are not split off.
+        assert_eq!(blob.split(&|a, _, _| a > 10_000).len(), 1);
+        assert!(blob.solidity() < 0.8);
+    }
+}

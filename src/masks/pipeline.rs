@@ -1,0 +1,356 @@
+//! `roadtwin masks` for one camera: frames from the video through a [`MaskSource`] and the
+//! [`InstanceFilter`], written as COCO results JSON (`masks/<scene>/<camera>.json`, category 0 for
+//! road users of unknown class), with a summary and, on request, the debug overlay video.
+
+use super::{FrameRef, Instance, InstanceFilter, MaskError, MaskSource, Provenance};
+use crate::domain::FrameIdx;
+use crate::formats::atomic::AtomicFile;
+use crate::formats::coco::{CocoWriter, MaskAnnotation, Segmentation};
+use crate::formats::video::{VideoSink, VideoSource};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Settings of [`run`].
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Stop after this many frames.
+    pub max_frames: Option<u32>,
+    /// Write the overlay video here (Motion-JPEG AVI).
+    pub debug_video: Option<PathBuf>,
+}
+
+/// What a run did.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct RunSummary {
+    pub source: String,
+    pub frames: u32,
+    pub width_px: u32,
+    pub height_px: u32,
+    pub instances: u64,
+    /// Instances that are parts of split blobs.
+    pub split_parts: u64,
+    /// Blobs that looked like several road users but could not be split.
+    pub unsplit: u64,
+    /// Riders merged from a person and a bicycle or motorcycle.
+    pub riders: u64,
+    /// Seconds spent in the source and the filter (video decoding and writing excluded).
+    pub masks_s: f64,
+}
+
+/// The COCO results record of an instance.
+pub fn annotation(frame: FrameIdx, inst: &Instance, width: u32, height: u32) -> MaskAnnotation {
+    let b = inst.bbox();
+    MaskAnnotation {
+        frame,
+        category_id: inst.class.map_or(0, |c| c.coco_category_id()),
+        score: inst.score as f64,
+        segmentation: Segmentation::Rle(inst.mask.to_rle(height, width)),
+        bbox: Some([
+            b.x0 as f64,
+            b.y0 as f64,
+            (b.x1 - b.x0 + 1) as f64,
+            (b.y1 - b.y0 + 1) as f64,
+        ]),
+        track_id: inst.track_id,
+        visible_fraction: None,
+        truncated: None,
+    }
+}
+
+/// Runs `source` over the video and writes the instances to `out` (COCO results JSON, atomic).
+/// `on_frame` sees each frame (its pixels are empty when the source needs none and no overlay
+/// is written) and its instances.
+pub fn run(
+    video: &Path,
+    source: &mut dyn MaskSource,
+    filter: &InstanceFilter,
+    out: &Path,
+    opts: &RunOptions,
+    mut on_frame: impl FnMut(&FrameRef, &[Instance]),
+) -> Result<RunSummary, MaskError> {
+    let mut src = VideoSource::open(video)?;
+    let (w, h) = (src.info.width_px, src.info.height_px);
+    let mut file = AtomicFile::create(out)?;
+    let werr = |e: std::io::Error| MaskError::File {
+        path: out.to_path_buf(),
+        message: e.to_string(),
+    };
+    let mut coco = CocoWriter::new(&mut file).map_err(werr)?;
+    let mut sink = match &opts.debug_video {
+        Some(p) => Some(VideoSink::create(p, src.info.fps.max(1.0), w, h, 85)?),
+        None => None,
+    };
+    let mut summary = RunSummary {
+        source: source.describe(),
+        width_px: w,
+        height_px: h,
+        ..Default::default()
+    };
+    let blank: Vec<u8> = Vec::new();
+    let skip_decoding = !source.needs_pixels() && sink.is_none() && src.info.frame_count > 0;
+    let mut f = 0u32;
+    loop {
+        if opts.max_frames.is_some_and(|m| f >= m) {
+            break;
+        }
+        let bgr: &[u8] = if skip_decoding {
+            if f as u64 >= src.info.frame_count {
+                break;
+            }
+            &blank
+        } else {
+            match src.next_bgr()? {
+                Some(b) => b,
+                None => break,
+            }
+        };
+        let frame = FrameRef {
+            index: FrameIdx(f),
+            width: w,
+            height: h,
+            bgr,
+        };
+        let t0 = Instant::now();
+        let instances = filter.apply(&frame, source.instances(&frame)?)?;
+        summary.masks_s += t0.elapsed().as_secs_f64();
+        for inst in &instances {
+            coco.write(&annotation(frame.index, inst, w, h))
+                .map_err(werr)?;
+            match inst.provenance {
+                Provenance::Split { .. } => summary.split_parts += 1,
+                Provenance::Unsplit => summary.unsplit += 1,
+                Provenance::Rider => summary.riders += 1,
+                Provenance::Single => {}
+            }
+        }
+        summary.instances += instances.len() as u64;
+        if let Some(s) = &mut sink {
+            s.write_bgr(&super::debug::overlay(bgr, w, h, &instances))?;
+        }
+        on_frame(&frame, &instances);
+        f += 1;
+    }
+    summary.frames = f;
+    coco.finish().map_err(werr)?;
+    file.commit()?;
+    if let Some(s) = sink {
+        s.finish()?;
+    }
+    Ok(summary)
+}
+
+/// Which source `roadtwin masks` uses.
+#[derive(Clone, Debug)]
+pub enum SourceSpec {
+    /// The background model (the default).
+    Background(super::background::BackgroundOptions),
+    /// A YOLO segmentation model (or a detector, whose boxes become the masks).
+    Onnx {
+        model: PathBuf,
+        options: super::onnx::YoloOptions,
+    },
+    /// A detector's classes and boxes with the background model's silhouettes.
+    DetectorWithBackground {
+        model: PathBuf,
+        options: super::onnx::YoloOptions,
+        background: super::background::BackgroundOptions,
+    },
+    /// COCO results JSON (absent: the camera's `masks` file in scene.toml).
+    Coco {
+        file: Option<PathBuf>,
+        classes: super::ClassMap,
+    },
+    /// PNG instance-id maps (`dir/%06d.png`).
+    IdMaps {
+        pattern: String,
+        encoding: super::files::IdEncoding,
+    },
+}
+
+/// Settings of [`run_bundle`].
+#[derive(Clone, Debug)]
+pub struct BundleOptions {
+    pub source: SourceSpec,
+    pub filter: InstanceFilter,
+    pub run: RunOptions,
+    /// Calibration file; absent: `<root>/calib/<scene>/<camera>.toml` when it exists.
+    pub calibration: Option<PathBuf>,
+    /// Start the background model from the camera's reference image.
+    pub seed_from_reference: bool,
+    /// Write the overlay video `<camera>.debug.avi` beside the masks.
+    pub debug_video: bool,
+}
+
+/// One camera's result.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct CameraMasks {
+    pub camera: String,
+    pub masks_path: PathBuf,
+    pub calibration: Option<PathBuf>,
+    pub summary: RunSummary,
+}
+
+fn background_model(
+    w: u32,
+    h: u32,
+    cal: Option<&crate::calibration::Calibration>,
+    opts: &super::background::BackgroundOptions,
+    fps: f64,
+    reference: Option<&Path>,
+) -> Result<super::background::BackgroundModel, MaskError> {
+    let mut m = super::background::BackgroundModel::new(
+        w,
+        h,
+        cal,
+        super::background::BackgroundOptions {
+            fps,
+            ..opts.clone()
+        },
+    )?;
+    if let Some(p) = reference {
+        let img = image::open(p).map_err(|e| MaskError::File {
+            path: p.to_path_buf(),
+            message: format!("cannot read the reference image: {e}"),
+        })?;
+        let rgb = img.to_rgb8();
+        if rgb.dimensions() == (w, h) {
+            let bgr: Vec<u8> = rgb
+                .pixels()
+                .flat_map(|p| [p.0[2], p.0[1], p.0[0]])
+                .collect();
+            m.seed(&bgr)?;
+        } else {
+            tracing::warn!(
+                "{}: the reference image is {}x{}, the video {w}x{h}: not used as the starting background",
+                p.display(),
+                rgb.width(),
+                rgb.height()
+            );
+        }
+    }
+    Ok(m)
+}
+
+/// `roadtwin masks` on a bundle: every camera (or the one named) through the source, written to
+/// `<root>/masks/<scene>/<camera>.json` and `<camera>.summary.json`.
+pub fn run_bundle(
+    bundle: &crate::scene::SceneBundle,
+    only: Option<&str>,
+    opts: &BundleOptions,
+    root: &Path,
+) -> Result<Vec<CameraMasks>, MaskError> {
+    let cfg = &bundle.config;
+    let names: Vec<&str> = cfg.cameras.iter().map(|c| c.name.as_str()).collect();
+    if let Some(n) = only {
+        if !names.contains(&n) {
+            return Err(MaskError::Config(format!(
+                "no camera named '{n}' in the scene (cameras: {})",
+                names.join(", ")
+            )));
+        }
+    }
+    let out_dir = root.join("masks").join(&cfg.name);
+    let mut results = Vec::new();
+    for cam in cfg
+        .cameras
+        .iter()
+        .filter(|c| only.is_none_or(|n| n == c.name))
+    {
+        let video = bundle.resolve(&cam.video);
+        let info = VideoSource::open(&video)?.info;
+        let (w, h) = (info.width_px, info.height_px);
+        let fps = cam
+            .fps
+            .unwrap_or(if info.fps > 0.0 { info.fps } else { 30.0 });
+        let cal_path = opts.calibration.clone().or_else(|| {
+            let p = root
+                .join("calib")
+                .join(&cfg.name)
+                .join(format!("{}.toml", cam.name));
+            p.exists().then_some(p)
+        });
+        let cal = match &cal_path {
+            Some(p) => Some(crate::formats::calib_toml::read(p)?),
+            None => None,
+        };
+        let reference = opts
+            .seed_from_reference
+            .then(|| bundle.resolve(&cam.image))
+            .filter(|p| p.exists());
+        let mut source: Box<dyn MaskSource> = match &opts.source {
+            SourceSpec::Background(b) => Box::new(background_model(
+                w,
+                h,
+                cal.as_ref(),
+                b,
+                fps,
+                reference.as_deref(),
+            )?),
+            SourceSpec::Onnx { model, options } => {
+                Box::new(super::onnx::YoloSeg::open(model, options.clone())?)
+            }
+            SourceSpec::DetectorWithBackground {
+                model,
+                options,
+                background,
+            } => Box::new(super::onnx::DetectorWithBackground {
+                detector: super::onnx::YoloSeg::open(model, options.clone())?,
+                background: background_model(
+                    w,
+                    h,
+                    cal.as_ref(),
+                    background,
+                    fps,
+                    reference.as_deref(),
+                )?,
+            }),
+            SourceSpec::Coco { file, classes } => {
+                let path = match (file, &cam.masks) {
+                    (Some(f), _) => f.clone(),
+                    (None, Some(m)) => bundle.resolve(m),
+                    (None, None) => {
+                        return Err(MaskError::Config(format!(
+                            "camera '{}' has no masks file in scene.toml: give one with --file",
+                            cam.name
+                        )))
+                    }
+                };
+                Box::new(super::files::CocoSource::open(&path, classes.clone())?)
+            }
+            SourceSpec::IdMaps { pattern, encoding } => {
+                let pattern = pattern.replace("{camera}", &cam.name);
+                let resolved = bundle.resolve(&pattern);
+                Box::new(super::files::IdMapSource::new(
+                    &resolved.to_string_lossy(),
+                    *encoding,
+                )?)
+            }
+        };
+        let masks_path = out_dir.join(format!("{}.json", cam.name));
+        let mut run_opts = opts.run.clone();
+        if opts.debug_video {
+            run_opts.debug_video = Some(out_dir.join(format!("{}.debug.avi", cam.name)));
+        }
+        let summary = run(
+            &video,
+            source.as_mut(),
+            &opts.filter,
+            &masks_path,
+            &run_opts,
+            |_, _| {},
+        )?;
+        let result = CameraMasks {
+            camera: cam.name.clone(),
+            masks_path: masks_path.clone(),
+            calibration: cal_path,
+            summary,
+        };
+        let text = serde_json::to_string_pretty(&result).expect("json");
+        crate::formats::atomic::write_bytes(
+            &out_dir.join(format!("{}.summary.json", cam.name)),
+            text.as_bytes(),
+        )?;
+        results.push(result);
+    }
+    Ok(results)
+}

@@ -1,0 +1,487 @@
+//! Road-user masks against the simulator's exact masks: the background model (recall, mask IoU,
+//! shadows under a low sun, a car stopped at a red light) and the mask-file sources.
+
+use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
+use roadtwin::formats::coco;
+use roadtwin::formats::rle::PixelBox;
+use roadtwin::masks::background::{BackgroundModel, BackgroundOptions, ProcessingScale};
+use roadtwin::masks::files::CocoSource;
+use roadtwin::masks::pipeline::{run, RunOptions};
+use roadtwin::masks::{ClassMap, CropMask, FrameRef, Instance, InstanceFilter, MaskSource};
+use roadtwin::scene::SceneBundle;
+use roadtwin::sim::{self, SimConfig};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("roadtwin-masks-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn simulate(cfg: &SimConfig, dir: &Path) {
+    let (scene, views) = sim::simulate(cfg).expect("simulate");
+    sim::bundle::write_bundle(&scene, &views, dir, &|_, _, _| {}).expect("bundle");
+}
+
+/// A ground-truth mask of one frame.
+struct Truth {
+    mask: CropMask,
+    track: u32,
+    eligible: bool,
+}
+
+fn truth_by_frame(path: &Path) -> BTreeMap<u32, Vec<Truth>> {
+    let mut out: BTreeMap<u32, Vec<Truth>> = BTreeMap::new();
+    for a in coco::read(path).expect("truth masks") {
+        let coco::Segmentation::Rle(r) = &a.segmentation else {
+            panic!("the simulator writes RLE")
+        };
+        let Some(mask) = CropMask::from_rle(r) else {
+            continue;
+        };
+        out.entry(a.frame.0).or_default().push(Truth {
+            mask,
+            track: a.track_id.expect("track id").0,
+            eligible: a.visible_fraction.unwrap_or(0.0) >= 0.7 && a.truncated == Some(false),
+        });
+    }
+    out
+}
+
+/// Recall and mask quality of one camera's instances against the truth.
+///
+/// A road user is found when a predicted instance overlaps its exact visible mask with IoU >= 0.5
+/// (one-to-one, greedy by IoU). "Isolated" road users have no other road user's mask within 3 px
+/// of their box: the ones a background model can separate.
+#[derive(Debug, Default)]
+struct Score {
+    all: Tally,
+    isolated: Tally,
+    /// Per track: (frame, fraction of its mask covered by predicted foreground).
+    coverage: BTreeMap<u32, Vec<(u32, f64)>>,
+    /// Shadow pixels on the ground (darker than the reference frame by more than 7 %, away from
+    /// every road user), and how many of them predicted masks include.
+    shadow_px: u64,
+    shadow_in_masks: u64,
+}
+
+#[derive(Debug, Default)]
+struct Tally {
+    eligible: usize,
+    found: usize,
+    iou_sum: f64,
+    /// Predicted pixels outside the matched truth mask, over predicted pixels (shadow leaks).
+    spill_sum: f64,
+}
+
+impl Tally {
+    fn recall(&self) -> f64 {
+        self.found as f64 / self.eligible.max(1) as f64
+    }
+    fn mean_iou(&self) -> f64 {
+        self.iou_sum / self.found.max(1) as f64
+    }
+    fn mean_spill(&self) -> f64 {
+        self.spill_sum / self.found.max(1) as f64
+    }
+    fn line(&self) -> String {
+        format!(
+            "{} of {} found ({:.1} %), mean IoU {:.3}, spill {:.3}",
+            self.found,
+            self.eligible,
+            100.0 * self.recall(),
+            self.mean_iou(),
+            self.mean_spill()
+        )
+    }
+}
+
+impl Score {
+    fn shadow_leak(&self) -> f64 {
+        self.shadow_in_masks as f64 / self.shadow_px.max(1) as f64
+    }
+
+    fn add_shadows(
+        &mut self,
+        frame: &FrameRef,
+        reference_grey: &[f32],
+        truth: &[Truth],
+        pred: &[Instance],
+    ) {
+        let w = frame.width;
+        let near_truth = |x: u32, y: u32| {
+            truth.iter().any(|t| {
+                (x.saturating_sub(2)..=x + 2)
+                    .any(|u| (y.saturating_sub(2)..=y + 2).any(|v| t.mask.get(u, v)))
+            })
+        };
+        for (i, px) in frame.bgr.chunks_exact(3).enumerate() {
+            let grey = 0.114 * px[0] as f32 + 0.587 * px[1] as f32 + 0.299 * px[2] as f32;
+            let r = reference_grey[i];
+            if r < 40.0 || grey > 0.93 * r {
+                continue;
+            }
+            let (x, y) = (i as u32 % w, i as u32 / w);
+            if near_truth(x, y) {
+                continue;
+            }
+            self.shadow_px += 1;
+            if pred.iter().any(|p| p.mask.get(x, y)) {
+                self.shadow_in_masks += 1;
+            }
+        }
+    }
+
+    fn add(&mut self, frame: u32, truth: &[Truth], pred: &[Instance]) {
+        let mut pairs = Vec::new();
+        for (i, t) in truth.iter().enumerate() {
+            for (j, p) in pred.iter().enumerate() {
+                let iou = t.mask.iou(&p.mask);
+                if iou >= 0.5 {
+                    pairs.push((iou, i, j));
+                }
+            }
+        }
+        pairs.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut t_used = vec![None; truth.len()];
+        let mut p_used = vec![false; pred.len()];
+        for (iou, i, j) in pairs {
+            if t_used[i].is_none() && !p_used[j] {
+                t_used[i] = Some((iou, j));
+                p_used[j] = true;
+            }
+        }
+        let near = |a: PixelBox, b: PixelBox| {
+            a.x0 <= b.x1 + 3 && b.x0 <= a.x1 + 3 && a.y0 <= b.y1 + 3 && b.y0 <= a.y1 + 3
+        };
+        for (i, t) in truth.iter().enumerate() {
+            let covered: u64 = pred.iter().map(|p| p.mask.intersection(&t.mask)).sum();
+            self.coverage
+                .entry(t.track)
+                .or_default()
+                .push((frame, covered as f64 / t.mask.area() as f64));
+            if !t.eligible {
+                continue;
+            }
+            let isolated = !truth
+                .iter()
+                .enumerate()
+                .any(|(k, o)| k != i && near(t.mask.bbox, o.mask.bbox));
+            for (tally, take) in [(&mut self.all, true), (&mut self.isolated, isolated)] {
+                if !take {
+                    continue;
+                }
+                tally.eligible += 1;
+                if let Some((iou, j)) = t_used[i] {
+                    tally.found += 1;
+                    tally.iou_sum += iou;
+                    let p = &pred[j].mask;
+                    tally.spill_sum += 1.0 - p.intersection(&t.mask) as f64 / p.area() as f64;
+                }
+            }
+        }
+    }
+}
+
+/// Runs the background model (calibrated area prior, seeded from the reference frame) over
+/// every camera of a simulated bundle and scores it; the first second is skipped (MOG2
+/// settles).
+fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)> {
+    let bundle = SceneBundle::open(dir).unwrap();
+    let cal = calibrate(
+        &bundle,
+        None,
+        &PipelineOptions {
+            use_video: false,
+            traffic_heading_rad: Some(0.0),
+            ..Default::default()
+        },
+    )
+    .expect("calibrate");
+    let mut out = Vec::new();
+    for (cam, c) in bundle.config.cameras.iter().zip(&cal) {
+        let k = &c.calibration.camera.intrinsics;
+        let mut model = BackgroundModel::new(
+            k.width_px,
+            k.height_px,
+            Some(&c.calibration),
+            BackgroundOptions {
+                fps: cam.fps.unwrap_or(30.0),
+                ..opts.clone()
+            },
+        )
+        .unwrap();
+        let reference = image::open(bundle.resolve(&cam.image)).unwrap().to_rgb8();
+        let bgr: Vec<u8> = reference
+            .pixels()
+            .flat_map(|p| [p.0[2], p.0[1], p.0[0]])
+            .collect();
+        model.seed(&bgr).unwrap();
+        let reference_grey: Vec<f32> = reference
+            .pixels()
+            .map(|p| 0.299 * p.0[0] as f32 + 0.587 * p.0[1] as f32 + 0.114 * p.0[2] as f32)
+            .collect();
+        let truth = truth_by_frame(&bundle.resolve(cam.masks.as_deref().unwrap()));
+        let mut score = Score::default();
+        let fps = cam.fps.unwrap_or(30.0) as u32;
+        let out_json = dir.join(format!("pred-{}.json", cam.name));
+        run(
+            &bundle.resolve(&cam.video),
+            &mut model,
+            &InstanceFilter::default(),
+            &out_json,
+            &RunOptions::default(),
+            |frame: &FrameRef, inst: &[Instance]| {
+                let f = frame.index.0;
+                if f >= fps {
+                    let t = truth.get(&f).map_or(&[][..], |v| v);
+                    score.add(f, t, inst);
+                    score.add_shadows(frame, &reference_grey, t, inst);
+                }
+            },
+        )
+        .unwrap();
+        out.push((cam.name.clone(), score));
+    }
+    out
+}
+
+/// The default scene at full size (1080p, processed at half resolution, the default), default
+/// noise and shadows. Road users with no other near them are found and well outlined; road users
+/// that overlap others in the image (queues at the red light, pedestrians abreast) mostly end up
+/// in shared blobs: the figures for all of them are printed, not asserted (issue 5 stays open on
+/// them).
+#[test]
+fn background_model_finds_separable_road_users_with_good_masks() {
+    let dir = tmp("recall");
+    let cfg = SimConfig {
+        seed: 3,
+        duration_s: 4.0,
+        cloud_points: 10_000,
+        ..SimConfig::default()
+    };
+    simulate(&cfg, &dir);
+    for (cam, s) in score_background(&dir, BackgroundOptions::default()) {
+        println!("{cam} all road users:      {}", s.all.line());
+        println!("{cam} isolated road users: {}", s.isolated.line());
+        assert!(
+            s.isolated.eligible > 100,
+            "{cam}: too few road users to judge"
+        );
+        assert!(s.isolated.recall() >= 0.95, "{cam}: {}", s.isolated.line());
+        assert!(
+            s.isolated.mean_iou() >= 0.80,
+            "{cam}: {}",
+            s.isolated.line()
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A long low sun (15 degrees): shadows stay out of the masks. Ground-shadow pixels are those
+/// darker than the reference frame by more than 7 % and more than 2 px from every road user;
+/// without MOG2's shadow detection most of them end up in masks.
+#[test]
+fn shadows_under_a_low_sun_stay_out_of_the_masks() {
+    let dir = tmp("shadow");
+    let cfg = SimConfig {
+        seed: 5,
+        duration_s: 3.0,
+        cloud_points: 10_000,
+        sun_elevation_deg: 15.0,
+        ..SimConfig::default()
+    }
+    .scaled(0.5);
+    simulate(&cfg, &dir);
+    let full = BackgroundOptions {
+        scale: ProcessingScale::Full,
+        ..Default::default()
+    };
+    let with = score_background(&dir, full.clone());
+    let without = score_background(
+        &dir,
+        BackgroundOptions {
+            detect_shadows: false,
+            ..full
+        },
+    );
+    for ((cam, s), (_, n)) in with.iter().zip(&without) {
+        println!(
+            "{cam} shadows detected: {}; {:.1} % of {} ground-shadow pixels in masks",
+            s.isolated.line(),
+            100.0 * s.shadow_leak(),
+            s.shadow_px
+        );
+        println!(
+            "{cam} shadows ignored:  {}; {:.1} % of ground-shadow pixels in masks",
+            n.isolated.line(),
+            100.0 * n.shadow_leak()
+        );
+        assert!(
+            s.shadow_px > 10_000,
+            "{cam}: the low sun should cast long shadows"
+        );
+        assert!(
+            s.isolated.eligible > 50,
+            "{cam}: too few road users to judge"
+        );
+        assert!(s.isolated.recall() >= 0.95, "{cam}: {}", s.isolated.line());
+        // What leaks is mostly the thin strip where a long shadow touches a road user (the
+        // enclosed-shadow rule takes it for a dark part) and shadows inside merged queues.
+        assert!(
+            s.shadow_leak() <= 0.12,
+            "{cam}: {:.3} of shadow pixels in masks",
+            s.shadow_leak()
+        );
+        assert!(
+            n.shadow_leak() >= 5.0 * s.shadow_leak(),
+            "{cam}: without shadow detection the shadows should leak in ({} vs {})",
+            n.shadow_leak(),
+            s.shadow_leak()
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The longest run of frames in which a track's mask does not move (its box changes by at most
+/// one pixel from the run's first frame), with the coverage in those frames.
+fn longest_stop(score: &Score, truth: &BTreeMap<u32, Vec<Truth>>) -> (u32, Vec<(u32, f64)>) {
+    let mut best = (0, Vec::new());
+    for (&track, cov) in &score.coverage {
+        let boxes: BTreeMap<u32, PixelBox> = truth
+            .iter()
+            .filter_map(|(f, ts)| {
+                ts.iter()
+                    .find(|t| t.track == track && t.eligible)
+                    .map(|t| (*f, t.mask.bbox))
+            })
+            .collect();
+        let mut run: Vec<(u32, f64)> = Vec::new();
+        let mut anchor: Option<PixelBox> = None;
+        for &(f, c) in cov {
+            let Some(b) = boxes.get(&f).copied() else {
+                run.clear();
+                anchor = None;
+                continue;
+            };
+            let still = anchor.is_some_and(|a| {
+                a.x0.abs_diff(b.x0) <= 1
+                    && a.x1.abs_diff(b.x1) <= 1
+                    && a.y0.abs_diff(b.y0) <= 1
+                    && a.y1.abs_diff(b.y1) <= 1
+            });
+            if !still {
+                run.clear();
+                anchor = Some(b);
+            }
+            run.push((f, c));
+            if run.len() > best.1.len() {
+                best = (track, run.clone());
+            }
+        }
+    }
+    best
+}
+
+/// A road user waiting at the red light for more than 10 s stays detected (its mask covered by
+/// foreground) to the end of its wait; with MOG2's plain learning it fades into the background.
+#[test]
+fn a_road_user_stopped_for_ten_seconds_stays_detected() {
+    let dir = tmp("stop");
+    let cfg = SimConfig {
+        seed: 3,
+        duration_s: 13.0,
+        cloud_points: 10_000,
+        ..SimConfig::default()
+    }
+    .scaled(0.5);
+    simulate(&cfg, &dir);
+    let bundle = SceneBundle::open(&dir).unwrap();
+    let cam = &bundle.config.cameras[0];
+    let truth = truth_by_frame(&bundle.resolve(cam.masks.as_deref().unwrap()));
+    let fps = cam.fps.unwrap_or(30.0);
+    let full = BackgroundOptions {
+        scale: ProcessingScale::Full,
+        ..Default::default()
+    };
+    for (freeze, label) in [
+        (true, "frozen under road users"),
+        (false, "plain MOG2 learning"),
+    ] {
+        let scores = score_background(
+            &dir,
+            BackgroundOptions {
+                freeze_under_road_users: freeze,
+                ..full.clone()
+            },
+        );
+        let (track, run) = longest_stop(&scores[0].1, &truth);
+        let secs = run.len() as f64 / fps;
+        let covered =
+            run.iter().filter(|(_, c)| *c >= 0.8).count() as f64 / run.len().max(1) as f64;
+        let last_s: Vec<f64> = run.iter().rev().take(fps as usize).map(|r| r.1).collect();
+        let last = last_s.iter().sum::<f64>() / last_s.len().max(1) as f64;
+        println!(
+            "{label}: track {track} still for {secs:.1} s; {:.1} % of those frames >= 80 % covered, {:.0} % covered in its last second",
+            100.0 * covered,
+            100.0 * last
+        );
+        assert!(
+            secs >= 10.0,
+            "the scene should hold a stop of 10 s (longest {secs:.1} s)"
+        );
+        if freeze {
+            assert!(covered >= 0.95 && last >= 0.8, "{label}: {covered} {last}");
+        } else {
+            assert!(
+                last < 0.5,
+                "plain learning should absorb the stopped road user ({last})"
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn coco_files_round_trip_through_the_pipeline() {
+    let dir = tmp("coco");
+    let cfg = SimConfig {
+        seed: 2,
+        duration_s: 1.0,
+        cloud_points: 10_000,
+        ..SimConfig::default()
+    }
+    .scaled(0.25);
+    simulate(&cfg, &dir);
+    let bundle = SceneBundle::open(&dir).unwrap();
+    let cam = &bundle.config.cameras[0];
+    let truth_path = bundle.resolve(cam.masks.as_deref().unwrap());
+    let mut src = CocoSource::open(&truth_path, ClassMap::default()).unwrap();
+    assert!(!src.needs_pixels());
+    let out = dir.join("again.json");
+    let summary = run(
+        &bundle.resolve(&cam.video),
+        &mut src,
+        &InstanceFilter::default(),
+        &out,
+        &RunOptions::default(),
+        |_, _| {},
+    )
+    .unwrap();
+    let key = |m: &coco::MaskAnnotation| (m.frame, m.track_id);
+    let mut a = coco::read(&truth_path).unwrap();
+    let mut b = coco::read(&out).unwrap();
+    a.sort_by_key(key);
+    b.sort_by_key(key);
+    assert_eq!(summary.instances as usize, a.len());
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(
+            (x.frame, x.category_id, x.track_id),
+            (y.frame, y.category_id, y.track_id)
+        );
+        assert_eq!(x.segmentation, y.segmentation);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
