@@ -21,11 +21,20 @@ fn text(o: &std::process::Output) -> String {
 
 #[test]
 fn every_verb_has_an_example() {
-    for verb in ["simulate", "validate", "georegister", "demo"] {
+    for verb in [
+        "simulate",
+        "validate",
+        "georegister",
+        "calibrate",
+        "calibrate-vps",
+        "masks",
+        "demo",
+    ] {
         let o = roadtwin(&[verb, "--help"]);
         assert!(o.status.success());
         assert!(
-            text(&o).contains("Example:\n  roadtwin "),
+            text(&o).contains("Example:\n  roadtwin ")
+                || text(&o).contains("Examples:\n  roadtwin "),
             "{verb}: {}",
             text(&o)
         );
@@ -149,4 +158,47 @@ fn bad_settings_are_rejected_before_anything_is_written() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("duration_s = -1"), "{}", text(&o));
     assert!(!dir.exists());
+}
+
+#[test]
+fn masks_from_the_background_model_and_from_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("scene");
+    simulate(&dir);
+    let root = tmp.path().join("out");
+    let (d, r) = (dir.to_str().unwrap(), root.to_str().unwrap());
+    // The background model, with the overlay video; no calibration yet, so it says so.
+    let o = roadtwin(&["masks", d, "--root", r, "--camera", "cam1", "--debug-masks"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("no calibration found"), "{}", text(&o));
+    let out = root.join("masks/sim-intersection-5");
+    for f in ["cam1.json", "cam1.summary.json", "cam1.debug.avi"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    // The bundle's own mask files, through the same writer.
+    let o = roadtwin(&["masks", d, "--root", r, "--source", "coco"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("cam2.summary.json")).unwrap())
+            .unwrap();
+    assert!(summary["summary"]["instances"].as_u64().unwrap() > 0);
+    // Clear errors, and nothing already written is touched.
+    let before = std::fs::read(out.join("cam1.json")).unwrap();
+    for (args, needle) in [
+        (vec!["--source", "onnx"], "needs --model"),
+        (vec!["--camera", "nope"], "no camera named 'nope'"),
+        (vec!["--scale", "double"], "expected full, half or quarter"),
+        (vec!["--class-map", "van"], "expected NAME=CLASS"),
+        (
+            vec!["--source", "coco", "--file", "/nonexistent/m.json"],
+            "/nonexistent/m.json",
+        ),
+    ] {
+        let mut a = vec!["masks", d, "--root", r];
+        a.extend(args);
+        let o = roadtwin(&a);
+        assert!(!o.status.success(), "{a:?} should fail");
+        assert!(text(&o).contains(needle), "{a:?}: {}", text(&o));
+    }
+    assert_eq!(std::fs::read(out.join("cam1.json")).unwrap(), before);
 }

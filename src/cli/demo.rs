@@ -38,29 +38,58 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     cfg.validate()?;
     let bundle_dir = args.out.join("bundle");
-    println!("[1/4] simulate: the default scene with exact ground truth");
+    println!("[1/5] simulate: the default scene with exact ground truth");
     let summary = super::simulate::simulate_into(&cfg, &bundle_dir)?;
     super::simulate::print_summary(&summary, &bundle_dir);
-    println!("[2/4] validate: {}", bundle_dir.display());
+    println!("[2/5] validate: {}", bundle_dir.display());
     let bundle = SceneBundle::open(&bundle_dir)?;
     let report = validate(&bundle);
     print!("{}", report.to_text());
     if report.errors() > 0 {
         return Ok(ExitCode::from(1));
     }
-    println!("[3/4] georegister: the static stage");
+    println!("[3/5] georegister: the static stage");
     let opts = roadtwin::static_stage::pipeline::StaticOptions::default();
     let result = roadtwin::static_stage::pipeline::run(&bundle, &opts)?;
     print!(
         "{}",
         roadtwin::static_stage::pipeline::write(&result, &bundle, &args.out, &opts)?
     );
-    println!("[4/4] calibrate: ground homography, camera model, vanishing points (GCPs and video)");
+    println!("[4/5] calibrate: ground homography, camera model, vanishing points (GCPs and video)");
     let cal = roadtwin::calibration::pipeline::run(&bundle, None, &Default::default())?;
     print!(
         "{}",
         roadtwin::calibration::pipeline::write(&cal, &bundle.config.name, &args.out)?
     );
+    println!(
+        "[5/5] masks: road users in every frame by the background model (calibrated area prior)"
+    );
+    let masks = roadtwin::masks::pipeline::run_bundle(
+        &bundle,
+        None,
+        &roadtwin::masks::pipeline::BundleOptions {
+            source: roadtwin::masks::pipeline::SourceSpec::Background(Default::default()),
+            filter: Default::default(),
+            run: Default::default(),
+            calibration: None,
+            seed_from_reference: true,
+            debug_video: true,
+        },
+        &args.out,
+    )?;
+    for m in &masks {
+        let s = &m.summary;
+        println!(
+            "  {}: {} instances in {} frames ({} split parts, {} unsplit blobs), {:.1} ms per frame -> {}",
+            m.camera,
+            s.instances,
+            s.frames,
+            s.split_parts,
+            s.unsplit,
+            1e3 * s.masks_s / s.frames.max(1) as f64,
+            m.masks_path.display()
+        );
+    }
     println!();
     println!("Done. Open the results:");
     println!(
@@ -68,8 +97,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         bundle_dir.display()
     );
     println!(
-        "  masks:        {}/masks/cam1.json (COCO results, RLE)",
-        bundle_dir.display()
+        "  masks:        {}/masks/cam1.json (exact, COCO results with RLE); {}/masks/{}/cam1.json and cam1.debug.avi (the background model's, and its overlay video)",
+        bundle_dir.display(),
+        args.out.display(),
+        bundle.config.name
     );
     println!(
         "  point cloud:  {}/static/cloud_enu.ply and cloud_viewer.ply, georegistered in local ENU (CloudCompare, MeshLab)",

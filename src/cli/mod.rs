@@ -4,6 +4,7 @@
 mod calibrate;
 mod demo;
 mod georegister;
+mod masks;
 mod simulate;
 mod validate;
 
@@ -47,6 +48,11 @@ enum Verb {
         after_help = "Example:\n  roadtwin calibrate-vps session0_center.json --width 1920 --height 1080 --out calib/brno/session0_center.toml"
     )]
     CalibrateVps(calibrate::VpArgs),
+    /// Instance masks of road users per camera and frame (background model, ONNX model or mask files).
+    #[command(
+        after_help = "Examples:\n  roadtwin masks out/demo/bundle --root out/demo --debug-masks\n  roadtwin masks scene/ --source onnx --model yolo11n-seg.onnx --class-map tuktuk=car\n  (writes <root>/masks/<scene>/<camera>.json, COCO results with RLE masks, and .summary.json)"
+    )]
+    Masks(masks::Args),
     /// Simulate the default scene into out/demo/ and run every stage on it.
     #[command(after_help = "Example:\n  roadtwin demo --out out/demo")]
     Demo(demo::Args),
@@ -65,6 +71,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Verb::Georegister(a) => georegister::run(a),
         Verb::Calibrate(a) => calibrate::run(a),
         Verb::CalibrateVps(a) => calibrate::run_vps(a),
+        Verb::Masks(a) => masks::run(a),
         Verb::Demo(a) => demo::run(a),
     }
 }
