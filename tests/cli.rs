@@ -182,6 +182,27 @@ fn masks_from_the_background_model_and_from_files() {
         serde_json::from_str(&std::fs::read_to_string(out.join("cam2.summary.json")).unwrap())
             .unwrap();
     assert!(summary["summary"]["instances"].as_u64().unwrap() > 0);
+    // A region of interest per camera: the left half only.
+    for cam in ["cam1", "cam2"] {
+        let img = image::GrayImage::from_fn(480, 270, |x, _| {
+            image::Luma([if x < 240 { 255 } else { 0 }])
+        });
+        img.save(dir.join(format!("roi-{cam}.png"))).unwrap();
+    }
+    let o = roadtwin(&[
+        "masks",
+        d,
+        "--root",
+        r,
+        "--source",
+        "coco",
+        "--roi",
+        "roi-{camera}.png",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let kept: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(out.join("cam1.json")).unwrap()).unwrap();
+    assert!(kept.iter().all(|a| a["bbox"][0].as_f64().unwrap() < 240.0));
     // Clear errors, and nothing already written is touched.
     let before = std::fs::read(out.join("cam1.json")).unwrap();
     for (args, needle) in [

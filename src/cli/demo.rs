@@ -70,6 +70,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         &roadtwin::masks::pipeline::BundleOptions {
             source: roadtwin::masks::pipeline::SourceSpec::Background(Default::default()),
             filter: Default::default(),
+            roi: None,
             run: Default::default(),
             calibration: None,
             seed_from_reference: true,

@@ -5,7 +5,7 @@ use roadtwin::masks::background::{BackgroundOptions, ProcessingScale};
 use roadtwin::masks::files::IdEncoding;
 use roadtwin::masks::onnx::YoloOptions;
 use roadtwin::masks::pipeline::{run_bundle, BundleOptions, RunOptions, SourceSpec};
-use roadtwin::masks::{ClassMap, InstanceFilter, Roi};
+use roadtwin::masks::{ClassMap, InstanceFilter};
 use roadtwin::scene::SceneBundle;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -55,9 +55,10 @@ pub struct Args {
     /// Do not start the background model from the camera's reference image.
     #[arg(long)]
     pub no_seed: bool,
-    /// Region of interest PNG, the frame's size: zero pixels are ignored.
+    /// Region of interest PNG, the frame's size: zero pixels are ignored; {camera} in the path
+    /// stands for the camera's name (relative to the scene folder).
     #[arg(long)]
-    pub roi: Option<PathBuf>,
+    pub roi: Option<String>,
     /// Smallest instance, pixels.
     #[arg(long, default_value_t = 0)]
     pub min_area_px: u64,
@@ -70,9 +71,9 @@ pub struct Args {
     /// Model NMS IoU threshold.
     #[arg(long, default_value_t = 0.7)]
     pub iou: f32,
-    /// Try ONNX Runtime's CUDA execution provider (falls back to the CPU).
+    /// Run the model on the CPU even when ONNX Runtime has the CUDA execution provider.
     #[arg(long)]
-    pub cuda: bool,
+    pub cpu: bool,
     /// Map a model's or a file's label to a road-user class: NAME=CLASS (or NAME=ignore); repeatable.
     #[arg(long = "class-map")]
     pub class_map: Vec<String>,
@@ -102,7 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         conf_threshold: args.conf,
         iou_threshold: args.iou,
         classes: classes.clone(),
-        cuda: args.cuda,
+        cuda: !args.cpu,
         ..Default::default()
     };
     let background = BackgroundOptions {
@@ -145,14 +146,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             },
         },
     };
-    let roi = match &args.roi {
-        Some(p) => Some(Roi::read(p)?),
-        None => None,
-    };
     let opts = BundleOptions {
         source,
+        roi: args.roi.clone(),
         filter: InstanceFilter {
-            roi,
+            roi: None,
             min_area_px: args.min_area_px,
             max_area_px: args.max_area_px,
             min_score: 0.0,

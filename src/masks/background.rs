@@ -6,7 +6,9 @@
 //!    shadow or foreground against the model *without learning* (`learningRate = 0`).
 //! 2. **Shadows** are dropped: MOG2 marks a pixel as shadow when it is a darker copy of the
 //!    background (brightness ratio in `[tau, 1]`, small colour distortion; Prati et al. 2003).
-//!    A road user's own dark parts (windows, tyres, a dark roof over grey asphalt) pass the same
+//!    `tau` is learned from the scene ([`ShadowDarkness`]): 0.12 below the darkness at which
+//!    the cast shadows' ratios peak, so that a black car is not a shadow. A road user's own dark
+//!    parts (windows, tyres, a dark roof over grey asphalt) pass the same
 //!    test, so shadow pixels enclosed by foreground along their row or column are taken back
 //!    ([`sandwich_shadows`]); a cast shadow on the road is reached through background and stays
 //!    out.
@@ -25,8 +27,11 @@
 //!    car and far from convex, that does not split is kept whole and marked
 //!    [`Provenance::Unsplit`] (the box stage then treats it with care; an ONNX model, or a
 //!    detector combined with this model, separates them).
-//! 6. **The model learns** from a copy of the frame in which the pixels of this frame's road
-//!    users (dilated) are replaced by the model's own background image: a car waiting at a red
+//! 6. **Thin lines** (a blob filling under 12 % of its box: the edge of a long shadow where
+//!    JPEG's colour subsampling defeats the shadow test) are dropped.
+//! 7. **The model learns** (every second frame, at twice the rate: each learning step is a
+//!    second MOG2 pass) from a copy of the frame in which the pixels of this frame's road users
+//!    (dilated) are replaced by the model's own background image: a car waiting at a red
 //!    light never enters the background, however long it waits, while the rest of the scene
 //!    follows slow lighting changes at MOG2's rate. A pixel that stays covered for longer than
 //!    `max_stationary_s` is learned normally, so that a parked car (or a ghost left by a car
@@ -93,12 +98,18 @@ pub struct BackgroundOptions {
     pub shadow_tau: f64,
     /// MOG2's shadow detection (off: shadows are foreground, for comparison).
     pub detect_shadows: bool,
+    /// Learn the darkness of the scene's cast shadows and tighten `tau` to it
+    /// ([`ShadowDarkness`]).
+    pub learn_shadow_darkness: bool,
     /// Keep the background frozen under this frame's road users (see the module comment).
     pub freeze_under_road_users: bool,
     /// A pixel covered for longer than this is learned normally, seconds.
     pub max_stationary_s: f64,
     /// Frame rate, for `max_stationary_s`.
     pub fps: f64,
+    /// With the background frozen under road users, the model learns from every k-th frame (at
+    /// k times the rate): each learning step is a second MOG2 pass.
+    pub learn_every_frames: u32,
     /// Split touching road users.
     pub split_blobs: bool,
     /// Smallest blob without a calibration (full-resolution pixels).
@@ -120,9 +131,11 @@ impl Default for BackgroundOptions {
             var_threshold: 16.0,
             shadow_tau: 0.5,
             detect_shadows: true,
+            learn_shadow_darkness: true,
             freeze_under_road_users: true,
             max_stationary_s: 60.0,
             fps: 30.0,
+            learn_every_frames: 2,
             split_blobs: true,
             min_area_px: 64,
             open_px: 3,
@@ -239,6 +252,8 @@ pub struct BackgroundModel {
     size: (u32, u32),
     proc: (u32, u32),
     frames: u64,
+    /// Frames the model has learned from, the seed's included (MOG2's `nframes`).
+    learned: u64,
     background: Mat,
     /// Per processing pixel: consecutive frames it has been frozen.
     stationary: Vec<u16>,
@@ -247,6 +262,54 @@ pub struct BackgroundModel {
     freeze_kernel: Mat,
     /// Blobs from the last frame that were split or kept unsplit (for statistics).
     pub last_stats: FrameStats,
+    shadows: ShadowDarkness,
+    shadow_tau_in_use: f64,
+}
+
+/// How dark the scene's cast shadows are: a decaying histogram of the brightness ratio (frame
+/// over background) of the pixels MOG2 labels shadow. Cast shadows on the road cover far more
+/// pixels than anything else MOG2 takes for shadow, so the histogram peaks at their darkness;
+/// MOG2's `tau` is then set 0.12 below that peak (never below the configured `shadow_tau`), and
+/// road users darker than that (a black car over grey asphalt, which MOG2 takes for shadow
+/// with its default `tau = 0.5`) are foreground again. Without enough evidence (under 5,000
+/// samples) the configured `tau` stays.
+#[derive(Clone, Debug)]
+struct ShadowDarkness {
+    bins: Vec<f32>,
+}
+
+impl ShadowDarkness {
+    const LO: f32 = 0.3;
+    const STEP: f32 = 0.01;
+
+    fn new() -> ShadowDarkness {
+        ShadowDarkness {
+            bins: vec![0.0; 71],
+        }
+    }
+    fn decay(&mut self) {
+        self.bins.iter_mut().for_each(|b| *b *= 0.97);
+    }
+    fn add(&mut self, ratio: f32) {
+        let k = ((ratio - Self::LO) / Self::STEP).round();
+        if k >= 0.0 && (k as usize) < self.bins.len() {
+            self.bins[k as usize] += 1.0;
+        }
+    }
+    /// The ratio at the (3-bin smoothed) peak.
+    fn peak(&self) -> Option<f32> {
+        if self.bins.iter().sum::<f32>() < 5000.0 {
+            return None;
+        }
+        let n = self.bins.len();
+        let smooth = |k: usize| {
+            self.bins[k.saturating_sub(1)..(k + 2).min(n)]
+                .iter()
+                .sum::<f32>()
+        };
+        let k = (0..n).max_by(|&a, &b| smooth(a).total_cmp(&smooth(b)))?;
+        Some(Self::LO + k as f32 * Self::STEP)
+    }
 }
 
 /// What the last frame's post-processing did.
@@ -308,12 +371,15 @@ impl BackgroundModel {
             size: (width, height),
             proc,
             frames: 0,
+            learned: 0,
             background: Mat::default(),
             stationary: vec![0; (proc.0 * proc.1) as usize],
             open_kernel: ellipse(open).map_err(cv_err)?,
             close_kernel: ellipse(close).map_err(cv_err)?,
             freeze_kernel: ellipse(close + 4).map_err(cv_err)?,
             mog,
+            shadows: ShadowDarkness::new(),
+            shadow_tau_in_use: opts.shadow_tau,
             opts,
             last_stats: FrameStats::default(),
         })
@@ -366,9 +432,8 @@ impl BackgroundModel {
     }
 
     /// Foreground (255), shadow (127) and background (0) of one processing-size frame.
-    fn classify(&mut self, small: &Mat, learn: bool) -> Result<Mat, MaskError> {
+    fn classify(&mut self, small: &Mat, rate: f64) -> Result<Mat, MaskError> {
         let mut fg = Mat::default();
-        let rate = if learn { -1.0 } else { 0.0 };
         BackgroundSubtractorMOG2Trait::apply(&mut self.mog, small, &mut fg, rate)
             .map_err(cv_err)?;
         Ok(fg)
@@ -480,6 +545,10 @@ impl BackgroundModel {
             }
             st.blobs += 1;
             let blob = Blob::new(px, pw);
+            if blob.is_line() {
+                st.rejected_small += 1;
+                continue;
+            }
             let area_full = blob.pixels.len() as f64 * s2;
             let touches = blob.bbox.x0 == 0
                 || blob.bbox.y0 == 0
@@ -536,14 +605,52 @@ impl BackgroundModel {
         Ok(out)
     }
 
+    /// Learns how dark the scene's cast shadows are (see [`ShadowDarkness`]) from this frame's
+    /// shadow pixels, and tightens MOG2's `tau` to it every second.
+    fn observe_shadows(&mut self, small: &Mat, fg: &Mat) -> Result<(), MaskError> {
+        if self.background.empty() {
+            return Ok(());
+        }
+        let labels: &[u8] = fg.data_typed().map_err(cv_err)?;
+        let px: &[u8] = small.data_bytes().map_err(cv_err)?;
+        let bg: &[u8] = self.background.data_bytes().map_err(cv_err)?;
+        self.shadows.decay();
+        for (i, &l) in labels.iter().enumerate() {
+            if l == 127 {
+                let sum = |v: &[u8]| v[0] as f32 + v[1] as f32 + v[2] as f32;
+                let b = sum(&bg[3 * i..3 * i + 3]);
+                if b > 60.0 {
+                    self.shadows.add(sum(&px[3 * i..3 * i + 3]) / b);
+                }
+            }
+        }
+        if self.frames.is_multiple_of(30) {
+            if let Some(peak) = self.shadows.peak() {
+                let tau = (peak as f64 - 0.12).clamp(self.opts.shadow_tau, 0.9);
+                self.mog.set_shadow_threshold(tau).map_err(cv_err)?;
+                self.shadow_tau_in_use = tau;
+            }
+        }
+        Ok(())
+    }
+
+    /// MOG2's shadow threshold now (learned or given).
+    pub fn shadow_tau(&self) -> f64 {
+        self.shadow_tau_in_use
+    }
+
+    /// MOG2's own schedule, `1 / min(2 n, history)` after `n` frames, per frame.
+    fn rate_per_frame(&self) -> f64 {
+        1.0 / (2.0 * self.learned.max(1) as f64).min(self.opts.history_frames.max(1) as f64)
+    }
+
     /// The model's learning step: road users' pixels (dilated) replaced by the background image.
+    /// It runs every `learn_every_frames` frames at that many times the per-frame rate.
     fn learn(&mut self, small: &Mat, blobs: &[Blob]) -> Result<(), MaskError> {
         let (pw, ph) = self.proc;
         let n = (pw * ph) as usize;
-        if !self.opts.freeze_under_road_users || self.background.empty() {
-            self.classify(small, true)?;
-            return Ok(());
-        }
+        let k = self.opts.learn_every_frames.max(1);
+        let rate = (k as f64 * self.rate_per_frame()).min(1.0);
         let mut cover = Mat::zeros(ph as i32, pw as i32, cv::CV_8UC1)
             .map_err(cv_err)?
             .to_mat()
@@ -567,7 +674,9 @@ impl BackgroundModel {
             imgproc::morphology_default_border_value().map_err(cv_err)?,
         )
         .map_err(cv_err)?;
-        let limit = (self.opts.max_stationary_s * self.opts.fps).clamp(1.0, u16::MAX as f64) as u16;
+        // The counter advances once per learning step.
+        let limit = (self.opts.max_stationary_s * self.opts.fps / k as f64)
+            .clamp(1.0, u16::MAX as f64) as u16;
         let mut update = small.try_clone().map_err(cv_err)?;
         {
             let fz: &[u8] = frozen.data_typed().map_err(cv_err)?;
@@ -584,7 +693,7 @@ impl BackgroundModel {
                 }
             }
         }
-        self.classify(&update, true)?;
+        self.classify(&update, rate)?;
         Ok(())
     }
 
@@ -661,16 +770,29 @@ impl MaskSource for BackgroundModel {
         let small = self.to_processing(frame.bgr)?;
         let blobs = if self.frames == 0 {
             // Nothing to compare with yet: the first frame starts the model.
-            self.classify(&small, true)?;
+            self.classify(&small, 1.0)?;
             self.mog
                 .get_background_image(&mut self.background)
                 .map_err(cv_err)?;
             Vec::new()
         } else {
-            let fg = self.classify(&small, false)?;
+            let freeze = self.opts.freeze_under_road_users && !self.background.empty();
+            // Frozen: classify without learning, learn from the masked copy below. Plain: MOG2
+            // learns from the frame itself as it classifies.
+            let rate = if freeze { 0.0 } else { self.rate_per_frame() };
+            let fg = self.classify(&small, rate)?;
+            if self.opts.learn_shadow_darkness {
+                self.observe_shadows(&small, &fg)?;
+            }
             let bin = self.clean(&fg)?;
             let blobs = self.blobs(&bin)?;
-            self.learn(&small, &blobs)?;
+            if freeze
+                && self
+                    .frames
+                    .is_multiple_of(self.opts.learn_every_frames.max(1) as u64)
+            {
+                self.learn(&small, &blobs)?;
+            }
             if self.frames.is_multiple_of(15) {
                 self.mog
                     .get_background_image(&mut self.background)
@@ -679,6 +801,7 @@ impl MaskSource for BackgroundModel {
             blobs
         };
         self.frames += 1;
+        self.learned += 1;
         Ok(blobs
             .iter()
             .filter_map(|b| {
@@ -713,31 +836,45 @@ pub fn sandwich_shadows(
 ) {
     const SHADOW: u8 = 127;
     let mut fill = vec![false; width * height];
-    let mut scan = |idx: &dyn Fn(usize) -> usize, n: usize| {
-        // The last foreground pixel seen, if only shadow followed it.
+    // Rows: the last foreground pixel of the row, if only shadow followed it.
+    for y in 0..height {
         let mut last: Option<(usize, i32)> = None;
-        for k in 0..n {
-            let i = idx(k);
+        for x in 0..width {
+            let i = y * width + x;
             let c = components[i];
             if c > 0 {
                 if let Some((s, cs)) = last {
                     if cs == c {
-                        for j in s + 1..k {
-                            fill[idx(j)] = true;
-                        }
+                        fill[y * width + s + 1..i]
+                            .iter_mut()
+                            .for_each(|f| *f = true);
                     }
                 }
-                last = Some((k, c));
+                last = Some((x, c));
             } else if labels[i] != SHADOW {
                 last = None;
             }
         }
-    };
-    for y in 0..height {
-        scan(&|k| y * width + k, width);
     }
-    for x in 0..width {
-        scan(&|k| k * width + x, height);
+    // Columns, scanned row by row (cache-friendly): per column, the last foreground row.
+    let mut last_row = vec![usize::MAX; width];
+    let mut last_comp = vec![0i32; width];
+    for y in 0..height {
+        for x in 0..width {
+            let i = y * width + x;
+            let c = components[i];
+            if c > 0 {
+                if last_row[x] != usize::MAX && last_comp[x] == c {
+                    for r in last_row[x] + 1..y {
+                        fill[r * width + x] = true;
+                    }
+                }
+                last_row[x] = y;
+                last_comp[x] = c;
+            } else if labels[i] != SHADOW {
+                last_row[x] = usize::MAX;
+            }
+        }
     }
     for (b, f) in bin.iter_mut().zip(&fill) {
         if *f {
@@ -790,22 +927,44 @@ impl Blob {
         )
     }
 
+    /// A thin line rather than a body: it fills under 12 % of its box, and the box is not tiny.
+    /// The edge of a long shadow, where JPEG's colour subsampling defeats the shadow test, comes
+    /// out like this; no road user does (a pedestrian fills about half of its box, a bicyclist a
+    /// third).
+    fn is_line(&self) -> bool {
+        let b = self.bbox;
+        let box_area = ((b.x1 - b.x0 + 1) * (b.y1 - b.y0 + 1)) as usize;
+        box_area >= 200 && self.pixels.len() * 100 < box_area * 12
+    }
+
     /// Area over the area of its convex hull.
     fn solidity(&self) -> f64 {
+        // The hull of the pixel squares is the hull of each row's outermost corners.
         let w = self.width;
-        let pts: Vec<Vector2<f64>> = self
-            .pixels
-            .iter()
-            .flat_map(|&p| {
-                let (x, y) = ((p % w) as f64, (p / w) as f64);
-                [
-                    Vector2::new(x - 0.5, y - 0.5),
-                    Vector2::new(x + 0.5, y + 0.5),
-                    Vector2::new(x - 0.5, y + 0.5),
-                    Vector2::new(x + 0.5, y - 0.5),
-                ]
-            })
-            .collect();
+        let b = self.bbox;
+        let rows = (b.y1 - b.y0 + 1) as usize;
+        let mut span = vec![(u32::MAX, 0u32); rows];
+        for &p in &self.pixels {
+            let (x, y) = (p % w, p / w);
+            let s = &mut span[(y - b.y0) as usize];
+            s.0 = s.0.min(x);
+            s.1 = s.1.max(x);
+        }
+        let mut pts = Vec::with_capacity(4 * rows);
+        for (r, &(lo, hi)) in span.iter().enumerate() {
+            if lo == u32::MAX {
+                continue;
+            }
+            let y = (b.y0 as usize + r) as f64;
+            for (x, dy) in [
+                (lo as f64 - 0.5, -0.5),
+                (lo as f64 - 0.5, 0.5),
+                (hi as f64 + 0.5, -0.5),
+                (hi as f64 + 0.5, 0.5),
+            ] {
+                pts.push(Vector2::new(x, y + dy));
+            }
+        }
         let hull = signed_area(&convex_hull(&pts)).abs();
         if hull <= 0.0 {
             1.0
@@ -879,6 +1038,9 @@ impl Blob {
                 i + bw + 1,
             ]
         };
+        // Depths in at most 8 steps (large blobs: a queue would otherwise be flooded dozens of
+        // times per frame).
+        let step = (dmax / 16.0).max(1.0);
         let mut t = 1.0f32;
         while t < 0.5 * dmax {
             // Cores: components of d > t.
@@ -947,7 +1109,7 @@ impl Blob {
                     return blobs;
                 }
             }
-            t += 1.0;
+            t += step;
         }
         vec![self.clone()]
     }
@@ -956,6 +1118,61 @@ impl Blob {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn shadow_darkness_peaks_at_the_cast_shadows() {
+        let mut h = ShadowDarkness::new();
+        assert_eq!(h.peak(), None, "no evidence yet");
+        // Many cast-shadow pixels at 0.72-0.76, fewer dark road-user pixels at 0.5.
+        for i in 0..6000 {
+            h.add(0.72 + 0.01 * (i % 5) as f32);
+        }
+        for _ in 0..2000 {
+            h.add(0.5);
+        }
+        let p = h.peak().unwrap();
+        assert!((p - 0.74).abs() < 0.015, "{p}");
+    }
+
+    #[test]
+    fn enclosed_shadow_is_taken_back_but_shadow_between_road_users_is_not() {
+        // Row 1: fg(comp 1) shadow shadow fg(comp 1) | shadow | fg(comp 2) shadow fg(comp 3)
+        let (w, h) = (9usize, 3usize);
+        let mut labels = vec![0u8; w * h];
+        let mut comps = vec![0i32; w * h];
+        let row = [
+            (255, 1),
+            (127, 0),
+            (127, 0),
+            (255, 1),
+            (127, 0),
+            (255, 2),
+            (127, 0),
+            (255, 3),
+            (0, 0),
+        ];
+        for (x, (l, c)) in row.iter().enumerate() {
+            labels[w + x] = *l;
+            comps[w + x] = *c;
+        }
+        // Column 8: fg comp 4 above and below a shadow pixel.
+        for (y, (l, c)) in [(255u8, 4), (127, 0), (255, 4)].iter().enumerate() {
+            labels[y * w + 8] = *l;
+            comps[y * w + 8] = *c;
+        }
+        let mut bin: Vec<u8> = labels
+            .iter()
+            .map(|&l| if l == 255 { 255 } else { 0 })
+            .collect();
+        sandwich_shadows(&labels, &comps, &mut bin, w, h);
+        let got: Vec<bool> = (0..w).map(|x| bin[w + x] == 255).collect();
+        assert_eq!(
+            got,
+            [true, true, true, true, false, true, false, true, true]
+        );
+        assert_eq!(bin[8], 255);
+        assert_eq!(bin[2 * w + 8], 255);
+    }
 
     #[test]
     fn two_discs_joined_by_a_neck_split_and_one_disc_does_not() {

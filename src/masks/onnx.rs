@@ -22,8 +22,8 @@
 //! rider ([`super::merge_riders`]).
 //!
 //! ONNX Runtime is loaded at run time from `ORT_DYLIB_PATH` (the `libonnxruntime.so` of the PyPI
-//! wheel `onnxruntime==1.32.0`, installed by `tools/setup.sh`). CPU by default; the CUDA
-//! execution provider is tried first when asked for and falls back to the CPU when absent.
+//! wheel `onnxruntime==1.32.0`, installed by `tools/setup.sh`). The CUDA execution provider
+//! is used when the runtime has it (`onnxruntime-gpu`), the CPU otherwise (or with `--cpu`).
 
 use super::background::BackgroundModel;
 use super::{ClassMap, CropMask, FrameRef, Instance, LabelKind, MaskError, MaskSource, Provenance};
@@ -40,7 +40,8 @@ pub struct YoloOptions {
     pub iou_threshold: f32,
     pub max_det: usize,
     pub classes: ClassMap,
-    /// Try the CUDA execution provider first.
+    /// Use the CUDA execution provider when the runtime has it (the PyPI `onnxruntime` wheel
+    /// does not; `onnxruntime-gpu` does), else the CPU.
     pub cuda: bool,
     /// Intra-op threads (0: ONNX Runtime's default).
     pub threads: usize,
@@ -53,7 +54,7 @@ impl Default for YoloOptions {
             iou_threshold: 0.7,
             max_det: 300,
             classes: ClassMap::default(),
-            cuda: false,
+            cuda: true,
             threads: 0,
         }
     }
@@ -374,6 +375,8 @@ pub struct YoloSeg {
     in_h: u32,
     names: Vec<String>,
     has_masks: bool,
+    /// The execution provider in use.
+    pub provider: &'static str,
     opts: YoloOptions,
     /// Seconds of the last frame outside `session.run` (letterbox, decode, masks).
     pub last_overhead_s: f64,
@@ -398,7 +401,9 @@ impl YoloSeg {
                 .with_intra_threads(opts.threads)
                 .map_err(|e| file_err(e.to_string()))?;
         }
-        if opts.cuda {
+        use ort::ep::ExecutionProvider;
+        let cuda = opts.cuda && ort::ep::CUDA::is_available().unwrap_or(false);
+        if cuda {
             b = b
                 .with_execution_providers([ort::ep::CUDA::default().build()])
                 .map_err(|e| file_err(e.to_string()))?;
@@ -453,6 +458,7 @@ impl YoloSeg {
             in_h,
             names,
             has_masks,
+            provider: if cuda { "CUDA" } else { "CPU" },
             opts,
             last_overhead_s: 0.0,
             last_run_s: 0.0,

@@ -171,7 +171,11 @@ pub enum SourceSpec {
 #[derive(Clone, Debug)]
 pub struct BundleOptions {
     pub source: SourceSpec,
+    /// The filter; its `roi` is replaced per camera when `roi` is given.
     pub filter: InstanceFilter,
+    /// Region-of-interest PNG per camera: a path in which `{camera}` stands for the camera's name
+    /// (relative paths against the bundle).
+    pub roi: Option<String>,
     pub run: RunOptions,
     /// Calibration file; absent: `<root>/calib/<scene>/<camera>.toml` when it exists.
     pub calibration: Option<PathBuf>,
@@ -326,6 +330,11 @@ pub fn run_bundle(
                 )?)
             }
         };
+        let mut filter = opts.filter.clone();
+        if let Some(pattern) = &opts.roi {
+            let p = bundle.resolve(&pattern.replace("{camera}", &cam.name));
+            filter.roi = Some(super::Roi::read(&p)?);
+        }
         let masks_path = out_dir.join(format!("{}.json", cam.name));
         let mut run_opts = opts.run.clone();
         if opts.debug_video {
@@ -334,7 +343,7 @@ pub fn run_bundle(
         let summary = run(
             &video,
             source.as_mut(),
-            &opts.filter,
+            &filter,
             &masks_path,
             &run_opts,
             |_, _| {},
