@@ -1,0 +1,718 @@
+//! 3D boxes of road users from their silhouettes and three vanishing points (Lu & Dai 2023,
+//! "Construction of Road User 3D Bounding Boxes"; Dubska et al. 2014).
+//!
+//! A box standing on the ground with a known heading has five degrees of freedom: the centre of
+//! its bottom face on the ground, its length, width and height. Its image is bounded, seen from
+//! each of its three vanishing points (length direction v1, width direction v2, vertical v3), by
+//! two tangent lines through that vanishing point: six lines in all, which the convex hull of the
+//! silhouette gives too.
+//!
+//! The paper intersects the six lines in the order of one camera configuration (its Eq. 1-5:
+//! v1 and v2 on either side, the camera on one side of the road, road users moving one way).
+//! Which box edges the tangents touch changes with the configuration (for v1, diagonally
+//! opposite long edges when the camera is beside the road user, the two top edges when it is
+//! above its lane), so a fixed intersection order is wrong elsewhere. Here the box is instead
+//! *fitted* to all six lines: the residual of each line is how far the silhouette's tangent
+//! point lies from the box's own tangent line through the same vanishing point (in pixels, as
+//! an angle about the vanishing point times the distance to it, or a perpendicular distance when
+//! the vanishing point is at infinity), and Levenberg-Marquardt minimises the six residuals over
+//! the five parameters. Which corner is extreme is found afresh at every step, so every
+//! configuration (moving left or right, towards or away, the camera on either side, v1 inside
+//! the image, vanishing points at infinity) is the same computation; the sixth line
+//! over-determines the box and makes the fit a least-squares one (its RMS says how well a box
+//! explains the silhouette: occlusion and non-box shapes show as a large RMS).
+//!
+//! The heading: from the road user's track when there is one; otherwise (a road user turning at
+//! an intersection) [`construct_box_any_heading`] tests headings along the horizon. The six
+//! tangent lines alone do not fix the heading (for a wrong heading another box can touch the
+//! same six lines), so hypotheses are ranked by how well the whole outline of their box matches
+//! the silhouette.
+//!
+//! Coordinates: a ground frame with the ground at `z = 0` and `z` up (metres); the camera is a
+//! 3x4 projection `image_from_ground` to ideal (undistorted) pixels.
+
+use super::homogeneous::HPoint2;
+use nalgebra::{Matrix3x4, Point3, Vector2, Vector3, Vector4};
+
+/// A box standing on the ground.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GroundBox {
+    /// Centre of the bottom face on the ground, metres.
+    pub center: Vector2<f64>,
+    /// Direction of the length axis, radians counter-clockwise from the ground frame's x axis.
+    pub heading_rad: f64,
+    pub length_m: f64,
+    pub width_m: f64,
+    pub height_m: f64,
+}
+
+impl GroundBox {
+    /// The eight corners: bottom face counter-clockwise from rear-right, then the top face in
+    /// the same order.
+    pub fn corners(&self) -> [Point3<f64>; 8] {
+        let (s, c) = self.heading_rad.sin_cos();
+        let u = Vector2::new(c, s) * (self.length_m / 2.0);
+        let v = Vector2::new(-s, c) * (self.width_m / 2.0);
+        let base = [
+            self.center - u - v,
+            self.center + u - v,
+            self.center + u + v,
+            self.center - u + v,
+        ];
+        let mut out = [Point3::origin(); 8];
+        for (k, b) in base.iter().enumerate() {
+            out[k] = Point3::new(b.x, b.y, 0.0);
+            out[k + 4] = Point3::new(b.x, b.y, self.height_m);
+        }
+        out
+    }
+}
+
+/// The vanishing points of a box with this heading: length direction, width direction, vertical.
+pub fn box_vanishing_points(image_from_ground: &Matrix3x4<f64>, heading_rad: f64) -> [HPoint2; 3] {
+    let (s, c) = heading_rad.sin_cos();
+    let dir = |d: Vector4<f64>| HPoint2(image_from_ground * d).normalized();
+    [
+        dir(Vector4::new(c, s, 0.0, 0.0)),
+        dir(Vector4::new(-s, c, 0.0, 0.0)),
+        dir(Vector4::new(0.0, 0.0, 1.0, 0.0)),
+    ]
+}
+
+/// Projects a ground-frame point; `None` behind the camera.
+pub fn project(image_from_ground: &Matrix3x4<f64>, p: &Point3<f64>) -> Option<Vector2<f64>> {
+    let x = image_from_ground * p.to_homogeneous();
+    (x.z > 1e-9).then(|| Vector2::new(x.x / x.z, x.y / x.z))
+}
+
+/// A pencil of lines through a vanishing point, measured from a reference point: the signed
+/// position of a point across the pencil, in pixels near the reference.
+#[derive(Clone, Copy, Debug)]
+enum Pencil {
+    /// Finite vanishing point `v`: angle from the reference ray, and the reference distance.
+    Finite { v: Vector2<f64>, dir: Vector2<f64> },
+    /// At infinity in direction `d` (unit): signed distance across `d`.
+    Infinite {
+        d: Vector2<f64>,
+        reference: Vector2<f64>,
+    },
+}
+
+impl Pencil {
+    fn new(vp: &HPoint2, reference: Vector2<f64>) -> Option<Pencil> {
+        match vp.to_euclidean() {
+            // Vanishing points a million pixels away are parallel lines for every purpose here.
+            Some(v) if (v - reference).norm() < 1e7 => {
+                let dir = reference - v;
+                (dir.norm() > 1e-9).then_some(Pencil::Finite { v, dir })
+            }
+            _ => {
+                let d = Vector2::new(vp.0.x, vp.0.y);
+                (d.norm() > 0.0).then(|| Pencil::Infinite {
+                    d: d.normalize(),
+                    reference,
+                })
+            }
+        }
+    }
+
+    /// Signed position of `p` across the pencil.
+    fn measure(&self, p: &Vector2<f64>) -> f64 {
+        match self {
+            Pencil::Finite { v, dir } => {
+                let b = p - v;
+                let ang = (dir.x * b.y - dir.y * b.x).atan2(dir.dot(&b));
+                ang * dir.norm()
+            }
+            Pencil::Infinite { d, reference } => {
+                let b = p - reference;
+                d.x * b.y - d.y * b.x
+            }
+        }
+    }
+
+    /// Indices of the points with the smallest and largest measure.
+    fn extremes(&self, pts: &[Vector2<f64>]) -> (usize, usize) {
+        let mut lo = (0, f64::INFINITY);
+        let mut hi = (0, f64::NEG_INFINITY);
+        for (i, p) in pts.iter().enumerate() {
+            let m = self.measure(p);
+            if m < lo.1 {
+                lo = (i, m);
+            }
+            if m > hi.1 {
+                hi = (i, m);
+            }
+        }
+        (lo.0, hi.0)
+    }
+}
+
+/// A fitted box.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoxFit {
+    pub ground_box: GroundBox,
+    /// RMS of the six tangent-line residuals, pixels.
+    pub rms_px: f64,
+    pub iterations: usize,
+}
+
+/// Why no box could be fitted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum BoxError {
+    #[error("the silhouette has fewer than 3 hull points")]
+    TooFewPoints,
+    #[error("a vanishing point lies inside the silhouette (no tangent lines from it)")]
+    VanishingPointInside,
+    #[error("the box does not project in front of the camera")]
+    BehindCamera,
+}
+
+/// Fits a box of the given heading to a silhouette's convex hull (ideal pixels), from a starting
+/// box (see [`initial_boxes`]).
+pub fn fit_box(
+    image_from_ground: &Matrix3x4<f64>,
+    hull: &[Vector2<f64>],
+    heading_rad: f64,
+    start: &GroundBox,
+) -> Result<BoxFit, BoxError> {
+    if hull.len() < 3 {
+        return Err(BoxError::TooFewPoints);
+    }
+    let centroid = hull.iter().sum::<Vector2<f64>>() / hull.len() as f64;
+    let vps = box_vanishing_points(image_from_ground, heading_rad);
+    let mut pencils = Vec::with_capacity(3);
+    let mut targets = Vec::with_capacity(6);
+    for vp in &vps {
+        if let Some(v) = vp.to_euclidean() {
+            if super::polygon::convex_contains(hull, v) {
+                return Err(BoxError::VanishingPointInside);
+            }
+        }
+        let pencil = Pencil::new(vp, centroid).ok_or(BoxError::VanishingPointInside)?;
+        let (lo, hi) = pencil.extremes(hull);
+        targets.push(pencil.measure(&hull[lo]));
+        targets.push(pencil.measure(&hull[hi]));
+        pencils.push(pencil);
+    }
+    let residuals = |q: &[f64; 5]| -> Option<[f64; 6]> {
+        let b = GroundBox {
+            center: Vector2::new(q[0], q[1]),
+            heading_rad,
+            length_m: q[2],
+            width_m: q[3],
+            height_m: q[4],
+        };
+        let mut px = [Vector2::zeros(); 8];
+        for (k, c) in b.corners().iter().enumerate() {
+            px[k] = project(image_from_ground, c)?;
+        }
+        let mut r = [0.0; 6];
+        for (i, p) in pencils.iter().enumerate() {
+            let (lo, hi) = p.extremes(&px);
+            r[2 * i] = p.measure(&px[lo]) - targets[2 * i];
+            r[2 * i + 1] = p.measure(&px[hi]) - targets[2 * i + 1];
+        }
+        Some(r)
+    };
+    let mut q = [
+        start.center.x,
+        start.center.y,
+        start.length_m,
+        start.width_m,
+        start.height_m,
+    ];
+    let cost = |r: &[f64; 6]| r.iter().map(|v| v * v).sum::<f64>();
+    let mut r = residuals(&q).ok_or(BoxError::BehindCamera)?;
+    let mut c = cost(&r);
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    for it in 0..100 {
+        iterations = it + 1;
+        // Forward-difference Jacobian (6 x 5): the residuals are piecewise smooth in the
+        // parameters (smooth while the same corners stay extreme).
+        let mut j = nalgebra::SMatrix::<f64, 6, 5>::zeros();
+        for k in 0..5 {
+            let h = 1e-7 * q[k].abs().max(1.0);
+            let mut a = q;
+            a[k] += h;
+            let Some(ra) = residuals(&a) else {
+                continue;
+            };
+            for i in 0..6 {
+                j[(i, k)] = (ra[i] - r[i]) / h;
+            }
+        }
+        let rv = nalgebra::SVector::<f64, 6>::from_row_slice(&r);
+        let jtj = j.transpose() * j;
+        let g = j.transpose() * rv;
+        let mut improved = false;
+        for _ in 0..10 {
+            let mut a = jtj;
+            for k in 0..5 {
+                a[(k, k)] += lambda * (jtj[(k, k)] + 1e-9);
+            }
+            let Some(step) = a.lu().solve(&(-g)) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let mut qn = q;
+            for k in 0..5 {
+                qn[k] += step[k];
+            }
+            for v in qn.iter_mut().skip(2) {
+                *v = v.max(0.02);
+            }
+            if let Some(rn) = residuals(&qn) {
+                let cn = cost(&rn);
+                if cn < c {
+                    q = qn;
+                    r = rn;
+                    c = cn;
+                    lambda = (lambda * 0.3).max(1e-12);
+                    improved = true;
+                    break;
+                }
+            }
+            lambda *= 10.0;
+        }
+        if !improved || c < 1e-20 {
+            break;
+        }
+    }
+    Ok(BoxFit {
+        ground_box: GroundBox {
+            center: Vector2::new(q[0], q[1]),
+            heading_rad,
+            length_m: q[2],
+            width_m: q[3],
+            height_m: q[4],
+        },
+        rms_px: (c / 6.0).sqrt(),
+        iterations,
+    })
+}
+
+/// The tangent-line RMS of a box as it is (no fitting).
+fn initial_rms(
+    image_from_ground: &Matrix3x4<f64>,
+    hull: &[Vector2<f64>],
+    heading_rad: f64,
+    b: &GroundBox,
+) -> Option<f64> {
+    let centroid = hull.iter().sum::<Vector2<f64>>() / hull.len() as f64;
+    let mut px = [Vector2::zeros(); 8];
+    for (k, c) in b.corners().iter().enumerate() {
+        px[k] = project(image_from_ground, c)?;
+    }
+    let mut sum = 0.0;
+    for vp in box_vanishing_points(image_from_ground, heading_rad) {
+        let p = Pencil::new(&vp, centroid)?;
+        let (lo, hi) = p.extremes(hull);
+        let (blo, bhi) = p.extremes(&px);
+        sum += (p.measure(&px[blo]) - p.measure(&hull[lo])).powi(2)
+            + (p.measure(&px[bhi]) - p.measure(&hull[hi])).powi(2);
+    }
+    Some((sum / 6.0).sqrt())
+}
+
+/// Ground point seen at an ideal pixel (`z = 0`); `None` at or above the horizon.
+pub fn ground_point(image_from_ground: &Matrix3x4<f64>, px: Vector2<f64>) -> Option<Vector2<f64>> {
+    let h = nalgebra::Matrix3::from_columns(&[
+        image_from_ground.column(0).into_owned(),
+        image_from_ground.column(1).into_owned(),
+        image_from_ground.column(3).into_owned(),
+    ]);
+    let g = h.try_inverse()? * Vector3::new(px.x, px.y, 1.0);
+    let p = Vector2::new(g.x / g.z, g.y / g.z);
+    let back = image_from_ground * Vector4::new(p.x, p.y, 0.0, 1.0);
+    (g.z.abs() > 1e-12 && back.z > 0.0).then_some(p)
+}
+
+/// Starting boxes for [`fit_box`]: for each template size (length, width, height), the box whose
+/// corner nearest the camera stands at the ground point under the silhouette's lowest pixel.
+pub fn initial_boxes(
+    image_from_ground: &Matrix3x4<f64>,
+    hull: &[Vector2<f64>],
+    heading_rad: f64,
+    camera_xy: Vector2<f64>,
+    templates: &[[f64; 3]],
+) -> Vec<GroundBox> {
+    let Some(low) = hull.iter().max_by(|a, b| a.y.total_cmp(&b.y)) else {
+        return Vec::new();
+    };
+    let Some(g) = ground_point(image_from_ground, *low) else {
+        return Vec::new();
+    };
+    let (s, c) = heading_rad.sin_cos();
+    let (u, v) = (Vector2::new(c, s), Vector2::new(-s, c));
+    let away = g - camera_xy;
+    let su = if away.dot(&u) >= 0.0 { 1.0 } else { -1.0 };
+    let sv = if away.dot(&v) >= 0.0 { 1.0 } else { -1.0 };
+    templates
+        .iter()
+        .map(|t| GroundBox {
+            center: g + u * (su * t[0] / 2.0) + v * (sv * t[1] / 2.0),
+            heading_rad,
+            length_m: t[0],
+            width_m: t[1],
+            height_m: t[2],
+        })
+        .collect()
+}
+
+/// Fits from the starting box whose own tangent lines are closest to the silhouette's, then
+/// from the others only if that fit leaves more than 0.5 px RMS; keeps the best fit.
+pub fn construct_box(
+    image_from_ground: &Matrix3x4<f64>,
+    hull: &[Vector2<f64>],
+    heading_rad: f64,
+    camera_xy: Vector2<f64>,
+    templates: &[[f64; 3]],
+) -> Result<BoxFit, BoxError> {
+    let starts = initial_boxes(image_from_ground, hull, heading_rad, camera_xy, templates);
+    if starts.is_empty() {
+        return Err(BoxError::BehindCamera);
+    }
+    // Order the starts by their initial residual (a fit with no iterations).
+    let mut scored: Vec<(f64, &GroundBox)> = starts
+        .iter()
+        .map(|s| {
+            let r = initial_rms(image_from_ground, hull, heading_rad, s).unwrap_or(f64::INFINITY);
+            (r, s)
+        })
+        .collect();
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut best: Option<BoxFit> = None;
+    let mut last_err = BoxError::BehindCamera;
+    for (_, s) in scored {
+        match fit_box(image_from_ground, hull, heading_rad, s) {
+            Ok(f) => {
+                if best.is_none_or(|b| f.rms_px < b.rms_px) {
+                    best = Some(f);
+                }
+                if f.rms_px < 0.5 {
+                    break;
+                }
+            }
+            Err(e) => last_err = e,
+        }
+    }
+    best.ok_or(last_err)
+}
+
+/// How far a box's projected outline is from a silhouette hull: the RMS over the vertices of
+/// each polygon of their distance to the other's boundary, pixels. The six tangent lines do not
+/// pin the heading down (for a wrong heading another box can touch the same six lines while its
+/// outline differs elsewhere); the outline does.
+pub fn outline_distance_px(
+    image_from_ground: &Matrix3x4<f64>,
+    b: &GroundBox,
+    hull: &[Vector2<f64>],
+) -> Option<f64> {
+    let px: Option<Vec<Vector2<f64>>> = b
+        .corners()
+        .iter()
+        .map(|c| project(image_from_ground, c))
+        .collect();
+    let outline = super::polygon::convex_hull(&px?);
+    let to_boundary = |p: &Vector2<f64>, poly: &[Vector2<f64>]| -> f64 {
+        (0..poly.len())
+            .map(|i| {
+                let (a, c) = (poly[i], poly[(i + 1) % poly.len()]);
+                let ab = c - a;
+                let t = ((p - a).dot(&ab) / ab.norm_squared().max(1e-18)).clamp(0.0, 1.0);
+                (a + ab * t - p).norm()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let n = (outline.len() + hull.len()) as f64;
+    let s: f64 = outline
+        .iter()
+        .map(|p| to_boundary(p, hull).powi(2))
+        .sum::<f64>()
+        + hull
+            .iter()
+            .map(|p| to_boundary(p, &outline).powi(2))
+            .sum::<f64>();
+    Some((s / n).sqrt())
+}
+
+/// For a road user whose heading is unknown (turning at an intersection, or no track yet):
+/// tests direction hypotheses every 3 degrees over half a turn (each gives its own pair of
+/// ground vanishing points on the horizon), keeps the one whose box outline best matches the
+/// silhouette ([`outline_distance_px`]), and refines it by golden-section search within the
+/// neighbouring hypotheses.
+/// The result has `length_m >= width_m` (a box with heading `a + 90 deg` and its sides swapped
+/// is the same box) and a heading in `[0, pi)`: the direction of travel comes from the track.
+pub fn construct_box_any_heading(
+    image_from_ground: &Matrix3x4<f64>,
+    hull: &[Vector2<f64>],
+    camera_xy: Vector2<f64>,
+    templates: &[[f64; 3]],
+) -> Result<BoxFit, BoxError> {
+    let step = 3f64.to_radians();
+    let score = |f: &BoxFit| {
+        outline_distance_px(image_from_ground, &f.ground_box, hull).unwrap_or(f64::INFINITY)
+            + f.rms_px
+    };
+    let mut best: Option<(f64, BoxFit)> = None;
+    let mut last_err = BoxError::BehindCamera;
+    for k in 0..60 {
+        match construct_box(
+            image_from_ground,
+            hull,
+            k as f64 * step,
+            camera_xy,
+            templates,
+        ) {
+            Ok(f) => {
+                let sc = score(&f);
+                if best.is_none_or(|(b, _)| sc < b) {
+                    best = Some((sc, f));
+                }
+            }
+            Err(e) => last_err = e,
+        }
+    }
+    let (mut best_score, mut best) = best.ok_or(last_err)?;
+    // Golden-section search of the RMS over [a - step, a + step], warm-started fits.
+    let at = |h: f64, start: &GroundBox| -> Option<BoxFit> {
+        let s = GroundBox {
+            heading_rad: h,
+            ..*start
+        };
+        fit_box(image_from_ground, hull, h, &s).ok()
+    };
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut lo, mut hi) = (
+        best.ground_box.heading_rad - step,
+        best.ground_box.heading_rad + step,
+    );
+    let start = best.ground_box;
+    let mut x1 = hi - g * (hi - lo);
+    let mut x2 = lo + g * (hi - lo);
+    let mut f1 = at(x1, &start);
+    let mut f2 = at(x2, &start);
+    for _ in 0..40 {
+        let r1 = f1.as_ref().map_or(f64::INFINITY, &score);
+        let r2 = f2.as_ref().map_or(f64::INFINITY, &score);
+        if r1 < r2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - g * (hi - lo);
+            f1 = at(x1, &f2.map_or(start, |f| f.ground_box));
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + g * (hi - lo);
+            f2 = at(x2, &f1.map_or(start, |f| f.ground_box));
+        }
+        if hi - lo < 1e-9 {
+            break;
+        }
+    }
+    for f in [f1, f2].into_iter().flatten() {
+        let sc = score(&f);
+        if sc < best_score {
+            best_score = sc;
+            best = f;
+        }
+    }
+    let b = &mut best.ground_box;
+    if b.width_m > b.length_m {
+        std::mem::swap(&mut b.width_m, &mut b.length_m);
+        b.heading_rad += std::f64::consts::FRAC_PI_2;
+    }
+    b.heading_rad = b.heading_rad.rem_euclid(std::f64::consts::PI);
+    Ok(best)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::polygon::convex_hull;
+    use nalgebra::Matrix3;
+    use rand::{Rng, SeedableRng};
+
+    /// A roadside camera: height `h`, looking down by `pitch` towards `yaw`, focal `f`, 1080p.
+    fn camera(h: f64, pitch: f64, yaw: f64, f: f64) -> (Matrix3x4<f64>, Vector2<f64>) {
+        // Camera axes in the ground frame: x right, y down, z forward.
+        let fwd = Vector3::new(
+            yaw.cos() * pitch.cos(),
+            yaw.sin() * pitch.cos(),
+            -pitch.sin(),
+        );
+        let right = fwd.cross(&Vector3::z()).normalize();
+        let down = fwd.cross(&right);
+        let r_cam_from_ground =
+            Matrix3::from_rows(&[right.transpose(), down.transpose(), fwd.transpose()]);
+        let c = Vector3::new(0.0, 0.0, h);
+        let k = Matrix3::new(f, 0.0, 960.0, 0.0, f, 540.0, 0.0, 0.0, 1.0);
+        let mut rt = Matrix3x4::zeros();
+        rt.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&r_cam_from_ground);
+        rt.set_column(3, &(-r_cam_from_ground * c));
+        (k * rt, Vector2::new(0.0, 0.0))
+    }
+
+    const TEMPLATES: [[f64; 3]; 3] = [[0.6, 0.6, 1.7], [4.5, 1.8, 1.5], [12.0, 2.5, 3.2]];
+
+    /// Random cameras and cuboids in every configuration: the convex hull of the projected
+    /// corners (the exact silhouette of a cuboid) gives back the box.
+    #[test]
+    fn exact_silhouettes_give_back_the_box() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(61);
+        let (mut tried, mut done) = (0, 0);
+        let mut worst_px: f64 = 0.0;
+        let mut worst_cm: f64 = 0.0;
+        while done < 300 {
+            tried += 1;
+            assert!(tried < 5000, "too many rejected draws");
+            let (p, cam_xy) = camera(
+                rng.gen_range(4.0..15.0),
+                rng.gen_range(0.12..0.6),
+                rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI),
+                rng.gen_range(900.0..2200.0),
+            );
+            let yaw_view = (p.row(2).transpose().xy()).normalize(); // the forward direction
+            let dist = rng.gen_range(8.0..45.0);
+            let off = rng.gen_range(-0.3..0.3f64);
+            let (so, co) = off.sin_cos();
+            let dir = Vector2::new(
+                yaw_view.x * co - yaw_view.y * so,
+                yaw_view.x * so + yaw_view.y * co,
+            );
+            let pedestrian = rng.gen_bool(0.2);
+            let truth = GroundBox {
+                center: cam_xy + dir * dist,
+                heading_rad: rng.gen_range(0.0..std::f64::consts::PI),
+                length_m: if pedestrian {
+                    rng.gen_range(0.4..0.8)
+                } else {
+                    rng.gen_range(3.0..14.0)
+                },
+                width_m: if pedestrian {
+                    rng.gen_range(0.4..0.8)
+                } else {
+                    rng.gen_range(1.5..2.6)
+                },
+                height_m: rng.gen_range(1.2..3.8),
+            };
+            let Some(px): Option<Vec<Vector2<f64>>> =
+                truth.corners().iter().map(|c| project(&p, c)).collect()
+            else {
+                continue;
+            };
+            if px
+                .iter()
+                .any(|q| q.x < 0.0 || q.y < 0.0 || q.x > 1919.0 || q.y > 1079.0)
+            {
+                continue;
+            }
+            let hull = convex_hull(&px);
+            let fit = match construct_box(&p, &hull, truth.heading_rad, cam_xy, &TEMPLATES) {
+                Ok(f) => f,
+                Err(BoxError::VanishingPointInside) => continue,
+                Err(e) => panic!("{e} for {truth:?}"),
+            };
+            let got = fit.ground_box.corners();
+            let mut px_err: f64 = 0.0;
+            let mut cm_err: f64 = 0.0;
+            for (a, b) in got.iter().zip(truth.corners().iter()) {
+                px_err = px_err.max((project(&p, a).unwrap() - project(&p, b).unwrap()).norm());
+                if b.z == 0.0 {
+                    cm_err = cm_err.max(100.0 * (a - b).norm());
+                }
+            }
+            assert!(
+                px_err < 0.5 && cm_err < 1.0 * dist / 30.0,
+                "draw {tried}: {px_err:.3} px, {cm_err:.2} cm at {dist:.0} m, rms {:.2e}, {truth:?} vs {:?}",
+                fit.rms_px,
+                fit.ground_box
+            );
+            worst_px = worst_px.max(px_err);
+            worst_cm = worst_cm.max(cm_err);
+            done += 1;
+        }
+        println!(
+            "worst vertex error {worst_px:.2e} px, footprint {worst_cm:.2e} cm over {done} boxes"
+        );
+    }
+
+    /// Turning road users: the heading is not given; the search over headings finds it and the
+    /// box.
+    #[test]
+    fn unknown_headings_are_found_from_the_silhouette() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(62);
+        let (mut done, mut worst_px, mut worst_deg) = (0, 0.0f64, 0.0f64);
+        let mut tried = 0;
+        while done < 40 {
+            tried += 1;
+            assert!(tried < 2000);
+            let (p, cam_xy) = camera(
+                rng.gen_range(5.0..12.0),
+                rng.gen_range(0.15..0.5),
+                rng.gen_range(-3.0..3.0),
+                1400.0,
+            );
+            let fwd = p.row(2).transpose().xy().normalize();
+            let dist = rng.gen_range(10.0..35.0);
+            let truth = GroundBox {
+                center: cam_xy + fwd * dist,
+                heading_rad: rng.gen_range(0.0..std::f64::consts::PI),
+                length_m: rng.gen_range(3.5..6.0),
+                width_m: rng.gen_range(1.6..2.2),
+                height_m: rng.gen_range(1.3..2.2),
+            };
+            let Some(px): Option<Vec<Vector2<f64>>> =
+                truth.corners().iter().map(|c| project(&p, c)).collect()
+            else {
+                continue;
+            };
+            if px
+                .iter()
+                .any(|q| q.x < 0.0 || q.y < 0.0 || q.x > 1919.0 || q.y > 1079.0)
+            {
+                continue;
+            }
+            let hull = convex_hull(&px);
+            let fit = match construct_box_any_heading(&p, &hull, cam_xy, &TEMPLATES) {
+                Ok(f) => f,
+                Err(BoxError::VanishingPointInside) => continue,
+                Err(e) => panic!("{e}"),
+            };
+            let d =
+                (fit.ground_box.heading_rad - truth.heading_rad).rem_euclid(std::f64::consts::PI);
+            let deg = d.min(std::f64::consts::PI - d).to_degrees();
+            // Compare corner sets (the fitted box may start at another corner).
+            let got: Vec<Vector2<f64>> = fit
+                .ground_box
+                .corners()
+                .iter()
+                .map(|c| project(&p, c).unwrap())
+                .collect();
+            let px_err = px
+                .iter()
+                .map(|a| {
+                    got.iter()
+                        .map(|b| (a - b).norm())
+                        .fold(f64::INFINITY, f64::min)
+                })
+                .fold(0.0, f64::max);
+            assert!(
+                deg < 0.5 && px_err < 0.5,
+                "draw {tried}: heading off by {deg:.3} deg, {px_err:.3} px, rms {:.2e}",
+                fit.rms_px
+            );
+            worst_px = worst_px.max(px_err);
+            worst_deg = worst_deg.max(deg);
+            done += 1;
+        }
+        println!(
+            "unknown headings: worst {worst_deg:.2e} deg, {worst_px:.2e} px over {done} boxes"
+        );
+    }
+}
