@@ -530,6 +530,36 @@ pub fn construct_box_any_heading(
     Ok(best)
 }
 
+/// Per-class scale factors of the rectification (Lu & Dai 2023, Table 1): `width` scales the
+/// footprint across the heading (the paper's `s_x`), `length` along it (`s_y`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RectifyScales {
+    pub width: f64,
+    pub length: f64,
+}
+
+/// Rectification (the paper's Eq. 6-8): the footprint scaled about its centre by `s.width`
+/// across and `s.length` along the heading; the height is kept.
+///
+/// The paper works in the image: `H_P` sends the ground's vanishing line to infinity, `H_A`
+/// sends `v1` and `v2` to the y and x directions, `H_S` scales about the footprint's centroid in
+/// that frame, and `(H_A H_P)^-1` maps back. `H_A H_P` maps the ground plane to an affine image
+/// of it whose axes are the box's axes, i.e. metric ground coordinates along the box axes times
+/// an unknown scale per axis plus a translation; a scaling about the centroid along those axes
+/// commutes with that map (the centroid of the four vertices is affine-invariant). So with a
+/// metric ground frame, which the calibration gives, the hierarchy is exactly this scaling of
+/// length and width about the centre (`rectification_matches_the_papers_hierarchy` checks it in
+/// the image). The paper then reconstructs the top from the new bottom vertices with the top
+/// tangent lines; here the fitted height is kept, since the tangent bias the scales correct
+/// comes from the rounded plan shape of road users, not from their tops.
+pub fn rectify(b: &GroundBox, s: RectifyScales) -> GroundBox {
+    GroundBox {
+        length_m: b.length_m * s.length,
+        width_m: b.width_m * s.width,
+        ..*b
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -640,6 +670,69 @@ mod tests {
         println!(
             "worst vertex error {worst_px:.2e} px, footprint {worst_cm:.2e} cm over {done} boxes"
         );
+    }
+
+    /// The paper's image-plane hierarchy H_S H_A H_P applied to the projected bottom vertices, then
+    /// mapped back, gives the projections of the metrically rectified box.
+    #[test]
+    fn rectification_matches_the_papers_hierarchy() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(63);
+        for _ in 0..50 {
+            let (p, cam_xy) = camera(
+                rng.gen_range(5.0..12.0),
+                rng.gen_range(0.15..0.5),
+                rng.gen_range(-3.0..3.0),
+                1400.0,
+            );
+            let fwd = p.row(2).transpose().xy().normalize();
+            let b = GroundBox {
+                center: cam_xy + fwd * rng.gen_range(10.0..40.0),
+                heading_rad: rng.gen_range(0.0..std::f64::consts::PI),
+                length_m: rng.gen_range(1.0..12.0),
+                width_m: rng.gen_range(0.5..2.6),
+                height_m: 1.5,
+            };
+            let s = RectifyScales {
+                width: rng.gen_range(1.0..1.3),
+                length: rng.gen_range(1.0..1.3),
+            };
+            let [v1, v2, _] = box_vanishing_points(&p, b.heading_rad);
+            let l = v1.0.cross(&v2.0);
+            let hp = Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, l.x, l.y, l.z);
+            let (a1, a2) = (hp * v1.0, hp * v2.0);
+            let ha = Matrix3::new(a2.x, a1.x, 0.0, a2.y, a1.y, 0.0, 0.0, 0.0, 1.0)
+                .try_inverse()
+                .unwrap();
+            let bottom: Vec<Vector3<f64>> = b.corners()[..4]
+                .iter()
+                .map(|c| {
+                    let q = project(&p, c).unwrap();
+                    let r = ha * hp * Vector3::new(q.x, q.y, 1.0);
+                    r / r.z
+                })
+                .collect();
+            let cen = bottom.iter().sum::<Vector3<f64>>() / 4.0;
+            // In pi_3 the x axis is v2's (width) and the y axis v1's (length).
+            let hs = Matrix3::new(
+                s.width,
+                0.0,
+                cen.x * (1.0 - s.width),
+                0.0,
+                s.length,
+                cen.y * (1.0 - s.length),
+                0.0,
+                0.0,
+                1.0,
+            );
+            let back = (ha * hp).try_inverse().unwrap();
+            let r = rectify(&b, s);
+            for (k, q) in bottom.iter().enumerate() {
+                let m = back * hs * q;
+                let img = Vector2::new(m.x / m.z, m.y / m.z);
+                let want = project(&p, &r.corners()[k]).unwrap();
+                assert!((img - want).norm() < 1e-6, "{img:?} vs {want:?}");
+            }
+        }
     }
 
     /// Turning road users: the heading is not given; the search over headings finds it and the
