@@ -13,6 +13,7 @@
 //!   domain, geometry  vocabulary and pure math (no I/O)
 //! ```
 
+pub mod boxes;
 pub mod calibration;
 pub mod domain;
 pub mod formats;
