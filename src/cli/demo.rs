@@ -79,17 +79,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         &args.out,
     )?;
     for m in &masks {
-        let s = &m.summary;
-        println!(
-            "  {}: {} instances in {} frames ({} split parts, {} unsplit blobs), {:.1} ms per frame -> {}",
-            m.camera,
-            s.instances,
-            s.frames,
-            s.split_parts,
-            s.unsplit,
-            1e3 * s.masks_s / s.frames.max(1) as f64,
-            m.masks_path.display()
-        );
+        println!("  {}", m.summary_line());
     }
     println!();
     println!("Done. Open the results:");

@@ -166,19 +166,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let results = run_bundle(&bundle, args.camera.as_deref(), &opts, &args.root)
         .with_context(|| format!("masks for {}", bundle.dir.display()))?;
     for r in &results {
-        let s = &r.summary;
-        println!(
-            "{}: {} instances in {} frames ({:.1} per frame), {} split parts, {} unsplit, {} riders; {:.1} ms per frame in the source -> {}",
-            r.camera,
-            s.instances,
-            s.frames,
-            s.instances as f64 / s.frames.max(1) as f64,
-            s.split_parts,
-            s.unsplit,
-            s.riders,
-            1e3 * s.masks_s / s.frames.max(1) as f64,
-            r.masks_path.display()
-        );
+        println!("{}", r.summary_line());
         match &r.calibration {
             Some(c) => println!("  area prior from {}", c.display()),
             None if args.source == Source::Background || args.source == Source::Detector => println!(

@@ -560,6 +560,26 @@ pub fn rectify(b: &GroundBox, s: RectifyScales) -> GroundBox {
     }
 }
 
+/// A synthetic roadside camera for tests and benchmarks: the centre `h` metres above the ground
+/// frame's origin, looking `pitch` radians below the horizon towards `yaw` (counter-clockwise
+/// from x), focal length `f` pixels, principal point at the centre of a 1920 x 1080 image.
+pub fn synthetic_camera(h: f64, pitch: f64, yaw: f64, f: f64) -> Matrix3x4<f64> {
+    // Camera axes in the ground frame: x right, y down, z forward.
+    let fwd = Vector3::new(
+        yaw.cos() * pitch.cos(),
+        yaw.sin() * pitch.cos(),
+        -pitch.sin(),
+    );
+    let right = fwd.cross(&Vector3::z()).normalize();
+    let down = fwd.cross(&right);
+    let r = nalgebra::Matrix3::from_rows(&[right.transpose(), down.transpose(), fwd.transpose()]);
+    let k = nalgebra::Matrix3::new(f, 0.0, 960.0, 0.0, f, 540.0, 0.0, 0.0, 1.0);
+    let mut rt = Matrix3x4::zeros();
+    rt.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+    rt.set_column(3, &(-r * Vector3::new(0.0, 0.0, h)));
+    k * rt
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -567,25 +587,20 @@ mod tests {
     use nalgebra::Matrix3;
     use rand::{Rng, SeedableRng};
 
-    /// A roadside camera: height `h`, looking down by `pitch` towards `yaw`, focal `f`, 1080p.
     fn camera(h: f64, pitch: f64, yaw: f64, f: f64) -> (Matrix3x4<f64>, Vector2<f64>) {
-        // Camera axes in the ground frame: x right, y down, z forward.
-        let fwd = Vector3::new(
-            yaw.cos() * pitch.cos(),
-            yaw.sin() * pitch.cos(),
-            -pitch.sin(),
-        );
-        let right = fwd.cross(&Vector3::z()).normalize();
-        let down = fwd.cross(&right);
-        let r_cam_from_ground =
-            Matrix3::from_rows(&[right.transpose(), down.transpose(), fwd.transpose()]);
-        let c = Vector3::new(0.0, 0.0, h);
-        let k = Matrix3::new(f, 0.0, 960.0, 0.0, f, 540.0, 0.0, 0.0, 1.0);
-        let mut rt = Matrix3x4::zeros();
-        rt.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&r_cam_from_ground);
-        rt.set_column(3, &(-r_cam_from_ground * c));
-        (k * rt, Vector2::new(0.0, 0.0))
+        (synthetic_camera(h, pitch, yaw, f), Vector2::zeros())
+    }
+
+    /// The corners' projections when all of them fall inside a 1080p image.
+    fn inside_image(p: &Matrix3x4<f64>, b: &GroundBox) -> Option<Vec<Vector2<f64>>> {
+        let px: Vec<Vector2<f64>> = b
+            .corners()
+            .iter()
+            .map(|c| project(p, c))
+            .collect::<Option<_>>()?;
+        (!px.iter()
+            .any(|q| q.x < 0.0 || q.y < 0.0 || q.x > 1919.0 || q.y > 1079.0))
+        .then_some(px)
     }
 
     const TEMPLATES: [[f64; 3]; 3] = [[0.6, 0.6, 1.7], [4.5, 1.8, 1.5], [12.0, 2.5, 3.2]];
@@ -631,17 +646,9 @@ mod tests {
                 },
                 height_m: rng.gen_range(1.2..3.8),
             };
-            let Some(px): Option<Vec<Vector2<f64>>> =
-                truth.corners().iter().map(|c| project(&p, c)).collect()
-            else {
+            let Some(px) = inside_image(&p, &truth) else {
                 continue;
             };
-            if px
-                .iter()
-                .any(|q| q.x < 0.0 || q.y < 0.0 || q.x > 1919.0 || q.y > 1079.0)
-            {
-                continue;
-            }
             let hull = convex_hull(&px);
             let fit = match construct_box(&p, &hull, truth.heading_rad, cam_xy, &TEMPLATES) {
                 Ok(f) => f,
@@ -760,17 +767,9 @@ mod tests {
                 width_m: rng.gen_range(1.6..2.2),
                 height_m: rng.gen_range(1.3..2.2),
             };
-            let Some(px): Option<Vec<Vector2<f64>>> =
-                truth.corners().iter().map(|c| project(&p, c)).collect()
-            else {
+            let Some(px) = inside_image(&p, &truth) else {
                 continue;
             };
-            if px
-                .iter()
-                .any(|q| q.x < 0.0 || q.y < 0.0 || q.x > 1919.0 || q.y > 1079.0)
-            {
-                continue;
-            }
             let hull = convex_hull(&px);
             let fit = match construct_box_any_heading(&p, &hull, cam_xy, &TEMPLATES) {
                 Ok(f) => f,

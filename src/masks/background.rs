@@ -452,30 +452,23 @@ impl BackgroundModel {
             let out: &mut [u8] = bin.data_typed_mut().map_err(cv_err)?;
             sandwich_shadows(labels, c, out, self.proc.0 as usize, self.proc.1 as usize);
         }
-        let mut opened = Mat::default();
-        imgproc::morphology_ex(
-            &bin,
-            &mut opened,
-            imgproc::MORPH_OPEN,
-            &self.open_kernel,
-            cv::Point::new(-1, -1),
-            1,
-            cv::BORDER_CONSTANT,
-            border,
-        )
-        .map_err(cv_err)?;
-        let mut closed = Mat::default();
-        imgproc::morphology_ex(
-            &opened,
-            &mut closed,
-            imgproc::MORPH_CLOSE,
-            &self.close_kernel,
-            cv::Point::new(-1, -1),
-            1,
-            cv::BORDER_CONSTANT,
-            border,
-        )
-        .map_err(cv_err)?;
+        let morph = |src: &Mat, op: i32, kernel: &Mat| -> Result<Mat, MaskError> {
+            let mut out = Mat::default();
+            imgproc::morphology_ex(
+                src,
+                &mut out,
+                op,
+                kernel,
+                cv::Point::new(-1, -1),
+                1,
+                cv::BORDER_CONSTANT,
+                border,
+            )
+            .map_err(cv_err)?;
+            Ok(out)
+        };
+        let opened = morph(&bin, imgproc::MORPH_OPEN, &self.open_kernel)?;
+        let closed = morph(&opened, imgproc::MORPH_CLOSE, &self.close_kernel)?;
         // Holes: background not reachable from outside the image.
         let mut padded = Mat::default();
         cv::copy_make_border(

@@ -554,10 +554,22 @@ impl YoloSeg {
         Ok(out)
     }
 
-    fn label_kind(&self, class_index: usize) -> (String, LabelKind) {
-        let name = self.names[class_index].clone();
-        let kind = self.opts.classes.lookup(&name);
-        (name, kind)
+    /// A detection with its mask as an instance, with what its label stands for (riders are
+    /// resolved afterwards by [`super::merge_riders`]).
+    fn labelled(&self, d: &Detection, mask: CropMask) -> (LabelKind, Instance) {
+        let label = self.names[d.class_index].clone();
+        let kind = self.opts.classes.lookup(&label);
+        (
+            kind,
+            Instance {
+                class: None,
+                label,
+                score: d.score,
+                mask,
+                track_id: None,
+                provenance: Provenance::Single,
+            },
+        )
     }
 }
 
@@ -593,18 +605,7 @@ impl MaskSource for YoloSeg {
             let Some(mask) = m.or_else(|| box_mask(&b, frame.width, frame.height)) else {
                 continue;
             };
-            let (label, kind) = self.label_kind(d.class_index);
-            labelled.push((
-                kind,
-                Instance {
-                    class: None,
-                    label,
-                    score: d.score,
-                    mask,
-                    track_id: None,
-                    provenance: Provenance::Single,
-                },
-            ));
+            labelled.push(self.labelled(&d, mask));
         }
         Ok(super::merge_riders(labelled))
     }
@@ -639,18 +640,7 @@ impl MaskSource for DetectorWithBackground {
             let bb = bm.bbox;
             let mask = CropMask::from_fn(bb, |x, y| fg.iter().any(|f| f.mask.get(x, y)));
             let Some(mask) = mask else { continue };
-            let (label, kind) = self.detector.label_kind(d.class_index);
-            labelled.push((
-                kind,
-                Instance {
-                    class: None,
-                    label,
-                    score: d.score,
-                    mask,
-                    track_id: None,
-                    provenance: Provenance::Single,
-                },
-            ));
+            labelled.push(self.detector.labelled(&d, mask));
         }
         Ok(super::merge_riders(labelled))
     }

@@ -194,6 +194,25 @@ pub struct CameraMasks {
     pub summary: RunSummary,
 }
 
+impl CameraMasks {
+    /// One line for the terminal.
+    pub fn summary_line(&self) -> String {
+        let s = &self.summary;
+        format!(
+            "{}: {} instances in {} frames ({:.1} per frame), {} split parts, {} unsplit, {} riders; {:.1} ms per frame in the source -> {}",
+            self.camera,
+            s.instances,
+            s.frames,
+            s.instances as f64 / s.frames.max(1) as f64,
+            s.split_parts,
+            s.unsplit,
+            s.riders,
+            1e3 * s.masks_s / s.frames.max(1) as f64,
+            self.masks_path.display()
+        )
+    }
+}
+
 fn background_model(
     w: u32,
     h: u32,
