@@ -101,60 +101,88 @@ fn boxes_of_simulated_road_users_per_class() {
                 // Heading of the truth (front-left minus rear-left), in the calibration's frame.
                 let heading = (c[0][1] - c[1][1]).atan2(c[0][0] - c[1][0]);
                 let class = truth.class;
-                let tally = tallies.entry(class.name()).or_default();
-                tally.n += 1;
-                let Ok(b) = box_of(&instances, i, cal, Some(heading), &opts) else {
-                    tally.flagged += 1;
-                    continue;
+                // Road users on the sidewalk stand 0.15 m above the road plane the calibration
+                // lifts to (the height field of the static stage is not used yet): listed apart.
+                let ctr = truth.center_xy();
+                let road_z = cal
+                    .plane
+                    .z_at(ctr[0] - cal.world_offset.x, ctr[1] - cal.world_offset.y)
+                    + cal.world_offset.z;
+                let raised = truth.z - road_z > 0.08;
+                let name: &'static str = match (class.name(), raised) {
+                    ("pedestrian", true) => "pedestrian (sidewalk)",
+                    ("pedestrian", false) => "pedestrian (road)",
+                    (n, _) => n,
                 };
-                // Exact masks of fully visible road users: touching a neighbour's mask does not
-                // hide anything here, so only a poor fit or the border keep a box out.
-                if b.flags
-                    .iter()
-                    .any(|f| !matches!(f, roadtwin::boxes::BoxFlag::Occluded))
-                {
-                    tally.flagged += 1;
-                    continue;
-                }
-                // The paper's localisation error: the four bottom vertices, best correspondence.
-                let ours: Vec<[f64; 2]> = b.footprint_world.iter().map(|p| [p[0], p[1]]).collect();
-                let mut best = f64::INFINITY;
-                for shift in 0..4 {
-                    for rev in [false, true] {
-                        let mut s = 0.0;
-                        for (j, cj) in c.iter().enumerate() {
-                            let o = if rev {
-                                (4 + shift - j) % 4
-                            } else {
-                                (shift + j) % 4
-                            };
-                            s += ((ours[o][0] - cj[0]).powi(2) + (ours[o][1] - cj[1]).powi(2))
-                                .sqrt();
-                        }
-                        best = best.min(s / 4.0);
+                // Sidewalk pedestrians again with the true ground height (what the static stage's
+                // height field will give).
+                let variants: Vec<(&'static str, Option<f64>)> = if raised {
+                    vec![
+                        (name, None),
+                        ("pedestrian (sidewalk, true z)", Some(truth.z)),
+                    ]
+                } else {
+                    vec![(name, None)]
+                };
+                for (name, ground_z) in variants {
+                    let tally = tallies.entry(name).or_default();
+                    tally.n += 1;
+                    let Ok(b) = box_of(&instances, i, cal, Some(heading), ground_z, &opts) else {
+                        tally.flagged += 1;
+                        continue;
+                    };
+                    // Exact masks of fully visible road users: touching a neighbour's mask does not
+                    // hide anything here, so only a poor fit or the border keep a box out.
+                    if b.flags
+                        .iter()
+                        .any(|f| !matches!(f, roadtwin::boxes::BoxFlag::Occluded))
+                    {
+                        tally.flagged += 1;
+                        continue;
                     }
+                    // The paper's localisation error: the four bottom vertices, best correspondence.
+                    let ours: Vec<[f64; 2]> =
+                        b.footprint_world.iter().map(|p| [p[0], p[1]]).collect();
+                    let mut best = f64::INFINITY;
+                    for shift in 0..4 {
+                        for rev in [false, true] {
+                            let mut s = 0.0;
+                            for (j, cj) in c.iter().enumerate() {
+                                let o = if rev {
+                                    (4 + shift - j) % 4
+                                } else {
+                                    (shift + j) % 4
+                                };
+                                s += ((ours[o][0] - cj[0]).powi(2) + (ours[o][1] - cj[1]).powi(2))
+                                    .sqrt();
+                            }
+                            best = best.min(s / 4.0);
+                        }
+                    }
+                    tally.vertex_cm.push(100.0 * best);
+                    let len = ((c[0][0] - c[1][0]).powi(2) + (c[0][1] - c[1][1]).powi(2)).sqrt();
+                    let wid = ((c[1][0] - c[2][0]).powi(2) + (c[1][1] - c[2][1]).powi(2)).sqrt();
+                    tally.rel_l.push((b.ground_box.length_m - len).abs() / len);
+                    tally.rel_w.push((b.ground_box.width_m - wid).abs() / wid);
+                    tally
+                        .rel_h
+                        .push((b.ground_box.height_m - truth.height_m).abs() / truth.height_m);
+                    tally.bias.push([
+                        (b.constructed.length_m - len) / len,
+                        (b.constructed.width_m - wid) / wid,
+                        (b.constructed.height_m - truth.height_m) / truth.height_m,
+                    ]);
                 }
-                tally.vertex_cm.push(100.0 * best);
-                let len = ((c[0][0] - c[1][0]).powi(2) + (c[0][1] - c[1][1]).powi(2)).sqrt();
-                let wid = ((c[1][0] - c[2][0]).powi(2) + (c[1][1] - c[2][1]).powi(2)).sqrt();
-                tally.rel_l.push((b.ground_box.length_m - len).abs() / len);
-                tally.rel_w.push((b.ground_box.width_m - wid).abs() / wid);
-                tally
-                    .rel_h
-                    .push((b.ground_box.height_m - truth.height_m).abs() / truth.height_m);
-                tally.bias.push([
-                    (b.constructed.length_m - len) / len,
-                    (b.constructed.width_m - wid) / wid,
-                    (b.constructed.height_m - truth.height_m) / truth.height_m,
-                ]);
             }
         }
     }
-    println!("class         n  flagged  vertex mean / max cm   length %  width %  height %");
+    println!(
+        "class                  n  flagged  vertex mean / max cm   length %  width %  height %"
+    );
     for (name, t) in &tallies {
         let max = t.vertex_cm.iter().copied().fold(0.0, f64::max);
         println!(
-            "{name:<12} {:>3} {:>8}  {:>8.1} / {:>6.1}      {:>6.1}   {:>6.1}   {:>6.1}",
+            "{name:<29} {:>3} {:>8}  {:>8.1} / {:>6.1}      {:>6.1}   {:>6.1}   {:>6.1}",
             t.n,
             t.flagged,
             mean(&t.vertex_cm),

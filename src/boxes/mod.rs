@@ -186,11 +186,16 @@ fn touches(a: &Instance, b: &Instance) -> bool {
 
 /// The box of instance `index` of a frame's `instances`. `heading_rad` is the road user's own
 /// heading (from its track) in the calibration's frame, else the traffic direction is used.
+/// `ground_z_world` is the height of the ground under the road user (world CRS) when a height
+/// field gives it (a pedestrian on a sidewalk stands a curb above the road plane: lifted onto the
+/// road plane, its feet land 0.15 m x range / camera height too far away); else the
+/// calibration's ground plane is used.
 pub fn box_of(
     instances: &[Instance],
     index: usize,
     cal: &Calibration,
     heading_rad: Option<f64>,
+    ground_z_world: Option<f64>,
     opts: &BoxOptions,
 ) -> Result<RoadUserBox, BoxError> {
     let inst = &instances[index];
@@ -231,9 +236,10 @@ pub fn box_of(
             (fit, outline, false)
         })
     };
-    let (first, _, _) = fit_at(z_first)?;
+    let z_given = ground_z_world.map(|z| z - cal.world_offset.z);
+    let (first, _, _) = fit_at(z_given.unwrap_or(z_first))?;
     let c = first.ground_box.center;
-    let z0 = cal.plane.z_at(c.x, c.y);
+    let z0 = z_given.unwrap_or_else(|| cal.plane.z_at(c.x, c.y));
     let (fit, outline_px, searched) = fit_at(z0)?;
     let gb = fit.ground_box;
     let (class, class_source) = match inst.class {
@@ -252,7 +258,8 @@ pub fn box_of(
     let corners = rect.corners();
     let footprint_world = [0, 1, 2, 3].map(|i| {
         let p = corners[i];
-        [p.x + off.x, p.y + off.y, cal.plane.z_at(p.x, p.y) + off.z]
+        let z = z_given.unwrap_or_else(|| cal.plane.z_at(p.x, p.y));
+        [p.x + off.x, p.y + off.y, z + off.z]
     });
     let mut flags = Vec::new();
     let (w, h) = (
