@@ -177,7 +177,7 @@ fn boxes_of_simulated_road_users_per_class() {
         }
     }
     println!(
-        "class                  n  flagged  vertex mean / max cm   length %  width %  height %"
+        "class                          n  flagged  vertex mean / max cm   length %  width %  height %"
     );
     for (name, t) in &tallies {
         let max = t.vertex_cm.iter().copied().fold(0.0, f64::max);
