@@ -568,15 +568,20 @@ impl BackgroundModel {
                 st.rejected_large += 1;
                 continue;
             }
-            let suspicious =
-                area_full > 1.3 * large || (area_full > 1.2 * car && blob.solidity() < 0.8);
+            let solidity = blob.solidity();
+            let suspicious = area_full > 1.3 * large || (area_full > 1.2 * car && solidity < 0.8);
             if self.opts.split_blobs && area_full > 2.0 * small {
                 let plausible = |a: usize, x: f64, y: f64| {
                     prior
                         .at(x * f, y * f)
                         .is_some_and(|p| a as f64 * s2 >= 0.8 * p[0].max(0.1 * p[1]))
                 };
-                let parts = blob.split(&plausible);
+                // A convex blob has no neck to split at.
+                let parts = if solidity < 0.9 {
+                    blob.split(&plausible)
+                } else {
+                    vec![blob.clone()]
+                };
                 if parts.len() > 1 {
                     st.split += 1;
                     let k = parts.len() as u32;
@@ -695,25 +700,22 @@ impl BackgroundModel {
         let f = self.opts.scale.factor();
         let (pw, _) = self.proc;
         let b = blob.bbox;
-        if f == 1 {
-            let set: std::collections::HashSet<u32> = blob.pixels.iter().copied().collect();
-            return CropMask::from_fn(b, |x, y| set.contains(&(y * pw + x)));
-        }
         // The blob's mask with a one-pixel margin, as 0/1.
         let (x0, y0) = (b.x0 as i64 - 1, b.y0 as i64 - 1);
-        let (bw, bh) = ((b.x1 - b.x0 + 3) as i64, (b.y1 - b.y0 + 3) as i64);
-        let mut m = vec![0u8; (bw * bh) as usize];
+        let (bw, bh) = ((b.x1 - b.x0 + 3) as usize, (b.y1 - b.y0 + 3) as usize);
+        let mut m = vec![0f32; bw * bh];
         for &p in &blob.pixels {
             let (x, y) = ((p % pw) as i64, (p / pw) as i64);
-            m[((y - y0) * bw + (x - x0)) as usize] = 1;
+            m[(y - y0) as usize * bw + (x - x0) as usize] = 1.0;
         }
-        let at = |x: i64, y: i64| -> f32 {
-            if x < 0 || y < 0 || x >= bw || y >= bh {
-                0.0
-            } else {
-                m[(y * bw + x) as usize] as f32
-            }
-        };
+        if f == 1 {
+            let (w, h) = (b.x1 - b.x0 + 1, b.y1 - b.y0 + 1);
+            let bits = (0..h as usize)
+                .flat_map(|r| (0..w as usize).map(move |c| (r, c)))
+                .map(|(r, c)| m[(r + 1) * bw + c + 1] > 0.0)
+                .collect();
+            return CropMask::from_bits(b, bits);
+        }
         let (w, h) = self.size;
         let fb = PixelBox {
             x0: (b.x0 * f).saturating_sub(f / 2),
@@ -721,18 +723,35 @@ impl BackgroundModel {
             x1: ((b.x1 + 1) * f + f / 2).min(w - 1),
             y1: ((b.y1 + 1) * f + f / 2).min(h - 1),
         };
+        // Separable bilinear taps: per full-resolution column and row, the processing cell (in
+        // the margin-padded window, clamped) and the fraction towards the next one.
         let ff = f as f32;
-        CropMask::from_fn(fb, |x, y| {
-            // Processing-pixel coordinates of the full pixel's centre.
-            let sx = (x as f32 + 0.5) / ff - 0.5 - x0 as f32;
-            let sy = (y as f32 + 0.5) / ff - 0.5 - y0 as f32;
-            let (ix, iy) = (sx.floor(), sy.floor());
-            let (tx, ty) = (sx - ix, sy - iy);
-            let (ix, iy) = (ix as i64, iy as i64);
-            let v = (1.0 - ty) * ((1.0 - tx) * at(ix, iy) + tx * at(ix + 1, iy))
-                + ty * ((1.0 - tx) * at(ix, iy + 1) + tx * at(ix + 1, iy + 1));
-            v >= 0.5
-        })
+        let taps = |n0: u32, n1: u32, origin: i64, size: usize| -> Vec<(usize, usize, f32)> {
+            (n0..=n1)
+                .map(|v| {
+                    let s = (v as f32 + 0.5) / ff - 0.5 - origin as f32;
+                    let i = s.floor();
+                    let t = s - i;
+                    let clamp = |k: i64| k.clamp(0, size as i64 - 1) as usize;
+                    (clamp(i as i64), clamp(i as i64 + 1), t)
+                })
+                .collect()
+        };
+        let cols = taps(fb.x0, fb.x1, x0, bw);
+        let rows = taps(fb.y0, fb.y1, y0, bh);
+        let fw = cols.len();
+        let mut bits = vec![false; fw * rows.len()];
+        let mut line = vec![0f32; bw];
+        for (r, &(ia, ib, ty)) in rows.iter().enumerate() {
+            let (ra, rb) = (&m[ia * bw..(ia + 1) * bw], &m[ib * bw..(ib + 1) * bw]);
+            for ((o, a), c) in line.iter_mut().zip(ra).zip(rb) {
+                *o = (1.0 - ty) * a + ty * c;
+            }
+            for (o, &(ja, jb, tx)) in bits[r * fw..(r + 1) * fw].iter_mut().zip(&cols) {
+                *o = (1.0 - tx) * line[ja] + tx * line[jb] >= 0.5;
+            }
+        }
+        CropMask::from_bits(fb, bits)
     }
 }
 

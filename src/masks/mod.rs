@@ -89,6 +89,43 @@ impl CropMask {
         Some(CropMask { bbox: tight, bits })
     }
 
+    /// A mask from its bits (row-major inside `bbox`), the box tightened; `None` when empty.
+    pub fn from_bits(bbox: PixelBox, bits: Vec<bool>) -> Option<CropMask> {
+        let w = (bbox.x1 - bbox.x0 + 1) as usize;
+        assert_eq!(bits.len(), w * (bbox.y1 - bbox.y0 + 1) as usize);
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        for (r, row) in bits.chunks_exact(w).enumerate() {
+            if let Some(first) = row.iter().position(|b| *b) {
+                let last = row.iter().rposition(|b| *b).expect("a set bit");
+                x0 = x0.min(first);
+                x1 = x1.max(last);
+                y0 = y0.min(r);
+                y1 = r;
+            }
+        }
+        if x0 == usize::MAX {
+            return None;
+        }
+        let full = CropMask { bbox, bits };
+        let tight = PixelBox {
+            x0: bbox.x0 + x0 as u32,
+            y0: bbox.y0 + y0 as u32,
+            x1: bbox.x0 + x1 as u32,
+            y1: bbox.y0 + y1 as u32,
+        };
+        if tight == bbox {
+            return Some(full);
+        }
+        let mut out = Vec::with_capacity((x1 - x0 + 1) * (y1 - y0 + 1));
+        for r in y0..=y1 {
+            out.extend_from_slice(&full.bits[r * w + x0..=r * w + x1]);
+        }
+        Some(CropMask {
+            bbox: tight,
+            bits: out,
+        })
+    }
+
     /// The set pixels of an RLE mask.
     pub fn from_rle(rle: &Rle) -> Option<CropMask> {
         let bbox = rle.bbox()?;
@@ -529,7 +566,28 @@ mod tests {
         assert_eq!(a.intersection(&b), 50);
         assert!((a.iou(&b) - 50.0 / 150.0).abs() < 1e-12);
         assert_eq!(a.union(&b).area(), 150);
-        // from_fn tightens the box.
+        // from_bits and from_fn tighten the box.
+        let bits: Vec<bool> = (0..100).map(|i| i % 10 == 3 && i / 10 > 6).collect();
+        let d = CropMask::from_bits(
+            PixelBox {
+                x0: 0,
+                y0: 0,
+                x1: 9,
+                y1: 9,
+            },
+            bits,
+        )
+        .unwrap();
+        assert_eq!(
+            d.bbox,
+            PixelBox {
+                x0: 3,
+                y0: 7,
+                x1: 3,
+                y1: 9
+            }
+        );
+        assert_eq!(d.area(), 3);
         let c = CropMask::from_fn(
             PixelBox {
                 x0: 0,
