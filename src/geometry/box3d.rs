@@ -168,6 +168,78 @@ pub enum BoxError {
     BehindCamera,
 }
 
+/// The six target lines of a silhouette for one heading: the pencil of each of the box's
+/// vanishing points and the positions of the silhouette's two tangent points across it.
+struct Tangents<'a> {
+    image_from_ground: &'a Matrix3x4<f64>,
+    heading_rad: f64,
+    pencils: Vec<Pencil>,
+    targets: [f64; 6],
+}
+
+impl<'a> Tangents<'a> {
+    fn new(
+        image_from_ground: &'a Matrix3x4<f64>,
+        hull: &[Vector2<f64>],
+        heading_rad: f64,
+    ) -> Result<Tangents<'a>, BoxError> {
+        if hull.len() < 3 {
+            return Err(BoxError::TooFewPoints);
+        }
+        let centroid = hull.iter().sum::<Vector2<f64>>() / hull.len() as f64;
+        let mut pencils = Vec::with_capacity(3);
+        let mut targets = [0.0; 6];
+        for (i, vp) in box_vanishing_points(image_from_ground, heading_rad)
+            .iter()
+            .enumerate()
+        {
+            if let Some(v) = vp.to_euclidean() {
+                if super::polygon::convex_contains(hull, v) {
+                    return Err(BoxError::VanishingPointInside);
+                }
+            }
+            let pencil = Pencil::new(vp, centroid).ok_or(BoxError::VanishingPointInside)?;
+            let (lo, hi) = pencil.extremes(hull);
+            targets[2 * i] = pencil.measure(&hull[lo]);
+            targets[2 * i + 1] = pencil.measure(&hull[hi]);
+            pencils.push(pencil);
+        }
+        Ok(Tangents {
+            image_from_ground,
+            heading_rad,
+            pencils,
+            targets,
+        })
+    }
+
+    /// The six residuals of a box with `q` = (centre x, y, length, width, height); `None` when a
+    /// corner is behind the camera.
+    fn residuals(&self, q: &[f64; 5]) -> Option<[f64; 6]> {
+        let b = GroundBox {
+            center: Vector2::new(q[0], q[1]),
+            heading_rad: self.heading_rad,
+            length_m: q[2],
+            width_m: q[3],
+            height_m: q[4],
+        };
+        let mut px = [Vector2::zeros(); 8];
+        for (k, c) in b.corners().iter().enumerate() {
+            px[k] = project(self.image_from_ground, c)?;
+        }
+        let mut r = [0.0; 6];
+        for (i, p) in self.pencils.iter().enumerate() {
+            let (lo, hi) = p.extremes(&px);
+            r[2 * i] = p.measure(&px[lo]) - self.targets[2 * i];
+            r[2 * i + 1] = p.measure(&px[hi]) - self.targets[2 * i + 1];
+        }
+        Some(r)
+    }
+}
+
+fn params(b: &GroundBox) -> [f64; 5] {
+    [b.center.x, b.center.y, b.length_m, b.width_m, b.height_m]
+}
+
 /// Fits a box of the given heading to a silhouette's convex hull (ideal pixels), from a starting
 /// box (see [`initial_boxes`]).
 pub fn fit_box(
@@ -176,52 +248,13 @@ pub fn fit_box(
     heading_rad: f64,
     start: &GroundBox,
 ) -> Result<BoxFit, BoxError> {
-    if hull.len() < 3 {
-        return Err(BoxError::TooFewPoints);
-    }
-    let centroid = hull.iter().sum::<Vector2<f64>>() / hull.len() as f64;
-    let vps = box_vanishing_points(image_from_ground, heading_rad);
-    let mut pencils = Vec::with_capacity(3);
-    let mut targets = Vec::with_capacity(6);
-    for vp in &vps {
-        if let Some(v) = vp.to_euclidean() {
-            if super::polygon::convex_contains(hull, v) {
-                return Err(BoxError::VanishingPointInside);
-            }
-        }
-        let pencil = Pencil::new(vp, centroid).ok_or(BoxError::VanishingPointInside)?;
-        let (lo, hi) = pencil.extremes(hull);
-        targets.push(pencil.measure(&hull[lo]));
-        targets.push(pencil.measure(&hull[hi]));
-        pencils.push(pencil);
-    }
-    let residuals = |q: &[f64; 5]| -> Option<[f64; 6]> {
-        let b = GroundBox {
-            center: Vector2::new(q[0], q[1]),
-            heading_rad,
-            length_m: q[2],
-            width_m: q[3],
-            height_m: q[4],
-        };
-        let mut px = [Vector2::zeros(); 8];
-        for (k, c) in b.corners().iter().enumerate() {
-            px[k] = project(image_from_ground, c)?;
-        }
-        let mut r = [0.0; 6];
-        for (i, p) in pencils.iter().enumerate() {
-            let (lo, hi) = p.extremes(&px);
-            r[2 * i] = p.measure(&px[lo]) - targets[2 * i];
-            r[2 * i + 1] = p.measure(&px[hi]) - targets[2 * i + 1];
-        }
-        Some(r)
-    };
-    let mut q = [
-        start.center.x,
-        start.center.y,
-        start.length_m,
-        start.width_m,
-        start.height_m,
-    ];
+    fit_tangents(&Tangents::new(image_from_ground, hull, heading_rad)?, start)
+}
+
+fn fit_tangents(tangents: &Tangents, start: &GroundBox) -> Result<BoxFit, BoxError> {
+    let heading_rad = tangents.heading_rad;
+    let residuals = |q: &[f64; 5]| tangents.residuals(q);
+    let mut q = params(start);
     let cost = |r: &[f64; 6]| r.iter().map(|v| v * v).sum::<f64>();
     let mut r = residuals(&q).ok_or(BoxError::BehindCamera)?;
     let mut c = cost(&r);
@@ -293,29 +326,6 @@ pub fn fit_box(
     })
 }
 
-/// The tangent-line RMS of a box as it is (no fitting).
-fn initial_rms(
-    image_from_ground: &Matrix3x4<f64>,
-    hull: &[Vector2<f64>],
-    heading_rad: f64,
-    b: &GroundBox,
-) -> Option<f64> {
-    let centroid = hull.iter().sum::<Vector2<f64>>() / hull.len() as f64;
-    let mut px = [Vector2::zeros(); 8];
-    for (k, c) in b.corners().iter().enumerate() {
-        px[k] = project(image_from_ground, c)?;
-    }
-    let mut sum = 0.0;
-    for vp in box_vanishing_points(image_from_ground, heading_rad) {
-        let p = Pencil::new(&vp, centroid)?;
-        let (lo, hi) = p.extremes(hull);
-        let (blo, bhi) = p.extremes(&px);
-        sum += (p.measure(&px[blo]) - p.measure(&hull[lo])).powi(2)
-            + (p.measure(&px[bhi]) - p.measure(&hull[hi])).powi(2);
-    }
-    Some((sum / 6.0).sqrt())
-}
-
 /// Ground point seen at an ideal pixel (`z = 0`); `None` at or above the horizon.
 pub fn ground_point(image_from_ground: &Matrix3x4<f64>, px: Vector2<f64>) -> Option<Vector2<f64>> {
     let h = nalgebra::Matrix3::from_columns(&[
@@ -374,11 +384,14 @@ pub fn construct_box(
     if starts.is_empty() {
         return Err(BoxError::BehindCamera);
     }
+    let tangents = Tangents::new(image_from_ground, hull, heading_rad)?;
     // Order the starts by their initial residual (a fit with no iterations).
     let mut scored: Vec<(f64, &GroundBox)> = starts
         .iter()
         .map(|s| {
-            let r = initial_rms(image_from_ground, hull, heading_rad, s).unwrap_or(f64::INFINITY);
+            let r = tangents
+                .residuals(&params(s))
+                .map_or(f64::INFINITY, |r| r.iter().map(|v| v * v).sum::<f64>());
             (r, s)
         })
         .collect();
@@ -386,7 +399,7 @@ pub fn construct_box(
     let mut best: Option<BoxFit> = None;
     let mut last_err = BoxError::BehindCamera;
     for (_, s) in scored {
-        match fit_box(image_from_ground, hull, heading_rad, s) {
+        match fit_tangents(&tangents, s) {
             Ok(f) => {
                 if best.is_none_or(|b| f.rms_px < b.rms_px) {
                     best = Some(f);

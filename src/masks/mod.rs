@@ -56,37 +56,11 @@ impl CropMask {
     /// The pixels of `bbox` for which `is_set(x, y)` holds, with the box tightened to them;
     /// `None` when none is set.
     pub fn from_fn(bbox: PixelBox, mut is_set: impl FnMut(u32, u32) -> bool) -> Option<CropMask> {
-        let (w, h) = (bbox.x1 - bbox.x0 + 1, bbox.y1 - bbox.y0 + 1);
-        let mut bits = Vec::with_capacity((w * h) as usize);
-        let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
-        for y in bbox.y0..=bbox.y1 {
-            for x in bbox.x0..=bbox.x1 {
-                let b = is_set(x, y);
-                if b {
-                    x0 = x0.min(x);
-                    y0 = y0.min(y);
-                    x1 = x1.max(x);
-                    y1 = y1.max(y);
-                }
-                bits.push(b);
-            }
-        }
-        if x0 == u32::MAX {
-            return None;
-        }
-        let full = CropMask { bbox, bits };
-        let tight = PixelBox { x0, y0, x1, y1 };
-        if tight == bbox {
-            return Some(full);
-        }
-        let (tw, th) = (x1 - x0 + 1, y1 - y0 + 1);
-        let mut bits = Vec::with_capacity((tw * th) as usize);
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                bits.push(full.get(x, y));
-            }
-        }
-        Some(CropMask { bbox: tight, bits })
+        let bits = (bbox.y0..=bbox.y1)
+            .flat_map(|y| (bbox.x0..=bbox.x1).map(move |x| (x, y)))
+            .map(|(x, y)| is_set(x, y))
+            .collect();
+        CropMask::from_bits(bbox, bits)
     }
 
     /// A mask from its bits (row-major inside `bbox`), the box tightened; `None` when empty.

@@ -229,15 +229,7 @@ pub fn image_box(det: &Detection, lb: &Letterbox) -> [f64; 4] {
 
 /// A detection's mask on the image (see the module comment); `None` when empty.
 pub fn image_mask(det: &Detection, protos: &Prototypes, lb: &Letterbox) -> Option<CropMask> {
-    let bx = image_box(det, lb);
-    // Pixels whose centres lie in the box (Ultralytics' crop: x1 <= c < x2 on the input grid).
-    let x0 = bx[0].ceil().max(0.0) as u32;
-    let y0 = bx[1].ceil().max(0.0) as u32;
-    let x1 = ((bx[2].ceil() as i64 - 1).min(lb.src_w as i64 - 1)).max(0) as u32;
-    let y1 = ((bx[3].ceil() as i64 - 1).min(lb.src_h as i64 - 1)).max(0) as u32;
-    if x1 < x0 || y1 < y0 {
-        return None;
-    }
+    let PixelBox { x0, y0, x1, y1 } = pixels_in_box(&image_box(det, lb), lb.src_w, lb.src_h)?;
     let (pw, ph) = (protos.pw, protos.ph);
     let plane = pw * ph;
     // Logits on the prototype grid over the box's footprint (with a margin for interpolation).
@@ -293,9 +285,17 @@ pub fn image_mask(det: &Detection, protos: &Prototypes, lb: &Letterbox) -> Optio
             *o = (1.0 - tx) * row_vals[ja] + tx * row_vals[jb] > 0.0;
         }
     }
-    CropMask::from_fn(PixelBox { x0, y0, x1, y1 }, |x, y| {
-        bits[(y - y0) as usize * bw + (x - x0) as usize]
-    })
+    CropMask::from_bits(PixelBox { x0, y0, x1, y1 }, bits)
+}
+
+/// The pixels whose centres lie in a box `x1, y1, x2, y2` (image pixels; Ultralytics' crop:
+/// `x1 <= c < x2`), clipped to a `w x h` image; `None` when none does.
+fn pixels_in_box(b: &[f64; 4], w: u32, h: u32) -> Option<PixelBox> {
+    let x0 = b[0].ceil().max(0.0) as u32;
+    let y0 = b[1].ceil().max(0.0) as u32;
+    let x1 = (b[2].ceil() as i64 - 1).clamp(0, w as i64 - 1) as u32;
+    let y1 = (b[3].ceil() as i64 - 1).clamp(0, h as i64 - 1) as u32;
+    (x1 >= x0 && y1 >= y0).then_some(PixelBox { x0, y0, x1, y1 })
 }
 
 /// Parses Ultralytics' `names` metadata, a Python dict literal (`{0: 'person', 1: 'bicycle'}`).
@@ -575,11 +575,7 @@ impl YoloSeg {
 
 /// The filled box of a detector's detection, as a mask.
 fn box_mask(b: &[f64; 4], w: u32, h: u32) -> Option<CropMask> {
-    let x0 = b[0].ceil().max(0.0) as u32;
-    let y0 = b[1].ceil().max(0.0) as u32;
-    let x1 = (b[2].ceil() as i64 - 1).clamp(0, w as i64 - 1) as u32;
-    let y1 = (b[3].ceil() as i64 - 1).clamp(0, h as i64 - 1) as u32;
-    (x1 >= x0 && y1 >= y0).then(|| CropMask::from_fn(PixelBox { x0, y0, x1, y1 }, |_, _| true))?
+    CropMask::from_fn(pixels_in_box(b, w, h)?, |_, _| true)
 }
 
 impl MaskSource for YoloSeg {
@@ -634,10 +630,9 @@ impl MaskSource for DetectorWithBackground {
         let dets = self.detector.detect(frame)?;
         let mut labelled = Vec::with_capacity(dets.len());
         for (d, b, _) in dets {
-            let Some(bm) = box_mask(&b, frame.width, frame.height) else {
+            let Some(bb) = pixels_in_box(&b, frame.width, frame.height) else {
                 continue;
             };
-            let bb = bm.bbox;
             let mask = CropMask::from_fn(bb, |x, y| fg.iter().any(|f| f.mask.get(x, y)));
             let Some(mask) = mask else { continue };
             labelled.push(self.detector.labelled(&d, mask));
