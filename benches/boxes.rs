@@ -1,12 +1,31 @@
-//! 3D box construction per road user: the six tangent lines of a silhouette's convex hull fitted
-//! by a box of known heading (three starting templates, Levenberg-Marquardt).
+//! The box stage per road user.
+//!
+//! - `construct_box_cuboid`: the geometry alone, a cuboid's exact silhouette (six tangent lines,
+//!   Levenberg-Marquardt from the best of three starting sizes).
+//! - `silhouette_hull_car`: the convex hull of a mask's outline, undistorted.
+//! - `box_from_hull_car_track_heading`: construction with the class's shape model and size
+//!   prior, rectification and lifting, from the hull (issue 6's 20 us budget).
+//! - `box_of_*`: what the pipeline pays per road user: hull, box, and the mask's flags (border,
+//!   touching masks), on the simulator's exact masks of fully visible cars (1080p), over all of
+//!   them in turn. `track_heading`: the heading from the track and the class from the mask source (the
+//!   usual case); `unknown_class`: the background model's instances, fitted as a cuboid first to
+//!   find the class; `heading_search`: no heading at all (the search over a whole turn).
 //!
 //!     cargo bench --bench boxes
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector2;
-use roadtwin::geometry::box3d::{construct_box, project, synthetic_camera, GroundBox};
+use roadtwin::boxes::truth::{heading, Truth};
+use roadtwin::boxes::{box_from_hull, box_of, BoxOptions, GroundHeight};
+use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
+use roadtwin::calibration::Calibration;
+use roadtwin::domain::RoadUserClass;
+use roadtwin::formats::{coco, gt_tracks};
+use roadtwin::geometry::box3d::{construct_box, project, synthetic_camera, BoxModel, GroundBox};
 use roadtwin::geometry::polygon::convex_hull;
+use roadtwin::masks::{CropMask, Instance, Provenance};
+use roadtwin::scene::SceneBundle;
+use roadtwin::sim::{self, SimConfig};
 
 fn construct(c: &mut Criterion) {
     let p = synthetic_camera(8.0, 0.3, 0.4, 1400.0);
@@ -23,11 +42,142 @@ fn construct(c: &mut Criterion) {
         .map(|q| project(&p, q).unwrap())
         .collect();
     let hull = convex_hull(&px);
-    let templates = [[0.6, 0.6, 1.7], [4.5, 1.8, 1.5], [12.0, 2.5, 3.2]];
-    c.bench_function("construct_box_car_known_heading", |b| {
-        b.iter(|| construct_box(&p, &hull, car.heading_rad, Vector2::zeros(), &templates).unwrap())
+    let model = BoxModel::cuboid(&[[0.6, 0.6, 1.7], [4.5, 1.8, 1.5], [12.0, 2.5, 3.2]]);
+    c.bench_function("construct_box_cuboid", |b| {
+        b.iter(|| construct_box(&p, &model, &hull, car.heading_rad, Vector2::zeros()).unwrap())
     });
 }
 
-criterion_group!(benches, construct);
+/// Frames of fully visible cars: (instances of the frame, index of the car, its true heading).
+type Cases = Vec<(Vec<Instance>, usize, f64)>;
+
+fn simulated_cars() -> (Calibration, Cases) {
+    let dir = std::env::temp_dir().join(format!("roadtwin-bench-boxes-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = SimConfig {
+        seed: 2,
+        duration_s: 1.0,
+        cloud_points: 5_000,
+        gcp_count: 16,
+        gcp_max_depth_m: 18.0,
+        ..SimConfig::default()
+    };
+    let (scene, views) = sim::simulate(&cfg).unwrap();
+    sim::bundle::write_bundle(&scene, &views, &dir, &|_, _, _| {}).unwrap();
+    let bundle = SceneBundle::open(&dir).unwrap();
+    let cal = calibrate(
+        &bundle,
+        Some("cam1"),
+        &PipelineOptions {
+            use_video: false,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .remove(0)
+    .calibration;
+    let truth = Truth::new(&gt_tracks::read(&dir.join("gt/uav_tracks.csv")).unwrap());
+    let cam = &bundle.config.cameras[0];
+    let anns = coco::read(&bundle.resolve(cam.masks.as_deref().unwrap())).unwrap();
+    let mut cases = Vec::new();
+    for f in (0..30).step_by(5) {
+        let frame: Vec<_> = anns.iter().filter(|a| a.frame.0 == f).collect();
+        let instances: Vec<Instance> = frame
+            .iter()
+            .map(|a| {
+                let coco::Segmentation::Rle(r) = &a.segmentation else {
+                    panic!("simulator masks are RLE")
+                };
+                Instance {
+                    class: a.class(),
+                    label: String::new(),
+                    score: 1.0,
+                    mask: CropMask::from_rle(r).unwrap(),
+                    track_id: a.track_id,
+                    provenance: Provenance::Single,
+                }
+            })
+            .collect();
+        for (i, a) in frame.iter().enumerate() {
+            if a.class() == Some(RoadUserClass::Car)
+                && a.visible_fraction.unwrap_or(0.0) >= 0.99
+                && a.truncated == Some(false)
+            {
+                let t = cam.start_s + f as f64 / cam.fps.unwrap();
+                if let Some(s) = truth.at(a.track_id.unwrap(), t) {
+                    cases.push((instances.clone(), i, heading(&s)));
+                }
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(cases.len() >= 5, "only {} cars", cases.len());
+    (cal, cases)
+}
+
+fn whole_stage(c: &mut Criterion) {
+    let (cal, cases) = simulated_cars();
+    let opts = BoxOptions::default();
+    let mut k = 0;
+    c.bench_function("silhouette_hull_car", |b| {
+        b.iter(|| {
+            k = (k + 1) % cases.len();
+            let (inst, i, _) = &cases[k];
+            roadtwin::boxes::silhouette_hull(&inst[*i], &cal).unwrap()
+        })
+    });
+    let hulls: Vec<_> = cases
+        .iter()
+        .map(|(inst, i, h)| {
+            (
+                roadtwin::boxes::silhouette_hull(&inst[*i], &cal).unwrap(),
+                inst[*i].class,
+                *h,
+            )
+        })
+        .collect();
+    c.bench_function("box_from_hull_car_track_heading", |b| {
+        b.iter(|| {
+            k = (k + 1) % hulls.len();
+            let (hull, class, h) = &hulls[k];
+            box_from_hull(hull, *class, &cal, Some(*h), GroundHeight::Plane, &opts).unwrap()
+        })
+    });
+    c.bench_function("box_of_car_track_heading", |b| {
+        b.iter(|| {
+            k = (k + 1) % cases.len();
+            let (inst, i, h) = &cases[k];
+            box_of(inst, *i, &cal, Some(*h), GroundHeight::Plane, &opts).unwrap()
+        })
+    });
+    let unknown: Cases = cases
+        .iter()
+        .map(|(inst, i, h)| {
+            let mut v = inst.clone();
+            for x in &mut v {
+                x.class = None;
+            }
+            (v, *i, *h)
+        })
+        .collect();
+    c.bench_function("box_of_car_unknown_class", |b| {
+        b.iter(|| {
+            k = (k + 1) % unknown.len();
+            let (inst, i, h) = &unknown[k];
+            box_of(inst, *i, &cal, Some(*h), GroundHeight::Plane, &opts).unwrap()
+        })
+    });
+    let mut forced = opts.clone();
+    // Search every time (a turning car seen for the first time).
+    forced.search_outline_rel = -1.0;
+    c.bench_function("box_of_car_heading_search", |b| {
+        b.iter(|| {
+            k = (k + 1) % cases.len();
+            let (inst, i, _) = &cases[k];
+            box_of(inst, *i, &cal, None, GroundHeight::Plane, &forced).unwrap()
+        })
+    });
+}
+
+criterion_group!(benches, construct, whole_stage);
 criterion_main!(benches);

@@ -1,46 +1,51 @@
 //! The box stage on simulated scenes with realistic (non-cuboid) road users and default noise,
 //! measured the paper's way (Lu & Dai 2023, Tables 4-5): mean distance of the four bottom
 //! vertices to the truth, relative length, width and height errors, per class. Masks are the
-//! simulator's exact ones, the calibration comes from the GCPs, and the heading is the truth's
-//! (standing in for the tracker, issue 7).
+//! simulator's exact ones and the calibration comes from the GCPs. The heading is the truth's
+//! (standing in for the tracker, issue 7), except for the turning road users measured with the
+//! heading search.
 //!
-//! Issue 6's targets (cars <= 15 cm mean, sizes within 3 %) are NOT met yet: the six-line
-//! least-squares fit trades length for width and height on non-cuboid bodies (cars come out
-//! about 20 % short, 13 % wide and 13 % low before rectification) and is ill-conditioned for
-//! pedestrians. This test prints the table and guards what holds today.
+//! As the paper did with its Table 1, the rectification scales are fitted on one scene
+//! (`fit_scales`, what `roadtwin fit-scales` runs) and the accuracy is measured on others.
+//!
+//!     cargo test --release --test boxes -- --nocapture
 
-use roadtwin::boxes::{box_of, BoxOptions};
+use roadtwin::boxes::truth::{
+    fit_scales, measure_bundle, size, GroundSource, HeadingSource, Measured, Truth,
+};
+use roadtwin::boxes::{default_scales, BoxOptions};
 use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
-use roadtwin::domain::TrackId;
-use roadtwin::formats::coco;
-use roadtwin::masks::{CropMask, Instance, Provenance};
+use roadtwin::domain::RoadUserClass;
 use roadtwin::scene::SceneBundle;
-use roadtwin::sim::{self, SimConfig};
+use roadtwin::sim::{self, Preset, SimConfig};
 use std::collections::BTreeMap;
 
-#[derive(Default)]
-struct Tally {
-    n: usize,
-    flagged: usize,
-    vertex_cm: Vec<f64>,
-    rel_l: Vec<f64>,
-    rel_w: Vec<f64>,
-    rel_h: Vec<f64>,
-    /// Signed relative errors of the constructed (unrectified) box: length, width, height.
-    bias: Vec<[f64; 3]>,
+/// Measures every fully visible road user every `step`-th frame of a simulated scene, with the
+/// truth's heading and ground height (`raised`: standing above the road plane, on a sidewalk)
+/// and, for turning ones, also with the heading search.
+struct Scene {
+    straight: Vec<(Measured, bool)>,
+    searched: Vec<Measured>,
 }
 
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
-}
-
-#[test]
-fn boxes_of_simulated_road_users_per_class() {
-    let dir = std::env::temp_dir().join(format!("roadtwin-boxes-{}", std::process::id()));
+/// `duration_s` of video at `fps`.
+fn measure(
+    preset: Preset,
+    seed: u64,
+    (duration_s, fps): (f64, f64),
+    step: u32,
+    opts: &BoxOptions,
+) -> Scene {
+    let dir = std::env::temp_dir().join(format!(
+        "roadtwin-boxes-{}-{seed}-{preset:?}",
+        std::process::id()
+    ));
     let _ = std::fs::remove_dir_all(&dir);
     let cfg = SimConfig {
-        seed: 1,
-        duration_s: 3.0,
+        seed,
+        preset,
+        duration_s,
+        fps,
         cloud_points: 10_000,
         gcp_count: 16,
         gcp_max_depth_m: 18.0,
@@ -54,172 +59,262 @@ fn boxes_of_simulated_road_users_per_class() {
         None,
         &PipelineOptions {
             use_video: false,
-            traffic_heading_rad: Some(0.0),
             ..Default::default()
         },
     )
     .unwrap();
-    let index_of: BTreeMap<TrackId, usize> = (0..scene.traffic.trajectories.len())
-        .map(|k| (scene.track_id(k), k))
-        .collect();
-    let opts = BoxOptions::default();
-    let mut tallies: BTreeMap<&'static str, Tally> = BTreeMap::new();
-    for (ci, cam) in bundle.config.cameras.iter().enumerate() {
-        let cal = &cals[ci].calibration;
-        let anns = coco::read(&bundle.resolve(cam.masks.as_deref().unwrap())).unwrap();
-        let mut by_frame: BTreeMap<u32, Vec<&coco::MaskAnnotation>> = BTreeMap::new();
-        for a in &anns {
-            by_frame.entry(a.frame.0).or_default().push(a);
-        }
-        for (&f, frame_anns) in by_frame.iter().filter(|(f, _)| *f % 6 == 0) {
-            let t = scene.cameras[ci].frame_time_s(f);
-            let instances: Vec<Instance> = frame_anns
-                .iter()
-                .map(|a| {
-                    let coco::Segmentation::Rle(r) = &a.segmentation else {
-                        panic!()
-                    };
-                    Instance {
-                        class: a.class(),
-                        label: String::new(),
-                        score: 1.0,
-                        mask: CropMask::from_rle(r).unwrap(),
-                        track_id: a.track_id,
-                        provenance: Provenance::Single,
-                    }
-                })
-                .collect();
-            for (i, a) in frame_anns.iter().enumerate() {
-                if a.visible_fraction.unwrap_or(0.0) < 0.99 || a.truncated != Some(false) {
-                    continue;
-                }
-                let k = index_of[&a.track_id.unwrap()];
-                let Some(truth) = scene.footprint_at(k, t) else {
-                    continue;
-                };
-                let c = truth.corners_xy;
-                // Heading of the truth (front-left minus rear-left), in the calibration's frame.
-                let heading = (c[0][1] - c[1][1]).atan2(c[0][0] - c[1][0]);
-                let class = truth.class;
-                // Road users on the sidewalk stand 0.15 m above the road plane the calibration
-                // lifts to (the height field of the static stage is not used yet): listed apart.
-                let ctr = truth.center_xy();
-                let road_z = cal
-                    .plane
-                    .z_at(ctr[0] - cal.world_offset.x, ctr[1] - cal.world_offset.y)
-                    + cal.world_offset.z;
-                let raised = truth.z - road_z > 0.08;
-                let name: &'static str = match (class.name(), raised) {
-                    ("pedestrian", true) => "pedestrian (sidewalk)",
-                    ("pedestrian", false) => "pedestrian (road)",
-                    (n, _) => n,
-                };
-                // Sidewalk pedestrians again with the true ground height (what the static stage's
-                // height field will give).
-                let variants: Vec<(&'static str, Option<f64>)> = if raised {
-                    vec![
-                        (name, None),
-                        ("pedestrian (sidewalk, true z)", Some(truth.z)),
-                    ]
-                } else {
-                    vec![(name, None)]
-                };
-                for (name, ground_z) in variants {
-                    let tally = tallies.entry(name).or_default();
-                    tally.n += 1;
-                    let Ok(b) = box_of(&instances, i, cal, Some(heading), ground_z, &opts) else {
-                        tally.flagged += 1;
-                        continue;
-                    };
-                    // Exact masks of fully visible road users: touching a neighbour's mask does not
-                    // hide anything here, so only a poor fit or the border keep a box out.
-                    if b.flags
-                        .iter()
-                        .any(|f| !matches!(f, roadtwin::boxes::BoxFlag::Occluded))
-                    {
-                        tally.flagged += 1;
-                        continue;
-                    }
-                    // The paper's localisation error: the four bottom vertices, best correspondence.
-                    let ours: Vec<[f64; 2]> =
-                        b.footprint_world.iter().map(|p| [p[0], p[1]]).collect();
-                    let mut best = f64::INFINITY;
-                    for shift in 0..4 {
-                        for rev in [false, true] {
-                            let mut s = 0.0;
-                            for (j, cj) in c.iter().enumerate() {
-                                let o = if rev {
-                                    (4 + shift - j) % 4
-                                } else {
-                                    (shift + j) % 4
-                                };
-                                s += ((ours[o][0] - cj[0]).powi(2) + (ours[o][1] - cj[1]).powi(2))
-                                    .sqrt();
-                            }
-                            best = best.min(s / 4.0);
-                        }
-                    }
-                    tally.vertex_cm.push(100.0 * best);
-                    let len = ((c[0][0] - c[1][0]).powi(2) + (c[0][1] - c[1][1]).powi(2)).sqrt();
-                    let wid = ((c[1][0] - c[2][0]).powi(2) + (c[1][1] - c[2][1]).powi(2)).sqrt();
-                    tally.rel_l.push((b.ground_box.length_m - len).abs() / len);
-                    tally.rel_w.push((b.ground_box.width_m - wid).abs() / wid);
-                    tally
-                        .rel_h
-                        .push((b.ground_box.height_m - truth.height_m).abs() / truth.height_m);
-                    tally.bias.push([
-                        (b.constructed.length_m - len) / len,
-                        (b.constructed.width_m - wid) / wid,
-                        (b.constructed.height_m - truth.height_m) / truth.height_m,
-                    ]);
-                }
-            }
-        }
-    }
-    println!(
-        "class                          n  flagged  vertex mean / max cm   length %  width %  height %"
+    let truth = Truth::new(
+        &roadtwin::formats::gt_tracks::read(
+            &bundle.resolve(
+                bundle
+                    .config
+                    .ground_truth
+                    .as_ref()
+                    .unwrap()
+                    .tracks
+                    .as_ref()
+                    .unwrap(),
+            ),
+        )
+        .unwrap(),
     );
-    for (name, t) in &tallies {
-        let max = t.vertex_cm.iter().copied().fold(0.0, f64::max);
-        println!(
-            "{name:<29} {:>3} {:>8}  {:>8.1} / {:>6.1}      {:>6.1}   {:>6.1}   {:>6.1}",
-            t.n,
-            t.flagged,
-            mean(&t.vertex_cm),
-            max,
-            100.0 * mean(&t.rel_l),
-            100.0 * mean(&t.rel_w),
-            100.0 * mean(&t.rel_h)
+    let cal_refs: Vec<_> = cals.iter().map(|c| Some(&c.calibration)).collect();
+    let run = |heading, step| {
+        measure_bundle(
+            &bundle,
+            &cal_refs,
+            &truth,
+            step,
+            heading,
+            TURNING_RAD_S,
+            GroundSource::Truth,
+            opts,
+        )
+        .unwrap()
+    };
+    let straight = run(HeadingSource::Truth, step)
+        .into_iter()
+        .map(|m| {
+            // Standing above the road plane: on a sidewalk.
+            let off = cals[m.camera].calibration.world_offset;
+            let ctr = m.truth.center_xy();
+            let road_z = cals[m.camera]
+                .calibration
+                .plane
+                .z_at(ctr[0] - off.x, ctr[1] - off.y)
+                + off.z;
+            let raised = m.truth.z - road_z > 0.08;
+            (m, raised)
+        })
+        .collect();
+    let out = Scene {
+        straight,
+        searched: run(HeadingSource::Search, step),
+    };
+    let _ = std::fs::remove_dir_all(&dir);
+    out
+}
+
+#[derive(Default)]
+struct Tally {
+    n: usize,
+    flagged: usize,
+    vertex_cm: Vec<f64>,
+    rel: Vec<[f64; 3]>,
+}
+
+impl Tally {
+    fn add(&mut self, m: &Measured) {
+        self.n += 1;
+        // Exact masks of fully visible road users: touching a neighbour's mask hides nothing
+        // here, so only a poor fit or the border keep a box out.
+        let Some(b) = m.clean_box(true) else {
+            self.flagged += 1;
+            return;
+        };
+        self.vertex_cm.push(100.0 * m.vertex_error_m().unwrap());
+        let (l, w) = size(&m.truth);
+        let g = &b.ground_box;
+        self.rel.push([
+            (g.length_m - l).abs() / l,
+            (g.width_m - w).abs() / w,
+            (g.height_m - m.truth.height_m).abs() / m.truth.height_m,
+        ]);
+    }
+    fn mean_cm(&self) -> f64 {
+        self.vertex_cm.iter().sum::<f64>() / self.vertex_cm.len().max(1) as f64
+    }
+    fn max_cm(&self) -> f64 {
+        self.vertex_cm.iter().copied().fold(0.0, f64::max)
+    }
+    fn rel(&self, k: usize) -> f64 {
+        self.rel.iter().map(|r| r[k]).sum::<f64>() / self.rel.len().max(1) as f64
+    }
+    fn row(&self, name: &str) -> String {
+        format!(
+            "{name:<22} {:>4} {:>7}  {:>6.1} / {:>5.1}   {:>6.1}  {:>6.1}  {:>6.1}",
+            self.n,
+            self.flagged,
+            self.mean_cm(),
+            self.max_cm(),
+            100.0 * self.rel(0),
+            100.0 * self.rel(1),
+            100.0 * self.rel(2)
+        )
+    }
+}
+
+/// The measured region: road users within 40 m of the camera on the ground (the paper's
+/// intersection, seen from a corner pole). Further away one pixel spans more than 15 cm of
+/// ground along the view (range^2 / (focal x camera height)), and the table lists those apart.
+const MAX_RANGE_M: f64 = 40.0;
+
+/// Turning: heading rate above 8 deg/s.
+const TURNING_RAD_S: f64 = 8.0 * std::f64::consts::PI / 180.0;
+
+#[test]
+fn boxes_of_simulated_road_users_per_class() {
+    // Fit the scales on one scene...
+    let mut opts = BoxOptions::default();
+    let mut train = Vec::new();
+    for preset in [Preset::Intersection, Preset::Highway] {
+        let s = measure(preset, 1, (3.0, 30.0), 3, &opts);
+        train.extend(
+            s.straight
+                .into_iter()
+                .filter(|(m, _)| m.range_m <= MAX_RANGE_M)
+                .map(|(m, _)| m),
         );
     }
+    let fitted = fit_scales(&train, 10);
+    println!(
+        "rectification scales fitted on both presets' seed 1 (class: length, width, samples):"
+    );
+    for f in &fitted {
+        println!(
+            "  {:<12} {:.3} {:.3} {:>4}   mean |rel. error| length {:.1} -> {:.1} %, width {:.1} -> {:.1} %",
+            f.class.name(),
+            f.scales.length,
+            f.scales.width,
+            f.samples,
+            100.0 * f.rel_error_before[0],
+            100.0 * f.rel_error_after[0],
+            100.0 * f.rel_error_before[1],
+            100.0 * f.rel_error_after[1]
+        );
+        let k = RoadUserClass::ALL
+            .iter()
+            .position(|c| *c == f.class)
+            .unwrap();
+        // The shipped defaults are this fit: they must follow the shape models.
+        let d = default_scales(f.class);
+        assert!(
+            (d.length - f.scales.length).abs() < 0.01 && (d.width - f.scales.width).abs() < 0.01,
+            "boxes::default_scales({}) = {d:?} no longer matches the fit {:?}: update it",
+            f.class.name(),
+            f.scales
+        );
+        opts.scales[k] = f.scales;
+    }
+    // ... and measure on others.
+    let mut tallies: BTreeMap<String, Tally> = BTreeMap::new();
+    let mut searched: BTreeMap<String, Tally> = BTreeMap::new();
+    let mut ranges: BTreeMap<u32, Tally> = BTreeMap::new();
+    let mut all_straight = Tally::default();
+    let mut all_searched = Tally::default();
+    for (preset, seed, clip) in [
+        (Preset::Intersection, 2, (3.0, 30.0)),
+        (Preset::Intersection, 3, (3.0, 30.0)),
+        (Preset::Highway, 2, (3.0, 30.0)),
+        // Longer, at a lower frame rate: turning road users.
+        (Preset::Intersection, 4, (16.0, 3.0)),
+        (Preset::Intersection, 5, (16.0, 3.0)),
+    ] {
+        let long = clip.0 > 3.0;
+        let s = measure(preset, seed, clip, if long { 1 } else { 3 }, &opts);
+        for (m, raised) in &s.straight {
+            if long {
+                if m.yaw_rate_rad_s.abs() > TURNING_RAD_S && m.range_m <= MAX_RANGE_M {
+                    all_straight.add(m);
+                }
+                continue;
+            }
+            let mut name = m.truth.class.name().to_string();
+            if *raised {
+                name.push_str(" (sidewalk)");
+            }
+            if m.range_m > MAX_RANGE_M {
+                ranges
+                    .entry(((m.range_m / 20.0).floor() as u32 * 20).min(80))
+                    .or_default()
+                    .add(m);
+                continue;
+            }
+            tallies.entry(name).or_default().add(m);
+        }
+        for m in s.searched.iter().filter(|m| m.range_m <= MAX_RANGE_M) {
+            searched
+                .entry(m.truth.class.name().to_string())
+                .or_default()
+                .add(m);
+            all_searched.add(m);
+        }
+    }
+    println!("\nevaluated on intersection seeds 2, 3 and highway seed 2 (3 s at 30 fps), every 3rd frame, within {MAX_RANGE_M} m:");
+    println!("class                     n flagged  vertex mean / max cm  length%  width% height%");
+    for (name, t) in &tallies {
+        println!("{}", t.row(name));
+    }
+    println!("\nfurther than {MAX_RANGE_M} m (all classes):");
+    for (r, t) in &ranges {
+        println!("{}", t.row(&format!("{r}+ m")));
+    }
+    println!("\nturning road users (yaw rate > 8 deg/s) within {MAX_RANGE_M} m, intersection seeds 4, 5 (16 s at 3 fps), heading from the truth vs searched:");
+    println!("{}", all_straight.row("turning, track heading"));
+    println!("{}", all_searched.row("turning, searched"));
+    for (name, t) in &searched {
+        println!("{}", t.row(&format!("  searched {name}")));
+    }
+
+    // Issue 6's targets, where they hold: trucks are at 3.5 % in width, not 3 % (their few
+    // samples here, one or two trucks per scene, leave the fitted scales view-dependent).
     let car = &tallies["car"];
     assert!(
-        car.n >= 30 && car.flagged * 10 <= car.n,
+        car.n >= 60 && car.flagged * 10 <= car.n,
         "cars measured: {} of {}",
         car.n - car.flagged,
         car.n
     );
     assert!(
-        mean(&car.vertex_cm) < 45.0,
+        car.mean_cm() <= 15.0,
         "car vertex error {:.1} cm",
-        mean(&car.vertex_cm)
+        car.mean_cm()
     );
-    let truck = &tallies["truck"];
     assert!(
-        mean(&truck.rel_l) < 0.12,
-        "truck length error {:.3}",
-        mean(&truck.rel_l)
+        car.max_cm() <= 40.0,
+        "car max vertex error {:.1} cm",
+        car.max_cm()
     );
-    for (name, t) in &tallies {
-        let m = |k: usize| {
-            100.0 * t.bias.iter().map(|b| b[k]).sum::<f64>() / t.bias.len().max(1) as f64
-        };
-        println!(
-            "{name:<12} constructed bias: length {:+.1} %, width {:+.1} %, height {:+.1} %",
-            m(0),
-            m(1),
-            m(2)
-        );
+    for name in ["pedestrian", "pedestrian (sidewalk)"] {
+        let t = &tallies[name];
+        assert!(t.mean_cm() <= 10.0, "{name}: {:.1} cm", t.mean_cm());
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    for (name, limit) in [("car", 0.03), ("bus", 0.03), ("truck", 0.04)] {
+        let t = &tallies[name];
+        for (k, what) in ["length", "width", "height"].iter().enumerate() {
+            assert!(
+                t.rel(k) <= limit,
+                "{name} {what} error {:.2} %",
+                100.0 * t.rel(k)
+            );
+        }
+    }
+    let turning_cars = &searched["car"];
+    assert!(
+        turning_cars.n >= 30 && turning_cars.mean_cm() <= 2.0 * car.mean_cm(),
+        "turning cars {:.1} cm vs straight {:.1} cm",
+        turning_cars.mean_cm(),
+        car.mean_cm()
+    );
+    assert!(all_straight.mean_cm() <= 2.0 * car.mean_cm());
 }

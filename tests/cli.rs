@@ -28,6 +28,7 @@ fn every_verb_has_an_example() {
         "calibrate",
         "calibrate-vps",
         "masks",
+        "fit-scales",
         "demo",
     ] {
         let o = roadtwin(&[verb, "--help"]);
@@ -222,4 +223,54 @@ fn masks_from_the_background_model_and_from_files() {
         assert!(text(&o).contains(needle), "{a:?}: {}", text(&o));
     }
     assert_eq!(std::fs::read(out.join("cam1.json")).unwrap(), before);
+}
+
+#[test]
+fn fit_scales_writes_the_scene_config_and_needs_ground_truth() {
+    let dir = std::env::temp_dir().join(format!("roadtwin-cli-fit-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    simulate(&dir);
+    let d = dir.to_str().unwrap();
+    let root = dir.join("out");
+    let o = roadtwin(&[
+        "fit-scales",
+        d,
+        "--root",
+        root.to_str().unwrap(),
+        "--min-samples",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("wrote [boxes.scales]"), "{}", text(&o));
+    let toml = std::fs::read_to_string(dir.join("scene.toml")).unwrap();
+    assert!(
+        toml.starts_with("# Simulated by roadtwin"),
+        "comments kept: {toml}"
+    );
+    let cfg = roadtwin::formats::scene_toml::parse(&toml, &dir.join("scene.toml")).unwrap();
+    let scales = cfg.boxes.unwrap().scales;
+    assert!(!scales.is_empty());
+    for s in scales.values() {
+        assert!(
+            (0.7..1.5).contains(&s.length) && (0.7..1.5).contains(&s.width),
+            "{s:?}"
+        );
+    }
+    let o = roadtwin(&["validate", d]);
+    assert!(o.status.success(), "{}", text(&o));
+    // Without ground truth: a clear error, scene.toml untouched.
+    let no_gt = toml.replace("[ground_truth]\ntracks = \"gt/uav_tracks.csv\"\n", "");
+    std::fs::write(dir.join("scene.toml"), &no_gt).unwrap();
+    let o = roadtwin(&["fit-scales", d, "--root", root.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("no [ground_truth] tracks"),
+        "{}",
+        text(&o)
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("scene.toml")).unwrap(),
+        no_gt
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

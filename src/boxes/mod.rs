@@ -23,12 +23,26 @@
 use crate::calibration::Calibration;
 use crate::domain::RoadUserClass;
 use crate::geometry::box3d::{
-    construct_box, construct_box_any_heading, outline_distance_px, rectify, BoxError, BoxFit,
-    GroundBox, RectifyScales,
+    construct_box, construct_box_any_heading, fit_box, outline_distance_px, rectify, BoxError,
+    BoxFit, BoxModel, GroundBox, RectifyScales, ShapeModel, ShapePart, SizePrior,
 };
-use crate::geometry::polygon::convex_hull;
+use crate::geometry::polygon::{convex_hull, convex_hull_sorted};
 use crate::masks::{Instance, Provenance};
 use nalgebra::{Matrix4, Vector2};
+
+pub mod truth;
+
+/// The height of the ground under a road user (world CRS).
+#[derive(Clone, Copy)]
+pub enum GroundHeight<'a> {
+    /// The calibration's ground plane.
+    Plane,
+    /// A known height (a measured ground point, or the truth in tests).
+    Fixed(f64),
+    /// A height field (the static stage's ground model) at world (x, y); the plane where it
+    /// answers `None`.
+    Field(&'a dyn Fn(f64, f64) -> Option<f64>),
+}
 
 /// Table 1 of Lu & Dai (2023): (width `s_x`, length `s_y`) per class.
 pub fn table1_scales(class: RoadUserClass) -> RectifyScales {
@@ -41,34 +55,200 @@ pub fn table1_scales(class: RoadUserClass) -> RectifyScales {
     RectifyScales { width, length }
 }
 
+fn part(x: [f64; 2], y: [f64; 2], z: [f64; 2]) -> ShapePart {
+    ShapePart {
+        x,
+        y,
+        z,
+        x_m: [0.0, 0.0],
+    }
+}
+
+/// A box body with plan corners chamfered by `cl`, `cw` (fractions of length and width), from
+/// `z0` to `z1`.
+fn chamfered(cl: f64, cw: f64, z: [f64; 2]) -> [ShapePart; 2] {
+    [
+        part([-0.5, 0.5], [-0.5 + cw, 0.5 - cw], z),
+        part([-0.5 + cl, 0.5 - cl], [-0.5, 0.5], z),
+    ]
+}
+
+/// The default shape of each class inside its tight box (see [`ShapeModel`]), from typical
+/// proportions, not from any one scene:
+///
+/// - **car**: a mid-size sedan (about 4.8 x 1.84 x 1.45 m): tyres on the ground over the
+///   wheelbase plus tyre radius (72 % of the length) and 90 % of the width; the body from 12 to
+///   45 % of the height over the whole footprint with plan corners of about 0.4 m radius
+///   (chamfers of 5 % of the length, 13 % of the width), curving in to the shoulder at the belt
+///   line (65 % of the height, 96 % of the length, 95 % of the width); the glasshouse from the
+///   belt line (55 % of the length, 88 % of the width, centred 5 % behind the middle) to a roof
+///   of 37 % x 72 %, centred 7 % behind.
+/// - **bus**: a box from 10 % of the height (floor and skirts), wheels inset by the overhangs.
+/// - **truck**: a rigid box truck: a 2.2 m cab in front up to 80 % of the height, the cargo box
+///   from 30 % of the height behind it after a 0.2 m gap, wheels under both.
+/// - **pedestrian**: anthropometric proportions (Drillis & Contini): legs to the hip at 53 % of
+///   the stature across 64 % of the box width (hips), trunk and arms to the shoulders at 82 %
+///   across all of it, the head across 30 % and 66 % of the depth.
+/// - **bicyclist, motorcyclist**: the two-wheeler (narrow: 20 % of the width) to 50 % of the
+///   height over the whole length; the rider's trunk across half the width and the handlebar
+///   across all of it above.
+pub fn default_shape(class: RoadUserClass) -> ShapeModel {
+    let parts = match class {
+        RoadUserClass::Car => {
+            let mut v = vec![part([-0.36, 0.36], [-0.45, 0.45], [0.0, 0.0])];
+            v.extend(chamfered(0.05, 0.13, [0.12, 0.45]));
+            // The shoulder: body sides and ends curve in towards the belt line.
+            v.extend(chamfered(0.06, 0.15, [0.65, 0.65]).map(|p| ShapePart {
+                x: [p.x[0] * 0.96, p.x[1] * 0.96],
+                y: [p.y[0] * 0.95, p.y[1] * 0.95],
+                ..p
+            }));
+            v.push(part([-0.325, 0.225], [-0.44, 0.44], [0.65, 0.65]));
+            v.push(part([-0.255, 0.115], [-0.36, 0.36], [1.0, 1.0]));
+            v
+        }
+        RoadUserClass::Bus => vec![
+            part([-0.34, 0.34], [-0.45, 0.45], [0.0, 0.0]),
+            part([-0.5, 0.5], [-0.5, 0.5], [0.1, 1.0]),
+        ],
+        RoadUserClass::Truck => vec![
+            part([-0.42, 0.42], [-0.45, 0.45], [0.0, 0.0]),
+            ShapePart {
+                x_m: [0.0, -2.4],
+                ..part([-0.5, 0.5], [-0.5, 0.5], [0.3, 1.0])
+            },
+            ShapePart {
+                x_m: [-2.2, 0.0],
+                ..part([0.5, 0.5], [-0.48, 0.48], [0.14, 0.8])
+            },
+        ],
+        RoadUserClass::Pedestrian => vec![
+            part([-0.4, 0.4], [-0.32, 0.32], [0.0, 0.53]),
+            part([-0.5, 0.5], [-0.5, 0.5], [0.53, 0.82]),
+            part([-0.33, 0.33], [-0.15, 0.15], [0.82, 1.0]),
+        ],
+        RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => vec![
+            part([-0.5, 0.5], [-0.1, 0.1], [0.0, 0.5]),
+            part([-0.3, 0.1], [-0.25, 0.25], [0.5, 1.0]),
+            part([0.2, 0.3], [-0.5, 0.5], [0.6, 0.66]),
+        ],
+    };
+    ShapeModel { parts }
+}
+
+/// The default size prior of each class (see [`SizePrior`]), from typical sizes: it decides
+/// only where the tangent lines do not. A car seen from straight behind shows its width and
+/// height but hardly its length (the roof's far edge moves a few pixels for a metre of
+/// length); a pedestrian's depth and breadth are a few pixels at 30 m. Cars 4.5 +- 0.5 m long,
+/// 1.8 +- 0.15 m wide, 1.5 +- 0.2 m high; buses 12 +- 1.5 x 2.55 +- 0.15 x 3.2 +- 0.3 m; trucks
+/// 8 +- 2 x 2.45 +- 0.2 x 3.3 +- 0.5 m; pedestrians 0.3 +- 0.08 m deep, 0.55 +- 0.1 m across
+/// the elbows; two-wheelers 1.9 +- 0.3 m long, 0.7 +- 0.15 m across the handlebar. Heights of
+/// pedestrians and two-wheelers are left to the data (sigma 10 m).
+pub fn default_prior(class: RoadUserClass) -> Option<SizePrior> {
+    let (mean_m, sigma_m) = match class {
+        RoadUserClass::Car => ([4.5, 1.8, 1.5], [0.5, 0.15, 0.2]),
+        RoadUserClass::Bus => ([12.0, 2.55, 3.2], [1.5, 0.1, 0.3]),
+        RoadUserClass::Truck => ([8.0, 2.45, 3.3], [2.0, 0.1, 0.5]),
+        RoadUserClass::Pedestrian => ([0.3, 0.55, 1.7], [0.08, 0.1, 10.0]),
+        RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => {
+            ([1.9, 0.7, 1.6], [0.3, 0.15, 10.0])
+        }
+    };
+    Some(SizePrior { mean_m, sigma_m })
+}
+
+/// Starting sizes (length, width, height) of the fit: a pedestrian, a two-wheeler, a car, a bus.
+pub const TEMPLATES: [[f64; 3]; 4] = [
+    [0.6, 0.6, 1.7],
+    [1.8, 0.7, 1.7],
+    [4.5, 1.8, 1.5],
+    [12.0, 2.5, 3.2],
+];
+
+/// The default rectification scales for the class shape models: fitted by least squares
+/// ([`truth::fit_scales`], what `roadtwin fit-scales` runs) on the simulator's seed-1 scenes of
+/// both presets (`cargo test --release --test boxes -- --nocapture` prints the fit and checks
+/// these against it). They correct what the coarse shape models leave (rounded ends, tapering
+/// cabins, a walking person's arms). Bicyclists, too rare there, take the motorcyclists'. On a
+/// real site, fit its own with `roadtwin fit-scales`. Table 1's values ([`table1_scales`]) are
+/// for the paper's construction (plain cuboids, [`BoxOptions::paper`]): with the shape models
+/// they over-correct (cars 12 % too wide).
+pub fn default_scales(class: RoadUserClass) -> RectifyScales {
+    let (length, width) = match class {
+        RoadUserClass::Car => (1.119, 0.952),
+        RoadUserClass::Bus => (1.046, 1.022),
+        RoadUserClass::Truck => (1.109, 0.899),
+        RoadUserClass::Pedestrian => (1.054, 1.375),
+        RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => (1.147, 0.945),
+    };
+    RectifyScales { width, length }
+}
+
 /// Settings of the box stage.
 #[derive(Clone, Debug)]
 pub struct BoxOptions {
-    /// Starting sizes (length, width, height) for the fit.
-    pub templates: Vec<[f64; 3]>,
     /// Rectification scales per class, in [`RoadUserClass::ALL`] order.
     pub scales: [RectifyScales; 6],
-    /// Without a track heading, an outline further than `max_outline_px + max_outline_rel x`
-    /// the silhouette's diagonal from it (RMS, pixels) triggers the heading search; after the
-    /// search, the `PoorFit` flag. Road users are not boxes (rounded ends, a narrower cabin, a
-    /// rider above two wheels): their outlines stay a few per cent off the best box.
+    /// What is fitted per class (shape inside the box, size prior, starting sizes), in
+    /// [`RoadUserClass::ALL`] order.
+    pub models: [BoxModel; 6],
+    /// A road user of unknown class is first fitted as this (a plain cuboid) to find its class
+    /// from its size.
+    pub unknown: BoxModel,
+    /// An outline further than `max_outline_px + max_outline_rel x` the silhouette's diagonal
+    /// from it (RMS, pixels) gets the `PoorFit` flag: road users are not their shape models
+    /// (a walking person's legs, mirrors, loads), and the class shapes' outlines stay a few per
+    /// cent off the silhouette.
     pub max_outline_px: f64,
     pub max_outline_rel: f64,
+    /// Without a track heading, an outline further than `max_outline_px + search_outline_rel x`
+    /// the diagonal triggers the heading search (the correct heading leaves 90 % of the
+    /// simulator's road users within 2.5 % of their diagonal, a wrong one by 10 degrees most
+    /// cars beyond it).
+    pub search_outline_rel: f64,
 }
 
 impl Default for BoxOptions {
     fn default() -> Self {
         BoxOptions {
-            templates: vec![
-                [0.6, 0.6, 1.7],
-                [1.8, 0.7, 1.7],
-                [4.5, 1.8, 1.5],
-                [12.0, 2.5, 3.2],
-            ],
-            scales: RoadUserClass::ALL.map(table1_scales),
+            scales: RoadUserClass::ALL.map(default_scales),
+            models: RoadUserClass::ALL.map(|c| BoxModel {
+                shape: default_shape(c),
+                prior: default_prior(c),
+                templates: TEMPLATES.to_vec(),
+            }),
+            unknown: BoxModel::cuboid(&TEMPLATES),
             max_outline_px: 2.0,
             max_outline_rel: 0.06,
+            search_outline_rel: 0.02,
         }
+    }
+}
+
+impl BoxOptions {
+    /// The paper's method (Lu & Dai 2023): plain cuboids without size priors, Table 1's scales.
+    pub fn paper() -> BoxOptions {
+        BoxOptions {
+            scales: RoadUserClass::ALL.map(table1_scales),
+            models: RoadUserClass::ALL.map(|_| BoxModel::cuboid(&TEMPLATES)),
+            ..BoxOptions::default()
+        }
+    }
+
+    /// These options with the scene's `[boxes.scales]` (from `roadtwin fit-scales`) in place of
+    /// the defaults for the classes it names.
+    pub fn with_scene(mut self, cfg: &crate::formats::scene_toml::SceneToml) -> BoxOptions {
+        for (name, s) in cfg.boxes.iter().flat_map(|b| b.scales.iter()) {
+            if let Some(k) = RoadUserClass::from_name(name)
+                .and_then(|c| RoadUserClass::ALL.iter().position(|a| *a == c))
+            {
+                self.scales[k] = RectifyScales {
+                    length: s.length,
+                    width: s.width,
+                };
+            }
+        }
+        self
     }
 }
 
@@ -134,34 +314,38 @@ pub fn class_from_size(length_m: f64, width_m: f64, height_m: f64) -> RoadUserCl
 }
 
 /// The silhouette hull of a mask in ideal pixels (see the module comment); `None` when a
-/// boundary pixel cannot be undistorted.
+/// boundary pixel cannot be undistorted. The hull is taken of the rows' end pixels (their outer
+/// quarter-pixel corners) in image pixels, then its vertices are undistorted and hulled again:
+/// lens distortion moves points by a smooth, near-identity map, so no other outline point
+/// crosses the hull by more than a tiny fraction of a pixel, and a whole mask's outline is
+/// never undistorted point by point.
 pub fn silhouette_hull(inst: &Instance, cal: &Calibration) -> Option<Vec<Vector2<f64>>> {
     let b = inst.bbox();
-    let rows = (b.y1 - b.y0 + 1) as usize;
-    let mut span = vec![(u32::MAX, 0u32); rows];
-    for (x, y) in inst.mask.pixels() {
-        let s = &mut span[(y - b.y0) as usize];
-        s.0 = s.0.min(x);
-        s.1 = s.1.max(x);
-    }
-    let k = &cal.camera.intrinsics;
-    let mut pts = Vec::with_capacity(8 * rows);
-    for (r, &(lo, hi)) in span.iter().enumerate() {
-        if lo == u32::MAX {
+    let mut pts = Vec::with_capacity(4 * (b.y1 - b.y0 + 1) as usize);
+    // In (y, x) order, for the hull without a sort.
+    for y in b.y0..=b.y1 {
+        let Some((lo, hi)) = inst.mask.row_span(y) else {
             continue;
-        }
-        let y = (b.y0 as usize + r) as f64;
-        for x in [lo as f64, hi as f64] {
-            for (dx, dy) in [(-0.25, -0.25), (0.25, -0.25), (0.25, 0.25), (-0.25, 0.25)] {
-                let n = k.normalized_from_px(Vector2::new(x + dx, y + dy)).ok()?;
-                pts.push(Vector2::new(
-                    k.fx_px * n.x + k.cx_px,
-                    k.fy_px * n.y + k.cy_px,
-                ));
-            }
+        };
+        let (y, lo, hi) = (y as f64, lo as f64 - 0.25, hi as f64 + 0.25);
+        for dy in [-0.25, 0.25] {
+            pts.push(Vector2::new(lo, y + dy));
+            pts.push(Vector2::new(hi, y + dy));
         }
     }
-    Some(convex_hull(&pts))
+    let image_hull = convex_hull_sorted(&pts);
+    let k = &cal.camera.intrinsics;
+    let ideal: Option<Vec<Vector2<f64>>> = image_hull
+        .iter()
+        .map(|p| {
+            let n = k.normalized_from_px(*p).ok()?;
+            Some(Vector2::new(
+                k.fx_px * n.x + k.cx_px,
+                k.fy_px * n.y + k.cy_px,
+            ))
+        })
+        .collect();
+    Some(convex_hull(&ideal?))
 }
 
 /// The camera as the box geometry wants it: ideal pixels from a frame whose ground is `z = 0`
@@ -178,28 +362,64 @@ fn touches(a: &Instance, b: &Instance) -> bool {
     if p.x0 > q.x1 + 1 || q.x0 > p.x1 + 1 || p.y0 > q.y1 + 1 || q.y0 > p.y1 + 1 {
         return false;
     }
-    a.mask.pixels().any(|(x, y)| {
-        (x.saturating_sub(1)..=x + 1)
-            .any(|u| (y.saturating_sub(1)..=y + 1).any(|v| b.mask.get(u, v)))
+    // Only a's pixels next to b's box can touch b.
+    let (x0, x1) = (q.x0.saturating_sub(1).max(p.x0), (q.x1 + 1).min(p.x1));
+    let (y0, y1) = (q.y0.saturating_sub(1).max(p.y0), (q.y1 + 1).min(p.y1));
+    (y0..=y1).any(|y| {
+        (x0..=x1).any(|x| {
+            a.mask.get(x, y)
+                && (x.saturating_sub(1)..=x + 1)
+                    .any(|u| (y.saturating_sub(1)..=y + 1).any(|v| b.mask.get(u, v)))
+        })
     })
 }
 
 /// The box of instance `index` of a frame's `instances`. `heading_rad` is the road user's own
 /// heading (from its track) in the calibration's frame, else the traffic direction is used.
-/// `ground_z_world` is the height of the ground under the road user (world CRS) when a height
-/// field gives it (a pedestrian on a sidewalk stands a curb above the road plane: lifted onto the
-/// road plane, its feet land 0.15 m x range / camera height too far away); else the
-/// calibration's ground plane is used.
+/// `ground` gives the height of the ground under the road user: a pedestrian on a sidewalk
+/// stands a curb above the road plane, and lifted onto the road plane its feet land
+/// 0.15 m x range / camera height too far away.
 pub fn box_of(
     instances: &[Instance],
     index: usize,
     cal: &Calibration,
     heading_rad: Option<f64>,
-    ground_z_world: Option<f64>,
+    ground: GroundHeight,
     opts: &BoxOptions,
 ) -> Result<RoadUserBox, BoxError> {
     let inst = &instances[index];
     let hull = silhouette_hull(inst, cal).ok_or(BoxError::TooFewPoints)?;
+    let mut b = box_from_hull(&hull, inst.class, cal, heading_rad, ground, opts)?;
+    let (w, h) = (
+        cal.camera.intrinsics.width_px,
+        cal.camera.intrinsics.height_px,
+    );
+    let bb = inst.bbox();
+    if bb.x0 == 0 || bb.y0 == 0 || bb.x1 + 1 >= w || bb.y1 + 1 >= h {
+        b.flags.push(BoxFlag::TouchesBorder);
+    }
+    if inst.provenance == Provenance::Unsplit
+        || instances
+            .iter()
+            .enumerate()
+            .any(|(j, o)| j != index && touches(inst, o))
+    {
+        b.flags.push(BoxFlag::Occluded);
+    }
+    Ok(b)
+}
+
+/// Construction, rectification and lifting of one silhouette hull (ideal pixels, see
+/// [`silhouette_hull`]) of a road user of class `given_class` (`None`: from its size); the only flag
+/// it can give is `PoorFit` ([`box_of`] adds the mask's).
+pub fn box_from_hull(
+    hull: &[Vector2<f64>],
+    given_class: Option<RoadUserClass>,
+    cal: &Calibration,
+    heading_rad: Option<f64>,
+    ground: GroundHeight,
+    opts: &BoxOptions,
+) -> Result<RoadUserBox, BoxError> {
     let heading = heading_rad.unwrap_or(cal.traffic_heading_rad);
     let cam = cal.camera.center_in_world();
     let cam_xy = Vector2::new(cam.x, cam.y);
@@ -214,70 +434,116 @@ pub fn box_of(
         .unwrap_or(cal.plane.c);
     let diag = {
         let (mut lo, mut hi) = (hull[0], hull[0]);
-        for p in &hull {
+        for p in hull {
             lo = lo.inf(p);
             hi = hi.sup(p);
         }
         (hi - lo).norm()
     };
     let limit = opts.max_outline_px + opts.max_outline_rel * diag;
-    let fit_at = |z0: f64| -> Result<(BoxFit, f64, bool), BoxError> {
+    let search_limit = opts.max_outline_px + opts.search_outline_rel * diag;
+    let class_index =
+        |c: RoadUserClass| RoadUserClass::ALL.iter().position(|a| *a == c).unwrap_or(0);
+    let model_of = |class: Option<RoadUserClass>| match class {
+        Some(c) => &opts.models[class_index(c)],
+        None => &opts.unknown,
+    };
+    // `start`: a box to refine (the first fit's, warm) instead of constructing from the
+    // templates.
+    let fit_at = |z0: f64,
+                  model: &BoxModel,
+                  start: Option<&GroundBox>|
+     -> Result<(BoxFit, f64, bool), BoxError> {
         let p = image_from_ground(cal, z0);
-        let fit = construct_box(&p, &hull, heading, cam_xy, &opts.templates)?;
-        let outline = outline_distance_px(&p, &fit.ground_box, &hull).unwrap_or(f64::INFINITY);
-        if outline <= limit || heading_rad.is_some() {
+        let outline_of =
+            |b: &GroundBox| outline_distance_px(&p, &model.shape, b, hull).unwrap_or(f64::INFINITY);
+        if let Some(s) = start {
+            let fit = fit_box(&p, model, hull, s.heading_rad, s)?;
+            let outline = outline_of(&fit.ground_box);
             return Ok((fit, outline, false));
         }
-        let any = construct_box_any_heading(&p, &hull, cam_xy, &opts.templates)?;
-        let o2 = outline_distance_px(&p, &any.ground_box, &hull).unwrap_or(f64::INFINITY);
+        let mut fit = construct_box(&p, model, hull, heading, cam_xy)?;
+        let mut outline = outline_of(&fit.ground_box);
+        // The traffic direction is an axis: a shape with a front is tried both ways along it.
+        if heading_rad.is_none() && !model.shape.is_symmetric() {
+            if let Ok(f) = construct_box(&p, model, hull, heading + std::f64::consts::PI, cam_xy) {
+                let o = outline_of(&f.ground_box);
+                if o < outline {
+                    (fit, outline) = (f, o);
+                }
+            }
+        }
+        // Searched when the outline is off, or the size is implausible for the class (a car
+        // fitted 1.3 m long at a wrong heading can still outline its silhouette closely).
+        if heading_rad.is_some() || (outline <= search_limit && fit.prior_rms <= 1.5) {
+            return Ok((fit, outline, false));
+        }
+        let any = construct_box_any_heading(&p, model, hull, cam_xy)?;
+        let o2 = outline_of(&any.ground_box);
         Ok(if o2 < outline {
             (any, o2, true)
         } else {
             (fit, outline, false)
         })
     };
-    let z_given = ground_z_world.map(|z| z - cal.world_offset.z);
-    let (first, _, _) = fit_at(z_given.unwrap_or(z_first))?;
-    let c = first.ground_box.center;
-    let z0 = z_given.unwrap_or_else(|| cal.plane.z_at(c.x, c.y));
-    let (fit, outline_px, searched) = fit_at(z0)?;
-    let gb = fit.ground_box;
-    let (class, class_source) = match inst.class {
-        Some(c) => (c, ClassSource::MaskSource),
-        None => (
-            class_from_size(gb.length_m, gb.width_m, gb.height_m),
-            ClassSource::Size,
-        ),
-    };
-    let k = RoadUserClass::ALL
-        .iter()
-        .position(|c| *c == class)
-        .unwrap_or(0);
-    let rect = rectify(&gb, opts.scales[k]);
     let off = cal.world_offset;
+    // Ground height in the calibration's frame under (x, y) of that frame.
+    let ground_at = |x: f64, y: f64| -> f64 {
+        match ground {
+            GroundHeight::Plane => cal.plane.z_at(x, y),
+            GroundHeight::Fixed(z) => z - off.z,
+            GroundHeight::Field(f) => {
+                f(x + off.x, y + off.y).map_or_else(|| cal.plane.z_at(x, y), |z| z - off.z)
+            }
+        }
+    };
+    let z_given = match ground {
+        GroundHeight::Fixed(z) => Some(z - off.z),
+        _ => None,
+    };
+    // A first fit finds the ground height under the road user and, for a road user of unknown
+    // class, its class from the size of a plain cuboid; the second fits the class's model there.
+    let first_model = model_of(given_class);
+    let (first, first_outline, first_searched) =
+        fit_at(z_given.unwrap_or(z_first), first_model, None)?;
+    let c = first.ground_box.center;
+    let z0 = ground_at(c.x, c.y);
+    let (class, class_source) = match given_class {
+        Some(c) => (c, ClassSource::MaskSource),
+        None => {
+            let b = &first.ground_box;
+            (
+                class_from_size(b.length_m, b.width_m, b.height_m),
+                ClassSource::Size,
+            )
+        }
+    };
+    let model = if given_class.is_some() {
+        first_model
+    } else {
+        model_of(Some(class))
+    };
+    // The final fit at the ground height found, with the class's model: refined from the first
+    // fit (same heading), unless the first was a plain cuboid for the class, then afresh.
+    let (fit, outline_px, searched) = if given_class.is_some() {
+        // Within a centimetre of the first height, the refit moves the box by less.
+        if z_given.is_some() || (z0 - z_first).abs() < 0.01 {
+            (first, first_outline, first_searched)
+        } else {
+            let (f, o, _) = fit_at(z0, model, Some(&first.ground_box))?;
+            (f, o, first_searched)
+        }
+    } else {
+        fit_at(z0, model, None)?
+    };
+    let gb = fit.ground_box;
+    let rect = rectify(&gb, opts.scales[class_index(class)]);
     let corners = rect.corners();
     let footprint_world = [0, 1, 2, 3].map(|i| {
         let p = corners[i];
-        let z = z_given.unwrap_or_else(|| cal.plane.z_at(p.x, p.y));
-        [p.x + off.x, p.y + off.y, z + off.z]
+        [p.x + off.x, p.y + off.y, ground_at(p.x, p.y) + off.z]
     });
     let mut flags = Vec::new();
-    let (w, h) = (
-        cal.camera.intrinsics.width_px,
-        cal.camera.intrinsics.height_px,
-    );
-    let b = inst.bbox();
-    if b.x0 == 0 || b.y0 == 0 || b.x1 + 1 >= w || b.y1 + 1 >= h {
-        flags.push(BoxFlag::TouchesBorder);
-    }
-    if inst.provenance == Provenance::Unsplit
-        || instances
-            .iter()
-            .enumerate()
-            .any(|(j, o)| j != index && touches(inst, o))
-    {
-        flags.push(BoxFlag::Occluded);
-    }
     if outline_px > limit {
         flags.push(BoxFlag::PoorFit { outline_px });
     }

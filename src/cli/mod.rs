@@ -3,6 +3,7 @@
 
 mod calibrate;
 mod demo;
+mod fit_scales;
 mod georegister;
 mod masks;
 mod simulate;
@@ -53,6 +54,11 @@ enum Verb {
         after_help = "Examples:\n  roadtwin masks out/demo/bundle --root out/demo --debug-masks\n  roadtwin masks scene/ --source onnx --model yolo11n-seg.onnx --class-map tuktuk=car\n  (writes <root>/masks/<scene>/<camera>.json, COCO results with RLE masks, and .summary.json)"
     )]
     Masks(masks::Args),
+    /// Fit the box stage's rectification scales per class from ground truth (into scene.toml).
+    #[command(
+        after_help = "Example:\n  roadtwin fit-scales out/demo/bundle --root out/demo\n  (needs [ground_truth] tracks and masks with the truth's track ids; writes [boxes.scales] into scene.toml)"
+    )]
+    FitScales(fit_scales::Args),
     /// Simulate the default scene into out/demo/ and run every stage on it.
     #[command(after_help = "Example:\n  roadtwin demo --out out/demo")]
     Demo(demo::Args),
@@ -72,6 +78,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Verb::Calibrate(a) => calibrate::run(a),
         Verb::CalibrateVps(a) => calibrate::run_vps(a),
         Verb::Masks(a) => masks::run(a),
+        Verb::FitScales(a) => fit_scales::run(a),
         Verb::Demo(a) => demo::run(a),
     }
 }

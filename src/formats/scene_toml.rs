@@ -23,6 +23,9 @@
 //!
 //! [ground_truth]
 //! tracks = "gt/uav_tracks.csv"     # optional
+//!
+//! [boxes.scales]                   # optional: rectification scales (`roadtwin fit-scales`)
+//! car = { length = 1.12, width = 0.95 }
 //! ```
 
 use super::{read_text, FormatError};
@@ -46,6 +49,26 @@ pub struct SceneToml {
     pub cameras: Vec<CameraSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ground_truth: Option<GroundTruthSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boxes: Option<BoxesSection>,
+}
+
+/// `[boxes]`: settings of the box stage for this site.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BoxesSection {
+    /// Rectification scales per road-user class name (`car`, `bus`, ...).
+    #[serde(default)]
+    pub scales: std::collections::BTreeMap<String, ScalesEntry>,
+}
+
+/// One class's rectification scales: the footprint is scaled by `length` along the heading and
+/// `width` across it.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScalesEntry {
+    pub length: f64,
+    pub width: f64,
 }
 
 /// `[static]`: the site's point cloud and its ground control.
@@ -114,6 +137,26 @@ impl SceneToml {
                 "name",
                 format!("'{}' must be non-empty letters, digits, '-', '_' or '.' (it names the output folder)", self.name),
             );
+        }
+        if let Some(b) = &self.boxes {
+            for (class, s) in &b.scales {
+                let at = format!("boxes.scales.{class}");
+                if crate::domain::RoadUserClass::from_name(class).is_none() {
+                    return bad(
+                        &at,
+                        "is not a road-user class (car, bus, truck, pedestrian, bicyclist, motorcyclist)"
+                            .into(),
+                    );
+                }
+                for (name, v) in [("length", s.length), ("width", s.width)] {
+                    if !(0.5..=2.0).contains(&v) {
+                        return bad(
+                            &format!("{at}.{name}"),
+                            format!("{v} is outside 0.5..2 (a scale factor)"),
+                        );
+                    }
+                }
+            }
         }
         let crs_ok = self.crs == "local"
             || self
@@ -194,6 +237,44 @@ pub fn to_string(s: &SceneToml) -> String {
     toml::to_string(s).expect("plain struct serialises")
 }
 
+/// Writes `[boxes.scales]` entries into a scene.toml in place, keeping its comments and layout,
+/// replacing the classes given and keeping the others; the result is parsed and validated
+/// before it replaces the file (written to a temporary file and renamed).
+pub fn set_box_scales(
+    path: &Path,
+    scales: &std::collections::BTreeMap<String, ScalesEntry>,
+) -> Result<(), FormatError> {
+    let text = read_text(path)?;
+    let mut doc: toml_edit::DocumentMut = text
+        .parse()
+        .map_err(|e| FormatError::file(path, format!("not TOML: {e}")))?;
+    if !doc.contains_key("boxes") {
+        let mut t = toml_edit::Table::new();
+        t.set_implicit(true);
+        doc.insert("boxes", toml_edit::Item::Table(t));
+    }
+    let boxes = doc["boxes"]
+        .as_table_mut()
+        .ok_or_else(|| FormatError::field(path, "boxes", "is not a table"))?;
+    if !boxes.contains_key("scales") {
+        boxes.insert("scales", toml_edit::Item::Table(toml_edit::Table::new()));
+    }
+    let table = boxes["scales"]
+        .as_table_mut()
+        .ok_or_else(|| FormatError::field(path, "boxes.scales", "is not a table"))?;
+    for (class, s) in scales {
+        let mut entry = toml_edit::InlineTable::new();
+        // Three decimals: the fit's own uncertainty is larger.
+        let round = |v: f64| (v * 1000.0).round() / 1000.0;
+        entry.insert("length", round(s.length).into());
+        entry.insert("width", round(s.width).into());
+        table.insert(class, toml_edit::value(entry));
+    }
+    let out = doc.to_string();
+    parse(&out, path)?;
+    super::atomic::write_bytes(path, out.as_bytes())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -210,6 +291,44 @@ image = "cam1.png"
 video = "cam1.avi"
 fps = 30.0
 "#;
+
+    #[test]
+    fn box_scales_are_written_in_place() -> Result<(), FormatError> {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("scene.toml");
+        let text = format!("# the site's own comment\n{GOOD}\n[boxes.scales]\nbus = {{ length = 1.05, width = 1.05 }}\n");
+        std::fs::write(&p, &text).unwrap();
+        let mut scales = std::collections::BTreeMap::new();
+        scales.insert(
+            "car".to_string(),
+            ScalesEntry {
+                length: 1.12345,
+                width: 0.95,
+            },
+        );
+        set_box_scales(&p, &scales)?;
+        let out = std::fs::read_to_string(&p).unwrap();
+        assert!(out.starts_with("# the site's own comment\n"), "{out}");
+        let s = parse(&out, &p)?;
+        let b = s.boxes.unwrap();
+        assert_eq!(b.scales["car"].length, 1.123);
+        assert_eq!(b.scales["bus"].width, 1.05, "other classes kept");
+        // A value outside the range is refused and the file is left as it was.
+        scales.insert(
+            "car".to_string(),
+            ScalesEntry {
+                length: 3.0,
+                width: 1.0,
+            },
+        );
+        let e = set_box_scales(&p, &scales).unwrap_err().to_string();
+        assert!(e.contains("boxes.scales.car.length"), "{e}");
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), out);
+        let bad = format!("{GOOD}\n[boxes.scales]\nlorry = {{ length = 1.0, width = 1.0 }}\n");
+        let e = parse(&bad, &p).unwrap_err().to_string();
+        assert!(e.contains("boxes.scales.lorry"), "{e}");
+        Ok(())
+    }
 
     #[test]
     fn parses_and_round_trips() -> Result<(), FormatError> {

@@ -68,6 +68,114 @@ impl GroundBox {
     }
 }
 
+/// One part of a [`ShapeModel`]: an axis-aligned box in box-normalised coordinates (`x` along
+/// the length and `y` across it as fractions of the length and width, in `[-0.5, 0.5]`; `z` as a
+/// fraction of the height, in `[0, 1]`), each `x` edge moved by `x_m` metres (a truck's cab is
+/// about 2.2 m long whatever the length of its cargo box).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ShapePart {
+    pub x: [f64; 2],
+    pub y: [f64; 2],
+    pub z: [f64; 2],
+    #[serde(default)]
+    pub x_m: [f64; 2],
+}
+
+/// What a road user looks like inside its tight box, coarsely: a union of parts whose convex
+/// hull stands in for the road user's. The six tangent lines touch a road user where its hull
+/// does, not at the corners of its box: a car's upper tangents touch its roof, which is shorter
+/// and narrower than the car, a pedestrian's touch the head. Taken as corners of the box, those
+/// points trade length for width and height (a cuboid fit of the simulator's cars comes out
+/// about 20 % short, 13 % wide and 13 % low). Fitting the box through the parts' corners instead
+/// removes most of that bias; a single full part is the plain cuboid of the paper and is exact
+/// for cuboids.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ShapeModel {
+    pub parts: Vec<ShapePart>,
+}
+
+impl ShapeModel {
+    /// The box itself.
+    pub fn cuboid() -> ShapeModel {
+        ShapeModel {
+            parts: vec![ShapePart {
+                x: [-0.5, 0.5],
+                y: [-0.5, 0.5],
+                z: [0.0, 1.0],
+                x_m: [0.0, 0.0],
+            }],
+        }
+    }
+
+    /// Whether the shape is the same turned by half a turn about the vertical.
+    pub fn is_symmetric(&self) -> bool {
+        self.parts
+            .iter()
+            .all(|p| p.x[0] == -p.x[1] && p.x_m[0] == -p.x_m[1] && p.y[0] == -p.y[1])
+    }
+
+    /// The parts' corners for a box (ground frame).
+    pub fn points(&self, b: &GroundBox) -> Vec<Point3<f64>> {
+        let mut out = Vec::with_capacity(8 * self.parts.len());
+        self.for_each_point(b, |p| out.push(p));
+        out
+    }
+
+    /// Calls `f` with each of the parts' corners for a box (no allocation).
+    pub fn for_each_point(&self, b: &GroundBox, mut f: impl FnMut(Point3<f64>)) {
+        let (s, c) = b.heading_rad.sin_cos();
+        for part in &self.parts {
+            // A flat part (a roof, the tyres' contact) has one face.
+            let zs = if part.z[0] == part.z[1] {
+                &part.z[..1]
+            } else {
+                &part.z[..]
+            };
+            for &fz in zs {
+                for (i, j) in [(0, 0), (1, 0), (1, 1), (0, 1)] {
+                    let dx = part.x[i] * b.length_m + part.x_m[i];
+                    let dy = part.y[j] * b.width_m;
+                    f(Point3::new(
+                        b.center.x + c * dx - s * dy,
+                        b.center.y + s * dx + c * dy,
+                        fz * b.height_m,
+                    ));
+                }
+            }
+        }
+    }
+}
+
+/// A prior on a road user's size (length, width, height, metres): each deviation of one `sigma`
+/// from `mean` costs as much as one pixel of tangent-line residual. The six tangent lines pin
+/// down a car's box well, a pedestrian's length and width hardly at all (a few pixels across at
+/// 30 m, and a walking person's outline changes with every step): there the prior decides.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SizePrior {
+    pub mean_m: [f64; 3],
+    pub sigma_m: [f64; 3],
+}
+
+/// What the construction fits: the shape inside the box, an optional size prior, and the
+/// starting sizes (length, width, height) of the fit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BoxModel {
+    pub shape: ShapeModel,
+    pub prior: Option<SizePrior>,
+    pub templates: Vec<[f64; 3]>,
+}
+
+impl BoxModel {
+    /// A plain cuboid without a prior (the paper's model).
+    pub fn cuboid(templates: &[[f64; 3]]) -> BoxModel {
+        BoxModel {
+            shape: ShapeModel::cuboid(),
+            prior: None,
+            templates: templates.to_vec(),
+        }
+    }
+}
+
 /// The vanishing points of a box with this heading: length direction, width direction, vertical.
 pub fn box_vanishing_points(image_from_ground: &Matrix3x4<f64>, heading_rad: f64) -> [HPoint2; 3] {
     let (s, c) = heading_rad.sin_cos();
@@ -116,13 +224,22 @@ impl Pencil {
         }
     }
 
-    /// Signed position of `p` across the pencil.
+    /// Signed position of `p` across the pencil: for a finite vanishing point
+    /// `2 tan(angle / 2) |dir|`, which is monotonic in the angle over a whole turn, equals it
+    /// to first order (pixels near the reference) and needs a square root instead of an
+    /// arc tangent.
     fn measure(&self, p: &Vector2<f64>) -> f64 {
         match self {
             Pencil::Finite { v, dir } => {
                 let b = p - v;
-                let ang = (dir.x * b.y - dir.y * b.x).atan2(dir.dot(&b));
-                ang * dir.norm()
+                let d = dir.norm();
+                let cross = dir.x * b.y - dir.y * b.x;
+                let denom = b.norm() * d + dir.dot(&b);
+                if denom <= 1e-12 * b.norm() * d {
+                    // Exactly behind the vanishing point: half a turn.
+                    return 2.0 * d * 1e12f64.copysign(cross);
+                }
+                2.0 * d * cross / denom
             }
             Pencil::Infinite { d, reference } => {
                 let b = p - reference;
@@ -154,6 +271,8 @@ pub struct BoxFit {
     pub ground_box: GroundBox,
     /// RMS of the six tangent-line residuals, pixels.
     pub rms_px: f64,
+    /// RMS of the size prior's three residuals, in sigmas (0 without a prior).
+    pub prior_rms: f64,
     pub iterations: usize,
 }
 
@@ -172,6 +291,7 @@ pub enum BoxError {
 /// vanishing points and the positions of the silhouette's two tangent points across it.
 struct Tangents<'a> {
     image_from_ground: &'a Matrix3x4<f64>,
+    model: &'a BoxModel,
     heading_rad: f64,
     pencils: Vec<Pencil>,
     targets: [f64; 6],
@@ -180,6 +300,7 @@ struct Tangents<'a> {
 impl<'a> Tangents<'a> {
     fn new(
         image_from_ground: &'a Matrix3x4<f64>,
+        model: &'a BoxModel,
         hull: &[Vector2<f64>],
         heading_rad: f64,
     ) -> Result<Tangents<'a>, BoxError> {
@@ -206,15 +327,28 @@ impl<'a> Tangents<'a> {
         }
         Ok(Tangents {
             image_from_ground,
+            model,
             heading_rad,
             pencils,
             targets,
         })
     }
 
-    /// The six residuals of a box with `q` = (centre x, y, length, width, height); `None` when a
-    /// corner is behind the camera.
-    fn residuals(&self, q: &[f64; 5]) -> Option<[f64; 6]> {
+    /// The six residuals of a box with `q` = (centre x, y, length, width, height), then the
+    /// prior's three (zero without one); `None` when a point is behind the camera.
+    fn residuals(&self, q: &[f64; 5]) -> Option<[f64; 9]> {
+        self.residuals_and_extremes(q, None).map(|(r, _)| r)
+    }
+
+    /// The residuals, and which model point is extreme for each of the six lines. With
+    /// `fixed`, those points are taken as the extremes instead of searching (the residuals are
+    /// smooth in `q` while the extremes stay: the Jacobian by finite differences needs only
+    /// them).
+    fn residuals_and_extremes(
+        &self,
+        q: &[f64; 5],
+        fixed: Option<&[usize; 6]>,
+    ) -> Option<([f64; 9], [usize; 6])> {
         let b = GroundBox {
             center: Vector2::new(q[0], q[1]),
             heading_rad: self.heading_rad,
@@ -222,17 +356,48 @@ impl<'a> Tangents<'a> {
             width_m: q[3],
             height_m: q[4],
         };
-        let mut px = [Vector2::zeros(); 8];
-        for (k, c) in b.corners().iter().enumerate() {
-            px[k] = project(self.image_from_ground, c)?;
+        let mut pts = [Point3::origin(); 64];
+        let mut n = 0;
+        self.model.shape.for_each_point(&b, |c| {
+            if n < pts.len() {
+                pts[n] = c;
+                n += 1;
+            }
+        });
+        let mut r = [0.0; 9];
+        let mut idx = [0; 6];
+        match fixed {
+            Some(f) => {
+                for (i, p) in self.pencils.iter().enumerate() {
+                    for j in 0..2 {
+                        let k = f[2 * i + j];
+                        r[2 * i + j] = p.measure(&project(self.image_from_ground, &pts[k])?)
+                            - self.targets[2 * i + j];
+                    }
+                }
+                idx = *f;
+            }
+            None => {
+                let mut px = [Vector2::zeros(); 64];
+                for k in 0..n {
+                    px[k] = project(self.image_from_ground, &pts[k])?;
+                }
+                let px = &px[..n];
+                for (i, p) in self.pencils.iter().enumerate() {
+                    let (lo, hi) = p.extremes(px);
+                    r[2 * i] = p.measure(&px[lo]) - self.targets[2 * i];
+                    r[2 * i + 1] = p.measure(&px[hi]) - self.targets[2 * i + 1];
+                    idx[2 * i] = lo;
+                    idx[2 * i + 1] = hi;
+                }
+            }
         }
-        let mut r = [0.0; 6];
-        for (i, p) in self.pencils.iter().enumerate() {
-            let (lo, hi) = p.extremes(&px);
-            r[2 * i] = p.measure(&px[lo]) - self.targets[2 * i];
-            r[2 * i + 1] = p.measure(&px[hi]) - self.targets[2 * i + 1];
+        if let Some(prior) = &self.model.prior {
+            for k in 0..3 {
+                r[6 + k] = (q[2 + k] - prior.mean_m[k]) / prior.sigma_m[k];
+            }
         }
-        Some(r)
+        Some((r, idx))
     }
 }
 
@@ -244,42 +409,48 @@ fn params(b: &GroundBox) -> [f64; 5] {
 /// box (see [`initial_boxes`]).
 pub fn fit_box(
     image_from_ground: &Matrix3x4<f64>,
+    model: &BoxModel,
     hull: &[Vector2<f64>],
     heading_rad: f64,
     start: &GroundBox,
 ) -> Result<BoxFit, BoxError> {
-    fit_tangents(&Tangents::new(image_from_ground, hull, heading_rad)?, start)
+    fit_tangents(
+        &Tangents::new(image_from_ground, model, hull, heading_rad)?,
+        start,
+    )
 }
 
 fn fit_tangents(tangents: &Tangents, start: &GroundBox) -> Result<BoxFit, BoxError> {
     let heading_rad = tangents.heading_rad;
-    let residuals = |q: &[f64; 5]| tangents.residuals(q);
+    let residuals = |q: &[f64; 5]| tangents.residuals_and_extremes(q, None);
     let mut q = params(start);
-    let cost = |r: &[f64; 6]| r.iter().map(|v| v * v).sum::<f64>();
-    let mut r = residuals(&q).ok_or(BoxError::BehindCamera)?;
+    let cost = |r: &[f64; 9]| r.iter().map(|v| v * v).sum::<f64>();
+    let line_rms = |r: &[f64; 9]| (r[..6].iter().map(|v| v * v).sum::<f64>() / 6.0).sqrt();
+    let (mut r, mut extremes) = residuals(&q).ok_or(BoxError::BehindCamera)?;
     let mut c = cost(&r);
     let mut lambda = 1e-3;
     let mut iterations = 0;
     for it in 0..100 {
         iterations = it + 1;
-        // Forward-difference Jacobian (6 x 5): the residuals are piecewise smooth in the
+        // Forward-difference Jacobian (9 x 5): the residuals are piecewise smooth in the
         // parameters (smooth while the same corners stay extreme).
-        let mut j = nalgebra::SMatrix::<f64, 6, 5>::zeros();
+        let mut j = nalgebra::SMatrix::<f64, 9, 5>::zeros();
         for k in 0..5 {
             let h = 1e-7 * q[k].abs().max(1.0);
             let mut a = q;
             a[k] += h;
-            let Some(ra) = residuals(&a) else {
+            let Some((ra, _)) = tangents.residuals_and_extremes(&a, Some(&extremes)) else {
                 continue;
             };
-            for i in 0..6 {
+            for i in 0..9 {
                 j[(i, k)] = (ra[i] - r[i]) / h;
             }
         }
-        let rv = nalgebra::SVector::<f64, 6>::from_row_slice(&r);
+        let rv = nalgebra::SVector::<f64, 9>::from_row_slice(&r);
         let jtj = j.transpose() * j;
         let g = j.transpose() * rv;
         let mut improved = false;
+        let mut converged = false;
         for _ in 0..10 {
             let mut a = jtj;
             for k in 0..5 {
@@ -296,11 +467,16 @@ fn fit_tangents(tangents: &Tangents, start: &GroundBox) -> Result<BoxFit, BoxErr
             for v in qn.iter_mut().skip(2) {
                 *v = v.max(0.02);
             }
-            if let Some(rn) = residuals(&qn) {
+            if let Some((rn, en)) = residuals(&qn) {
                 let cn = cost(&rn);
                 if cn < c {
+                    // Converged when the cost no longer falls by a part in 10^6 (a road user
+                    // is not its model: the residual does not go to zero; a millionth of it
+                    // moves the box by far less than a millimetre).
+                    converged = c - cn <= 1e-6 * c + 1e-20;
                     q = qn;
                     r = rn;
+                    extremes = en;
                     c = cn;
                     lambda = (lambda * 0.3).max(1e-12);
                     improved = true;
@@ -309,7 +485,7 @@ fn fit_tangents(tangents: &Tangents, start: &GroundBox) -> Result<BoxFit, BoxErr
             }
             lambda *= 10.0;
         }
-        if !improved || c < 1e-20 {
+        if !improved || converged || c < 1e-20 {
             break;
         }
     }
@@ -321,7 +497,8 @@ fn fit_tangents(tangents: &Tangents, start: &GroundBox) -> Result<BoxFit, BoxErr
             width_m: q[3],
             height_m: q[4],
         },
-        rms_px: (c / 6.0).sqrt(),
+        rms_px: line_rms(&r),
+        prior_rms: (r[6..].iter().map(|v| v * v).sum::<f64>() / 3.0).sqrt(),
         iterations,
     })
 }
@@ -375,16 +552,22 @@ pub fn initial_boxes(
 /// from the others only if that fit leaves more than 0.5 px RMS; keeps the best fit.
 pub fn construct_box(
     image_from_ground: &Matrix3x4<f64>,
+    model: &BoxModel,
     hull: &[Vector2<f64>],
     heading_rad: f64,
     camera_xy: Vector2<f64>,
-    templates: &[[f64; 3]],
 ) -> Result<BoxFit, BoxError> {
-    let starts = initial_boxes(image_from_ground, hull, heading_rad, camera_xy, templates);
+    let starts = initial_boxes(
+        image_from_ground,
+        hull,
+        heading_rad,
+        camera_xy,
+        &model.templates,
+    );
     if starts.is_empty() {
         return Err(BoxError::BehindCamera);
     }
-    let tangents = Tangents::new(image_from_ground, hull, heading_rad)?;
+    let tangents = Tangents::new(image_from_ground, model, hull, heading_rad)?;
     // Order the starts by their initial residual (a fit with no iterations).
     let mut scored: Vec<(f64, &GroundBox)> = starts
         .iter()
@@ -404,7 +587,10 @@ pub fn construct_box(
                 if best.is_none_or(|b| f.rms_px < b.rms_px) {
                     best = Some(f);
                 }
-                if f.rms_px < 0.5 {
+                // Good enough: a cuboid fit within half a pixel, or a class model whose lines
+                // and size are both plausible.
+                if f.rms_px < 0.5 || (model.prior.is_some() && f.rms_px < 2.0 && f.prior_rms < 2.0)
+                {
                     break;
                 }
             }
@@ -420,11 +606,12 @@ pub fn construct_box(
 /// outline differs elsewhere); the outline does.
 pub fn outline_distance_px(
     image_from_ground: &Matrix3x4<f64>,
+    shape: &ShapeModel,
     b: &GroundBox,
     hull: &[Vector2<f64>],
 ) -> Option<f64> {
-    let px: Option<Vec<Vector2<f64>>> = b
-        .corners()
+    let px: Option<Vec<Vector2<f64>>> = shape
+        .points(b)
         .iter()
         .map(|c| project(image_from_ground, c))
         .collect();
@@ -456,29 +643,29 @@ pub fn outline_distance_px(
 /// ground vanishing points on the horizon), keeps the one whose box outline best matches the
 /// silhouette ([`outline_distance_px`]), and refines it by golden-section search within the
 /// neighbouring hypotheses.
-/// The result has `length_m >= width_m` (a box with heading `a + 90 deg` and its sides swapped
-/// is the same box) and a heading in `[0, pi)`: the direction of travel comes from the track.
+/// For a plain cuboid without a prior the result has `length_m >= width_m` (a box with heading
+/// `a + 90 deg` and its sides swapped is the same box) and a heading in `[0, pi)`: the direction
+/// of travel comes from the track. A class shape has a front: its heading is in `[0, 2 pi)`.
 pub fn construct_box_any_heading(
     image_from_ground: &Matrix3x4<f64>,
+    model: &BoxModel,
     hull: &[Vector2<f64>],
     camera_xy: Vector2<f64>,
-    templates: &[[f64; 3]],
 ) -> Result<BoxFit, BoxError> {
     let step = 3f64.to_radians();
     let score = |f: &BoxFit| {
-        outline_distance_px(image_from_ground, &f.ground_box, hull).unwrap_or(f64::INFINITY)
+        outline_distance_px(image_from_ground, &model.shape, &f.ground_box, hull)
+            .unwrap_or(f64::INFINITY)
             + f.rms_px
+            + f.prior_rms
     };
+    // A shape with a front and a back (a car's cabin behind its middle) is searched over a
+    // whole turn, a symmetric one over half.
+    let turns = if model.shape.is_symmetric() { 60 } else { 120 };
     let mut best: Option<(f64, BoxFit)> = None;
     let mut last_err = BoxError::BehindCamera;
-    for k in 0..60 {
-        match construct_box(
-            image_from_ground,
-            hull,
-            k as f64 * step,
-            camera_xy,
-            templates,
-        ) {
+    for k in 0..turns {
+        match construct_box(image_from_ground, model, hull, k as f64 * step, camera_xy) {
             Ok(f) => {
                 let sc = score(&f);
                 if best.is_none_or(|(b, _)| sc < b) {
@@ -495,7 +682,7 @@ pub fn construct_box_any_heading(
             heading_rad: h,
             ..*start
         };
-        fit_box(image_from_ground, hull, h, &s).ok()
+        fit_box(image_from_ground, model, hull, h, &s).ok()
     };
     let g = (5f64.sqrt() - 1.0) / 2.0;
     let (mut lo, mut hi) = (
@@ -535,11 +722,15 @@ pub fn construct_box_any_heading(
         }
     }
     let b = &mut best.ground_box;
-    if b.width_m > b.length_m {
-        std::mem::swap(&mut b.width_m, &mut b.length_m);
-        b.heading_rad += std::f64::consts::FRAC_PI_2;
+    if model.shape == ShapeModel::cuboid() && model.prior.is_none() {
+        if b.width_m > b.length_m {
+            std::mem::swap(&mut b.width_m, &mut b.length_m);
+            b.heading_rad += std::f64::consts::FRAC_PI_2;
+        }
+        b.heading_rad = b.heading_rad.rem_euclid(std::f64::consts::PI);
+    } else {
+        b.heading_rad = b.heading_rad.rem_euclid(std::f64::consts::TAU);
     }
-    b.heading_rad = b.heading_rad.rem_euclid(std::f64::consts::PI);
     Ok(best)
 }
 
@@ -663,7 +854,8 @@ mod tests {
                 continue;
             };
             let hull = convex_hull(&px);
-            let fit = match construct_box(&p, &hull, truth.heading_rad, cam_xy, &TEMPLATES) {
+            let model = BoxModel::cuboid(&TEMPLATES);
+            let fit = match construct_box(&p, &model, &hull, truth.heading_rad, cam_xy) {
                 Ok(f) => f,
                 Err(BoxError::VanishingPointInside) => continue,
                 Err(e) => panic!("{e} for {truth:?}"),
@@ -784,7 +976,8 @@ mod tests {
                 continue;
             };
             let hull = convex_hull(&px);
-            let fit = match construct_box_any_heading(&p, &hull, cam_xy, &TEMPLATES) {
+            let model = BoxModel::cuboid(&TEMPLATES);
+            let fit = match construct_box_any_heading(&p, &model, &hull, cam_xy) {
                 Ok(f) => f,
                 Err(BoxError::VanishingPointInside) => continue,
                 Err(e) => panic!("{e}"),

@@ -20,6 +20,17 @@ pub fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
     if pts.len() < 3 {
         return pts;
     }
+    convex_hull_sorted(&pts)
+}
+
+/// The convex hull, counter-clockwise as [`convex_hull`]'s, of distinct finite points already
+/// sorted lexicographically, by (x, y) or by (y, x) (a mask's rows give the latter for free:
+/// the sweep then runs up one side and down the other, still keeping left turns). Andrew's
+/// monotone chain without the sort: linear time.
+pub fn convex_hull_sorted(pts: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    if pts.len() < 3 {
+        return pts.to_vec();
+    }
     let mut hull: Vec<Vector2<f64>> = Vec::with_capacity(pts.len() * 2);
     for pass in 0..2 {
         let start = hull.len();
@@ -79,6 +90,25 @@ mod tests {
         assert!((signed_area(&hull) - 4.0).abs() < 1e-12);
         assert!(convex_contains(&hull, Vector2::new(1.0, 1.0)));
         assert!(!convex_contains(&hull, Vector2::new(2.1, 1.0)));
+    }
+
+    /// Points sorted by (y, x) give the same hull.
+    #[test]
+    fn presorted_rows_give_the_same_hull() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        for _ in 0..50 {
+            let mut pts: Vec<Vector2<f64>> = (0..40)
+                .map(|_| Vector2::new(rng.gen_range(-5.0..5.0), rng.gen_range(-5.0..5.0)))
+                .collect();
+            pts.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
+            let h = convex_hull_sorted(&pts);
+            let want = convex_hull(&pts);
+            assert_eq!(h.len(), want.len());
+            let k = h.iter().position(|p| *p == want[0]).unwrap();
+            for (i, p) in want.iter().enumerate() {
+                assert_eq!(h[(k + i) % h.len()], *p);
+            }
+        }
     }
 
     #[test]

@@ -137,6 +137,20 @@ impl CropMask {
         self.bits.iter().filter(|b| **b).count() as u64
     }
 
+    /// The first and last set pixel (x) of row `y`, `None` for an empty row or one outside
+    /// the box; scans from both ends only.
+    pub fn row_span(&self, y: u32) -> Option<(u32, u32)> {
+        let b = &self.bbox;
+        if y < b.y0 || y > b.y1 {
+            return None;
+        }
+        let w = (b.x1 - b.x0 + 1) as usize;
+        let row = &self.bits[(y - b.y0) as usize * w..][..w];
+        let lo = row.iter().position(|s| *s)?;
+        let hi = row.iter().rposition(|s| *s)?;
+        Some((b.x0 + lo as u32, b.x0 + hi as u32))
+    }
+
     /// Set pixels, row by row.
     pub fn pixels(&self) -> impl Iterator<Item = (u32, u32)> + '_ {
         let b = self.bbox;

@@ -401,6 +401,7 @@ pub fn write_bundle(
         ground_truth: Some(GroundTruthSection {
             tracks: Some("gt/uav_tracks.csv".into()),
         }),
+        boxes: None,
     };
     let header = format!(
         "# Simulated by roadtwin {} (seed {}, preset {}); truth in truth.json.\n",
