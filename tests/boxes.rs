@@ -1,7 +1,8 @@
 //! The box stage on simulated scenes with realistic (non-cuboid) road users and default noise,
 //! measured the paper's way (Lu & Dai 2023, Tables 4-5): mean distance of the four bottom
 //! vertices to the truth, relative length, width and height errors, per class. Masks are the
-//! simulator's exact ones and the calibration comes from the GCPs. The heading is the truth's
+//! simulator's exact ones, the calibration comes from the GCPs, and the ground under the road
+//! users from the site's height field (sidewalks a curb above the road). The heading is the truth's
 //! (standing in for the tracker, issue 7), except for the turning road users measured with the
 //! heading search.
 //!
@@ -79,6 +80,10 @@ fn measure(
         .unwrap(),
     );
     let cal_refs: Vec<_> = cals.iter().map(|c| Some(&c.calibration)).collect();
+    // The ground under the road users from a height field (the simulator's site here, what the
+    // static stage's ground model gives): sidewalks stand a curb above the road plane.
+    let off = scene.world_offset;
+    let field = |x: f64, y: f64| Some(scene.site.ground_height(x - off.x, y - off.y) + off.z);
     let run = |heading, step| {
         measure_bundle(
             &bundle,
@@ -87,7 +92,7 @@ fn measure(
             step,
             heading,
             TURNING_RAD_S,
-            GroundSource::Truth,
+            GroundSource::Field(&field),
             opts,
         )
         .unwrap()

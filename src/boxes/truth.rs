@@ -130,12 +130,14 @@ pub enum HeadingSource {
 }
 
 /// Where the ground under a road user comes from when measuring against truth.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum GroundSource {
+#[derive(Clone, Copy)]
+pub enum GroundSource<'a> {
     /// The calibration's ground plane.
     Plane,
     /// The truth's ground height (what a perfect height field gives).
     Truth,
+    /// A height field at world (x, y) (see [`GroundHeight::Field`]).
+    Field(&'a dyn Fn(f64, f64) -> Option<f64>),
 }
 
 /// One road user in one frame of one camera, measured.
@@ -196,6 +198,7 @@ pub fn measure_frame(
         let g = match ground_source {
             GroundSource::Plane => GroundHeight::Plane,
             GroundSource::Truth => GroundHeight::Fixed(t.z),
+            GroundSource::Field(f) => GroundHeight::Field(f),
         };
         let result = box_of(instances, i, cal, h, g, opts);
         let cam = cal.camera.center_in_world();

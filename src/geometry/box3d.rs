@@ -817,12 +817,16 @@ mod tests {
         let (mut tried, mut done) = (0, 0);
         let mut worst_px: f64 = 0.0;
         let mut worst_cm: f64 = 0.0;
+        // Draws with v3 at infinity (a level camera) and with v1 at infinity (a road user
+        // moving parallel to the image plane).
+        let (mut v3_inf, mut v1_inf) = (0, 0);
         while done < 300 {
             tried += 1;
             assert!(tried < 5000, "too many rejected draws");
+            let level = rng.gen_bool(0.1);
             let (p, cam_xy) = camera(
                 rng.gen_range(4.0..15.0),
-                rng.gen_range(0.12..0.6),
+                if level { 0.0 } else { rng.gen_range(0.12..0.6) },
                 rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI),
                 rng.gen_range(900.0..2200.0),
             );
@@ -835,9 +839,14 @@ mod tests {
                 yaw_view.x * so + yaw_view.y * co,
             );
             let pedestrian = rng.gen_bool(0.2);
+            let across = rng.gen_bool(0.15);
             let truth = GroundBox {
                 center: cam_xy + dir * dist,
-                heading_rad: rng.gen_range(0.0..std::f64::consts::PI),
+                heading_rad: if across {
+                    yaw_view.y.atan2(yaw_view.x) + std::f64::consts::FRAC_PI_2
+                } else {
+                    rng.gen_range(0.0..std::f64::consts::PI)
+                },
                 length_m: if pedestrian {
                     rng.gen_range(0.4..0.8)
                 } else {
@@ -878,10 +887,14 @@ mod tests {
             worst_px = worst_px.max(px_err);
             worst_cm = worst_cm.max(cm_err);
             done += 1;
+            let [v1, _, v3] = box_vanishing_points(&p, truth.heading_rad);
+            v3_inf += usize::from(v3.to_euclidean().is_none_or(|v| v.norm() > 1e7));
+            v1_inf += usize::from(v1.to_euclidean().is_none_or(|v| v.norm() > 1e7));
         }
         println!(
-            "worst vertex error {worst_px:.2e} px, footprint {worst_cm:.2e} cm over {done} boxes"
+            "worst vertex error {worst_px:.2e} px, footprint {worst_cm:.2e} cm over {done} boxes ({v3_inf} with v3 at infinity, {v1_inf} with v1)"
         );
+        assert!(v3_inf >= 10 && v1_inf >= 10, "{v3_inf} / {v1_inf}");
     }
 
     /// The paper's image-plane hierarchy H_S H_A H_P applied to the projected bottom vertices, then
