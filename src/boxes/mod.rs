@@ -206,6 +206,9 @@ pub struct BoxOptions {
     /// simulator's road users within 2.5 % of their diagonal, a wrong one by 10 degrees most
     /// cars beyond it).
     pub search_outline_rel: f64,
+    /// On a height field, heights within this of the calibration's ground plane are taken as
+    /// the plane (metres): the plane comes from surveyed GCPs, the field from a noisier cloud.
+    pub field_plane_tolerance_m: f64,
 }
 
 impl Default for BoxOptions {
@@ -221,6 +224,7 @@ impl Default for BoxOptions {
             max_outline_px: 2.0,
             max_outline_rel: 0.06,
             search_outline_rel: 0.02,
+            field_plane_tolerance_m: 0.05,
         }
     }
 }
@@ -374,6 +378,50 @@ fn touches(a: &Instance, b: &Instance) -> bool {
     })
 }
 
+/// The height (calibration frame) at which the viewing ray through ideal pixel `px` first meets
+/// the ground `ground_at`, marching from 1 m above the plane height `z_plane` to 1 m below it
+/// in 5 cm steps along the ground, then bisecting; `None` when it does not meet it there. Over a
+/// curb this is the right answer where the height under a box's centre is not: the ray through
+/// a pedestrian's feet meets the sidewalk or the road, whichever it reaches first.
+fn ray_ground_z(
+    cal: &Calibration,
+    px: Vector2<f64>,
+    z_plane: f64,
+    ground_at: &dyn Fn(f64, f64) -> f64,
+) -> Option<f64> {
+    let k = &cal.camera.intrinsics;
+    let n = nalgebra::Vector3::new((px.x - k.cx_px) / k.fx_px, (px.y - k.cy_px) / k.fy_px, 1.0);
+    let d = cal.camera.world_from_camera.rotation * n;
+    let c = cal.camera.center_in_world();
+    if d.z >= -1e-9 {
+        return None;
+    }
+    let f = |t: f64| c.z + t * d.z - ground_at(c.x + t * d.x, c.y + t * d.y);
+    let (t0, t1) = ((z_plane + 1.0 - c.z) / d.z, (z_plane - 1.0 - c.z) / d.z);
+    let dt = 0.05 / d.xy().norm().max(1e-9);
+    let (mut a, mut t) = (t0.max(0.0), t0.max(0.0));
+    if f(a) <= 0.0 {
+        return None;
+    }
+    while t < t1 {
+        t = (t + dt).min(t1);
+        if f(t) <= 0.0 {
+            let mut b = t;
+            for _ in 0..20 {
+                let m = 0.5 * (a + b);
+                if f(m) > 0.0 {
+                    a = m;
+                } else {
+                    b = m;
+                }
+            }
+            return Some(c.z + b * d.z);
+        }
+        a = t;
+    }
+    None
+}
+
 /// The box of instance `index` of a frame's `instances`. `heading_rad` is the road user's own
 /// heading (from its track) in the calibration's frame, else the traffic direction is used.
 /// `ground` gives the height of the ground under the road user: a pedestrian on a sidewalk
@@ -423,7 +471,8 @@ pub fn box_from_hull(
     let heading = heading_rad.unwrap_or(cal.traffic_heading_rad);
     let cam = cal.camera.center_in_world();
     let cam_xy = Vector2::new(cam.x, cam.y);
-    // The plane's height under the lowest silhouette point, then under the fitted centre.
+    // The plane's height under the lowest silhouette point, then under the fitted centre (or
+    // the given height, or where that point's ray meets the height field).
     let low = hull
         .iter()
         .max_by(|a, b| a.y.total_cmp(&b.y))
@@ -493,13 +542,26 @@ pub fn box_from_hull(
             GroundHeight::Plane => cal.plane.z_at(x, y),
             GroundHeight::Fixed(z) => z - off.z,
             GroundHeight::Field(f) => {
-                f(x + off.x, y + off.y).map_or_else(|| cal.plane.z_at(x, y), |z| z - off.z)
+                // The calibration's plane, fitted to the GCPs, is the better road surface where
+                // the (noisier) field agrees with it; the field tells steps and slopes.
+                let zp = cal.plane.z_at(x, y);
+                f(x + off.x, y + off.y).map_or(zp, |z| {
+                    let z = z - off.z;
+                    if (z - zp).abs() <= opts.field_plane_tolerance_m {
+                        zp
+                    } else {
+                        z
+                    }
+                })
             }
         }
     };
+    // On a height field the ground is where the ray through the silhouette's lowest point (a
+    // tyre, a foot: the contact nearest the camera) meets it; the box stands level there.
     let z_given = match ground {
         GroundHeight::Fixed(z) => Some(z - off.z),
-        _ => None,
+        GroundHeight::Field(_) => ray_ground_z(cal, *low, z_first, &ground_at),
+        GroundHeight::Plane => None,
     };
     // A first fit finds the ground height under the road user and, for a road user of unknown
     // class, its class from the size of a plain cuboid; the second fits the class's model there.
@@ -541,7 +603,8 @@ pub fn box_from_hull(
     let corners = rect.corners();
     let footprint_world = [0, 1, 2, 3].map(|i| {
         let p = corners[i];
-        [p.x + off.x, p.y + off.y, ground_at(p.x, p.y) + off.z]
+        let z = z_given.unwrap_or_else(|| ground_at(p.x, p.y));
+        [p.x + off.x, p.y + off.y, z + off.z]
     });
     let mut flags = Vec::new();
     if outline_px > limit {

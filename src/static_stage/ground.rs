@@ -70,13 +70,19 @@ pub struct HeightField {
 }
 
 impl HeightField {
+    /// Neighbouring cells further apart than this are a step (a curb), not a slope.
+    pub const STEP_M: f64 = 0.06;
+
     fn cell(&self, x: f64, y: f64) -> Option<(usize, usize)> {
         let (i, j) = ((x - self.x0) / self.cell_m, (y - self.y0) / self.cell_m);
         (i >= 0.0 && j >= 0.0 && (i as usize) < self.nx && (j as usize) < self.ny)
             .then_some((i as usize, j as usize))
     }
-    /// Ground height at (x, y): bilinear between cell centres where all four are covered, the
-    /// cell's own height otherwise, `None` outside the covered cells.
+    /// Ground height at (x, y): bilinear between cell centres where all four are covered and
+    /// within [`HeightField::STEP_M`] of each other, the cell's own height otherwise (across a
+    /// curb, interpolation would put a road user by the kerb 7 cm up in the air, and its
+    /// footprint, lifted along the viewing rays, half a metre away), `None` outside the covered
+    /// cells.
     pub fn height_at(&self, x: f64, y: f64) -> Option<f64> {
         let (ci, cj) = self.cell(x, y)?;
         let own = self.heights[cj * self.nx + ci];
@@ -93,6 +99,14 @@ impl HeightField {
         let h = |i: usize, j: usize| self.heights[j * self.nx + i];
         let q = [h(i0, j0), h(i0 + 1, j0), h(i0, j0 + 1), h(i0 + 1, j0 + 1)];
         if q.iter().any(|v| v.is_nan()) {
+            return Some(own);
+        }
+        let (lo, hi) = q
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(*v), b.max(*v))
+            });
+        if hi - lo > Self::STEP_M {
             return Some(own);
         }
         let (fu, fv) = (u - i0 as f64, v - j0 as f64);

@@ -64,6 +64,26 @@ pub struct StaticResult {
     pub sfm_cameras: Vec<SfmCamera>,
 }
 
+impl StaticResult {
+    /// The modelled ground's height (scene CRS) at scene-CRS (x, y) where the height field
+    /// covers it, `None` elsewhere (outside the cloud, or a failed conversion): what the box
+    /// stage lifts road users onto. The CRS point is taken to the local ENU frame at the ENU
+    /// origin's height, the field's height read there, and the ENU point at that height taken
+    /// back to the CRS (one PROJ conversion each way per call).
+    pub fn ground_height_in_crs(&self, x: f64, y: f64) -> Option<f64> {
+        let e = self
+            .frame
+            .enu_from_crs([x, y, self.frame.enu_origin_in_crs[2]])
+            .ok()?;
+        let h = self.ground.field.height_at(e.x, e.y)?;
+        Some(
+            self.frame
+                .crs_from_enu(&nalgebra::Vector3::new(e.x, e.y, h))
+                .ok()?[2],
+        )
+    }
+}
+
 /// A camera of the SfM reconstruction, registered: its centre and optical axis in ENU.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SfmCamera {
