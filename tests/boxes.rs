@@ -304,10 +304,7 @@ fn boxes_of_simulated_road_users_per_class() {
         "car max vertex error {:.1} cm",
         car.max_cm()
     );
-    // Pedestrians on the road meet the 10 cm target; on the sidewalk the static stage's height
-    // field from a noisy 100 000-point cloud decides their height (16 cm here; 6 cm with the
-    // ground's true height): guarded at what holds.
-    for (name, limit) in [("pedestrian", 10.0), ("pedestrian (sidewalk)", 20.0)] {
+    for (name, limit) in [("pedestrian", 10.0), ("pedestrian (sidewalk)", 10.0)] {
         let t = &tallies[name];
         assert!(t.mean_cm() <= limit, "{name}: {:.1} cm", t.mean_cm());
     }

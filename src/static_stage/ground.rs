@@ -112,6 +112,34 @@ impl HeightField {
         let (fu, fv) = (u - i0 as f64, v - j0 as f64);
         Some((q[0] * (1.0 - fu) + q[1] * fu) * (1.0 - fv) + (q[2] * (1.0 - fu) + q[3] * fu) * fv)
     }
+    /// [`HeightField::height_at`], or where that cell is not covered (a sparse cloud, a spot
+    /// hidden from the SfM cameras) the height of the nearest covered cell within `radius_m`.
+    pub fn height_near(&self, x: f64, y: f64, radius_m: f64) -> Option<f64> {
+        if let Some(h) = self.height_at(x, y) {
+            return Some(h);
+        }
+        let (i, j) = ((x - self.x0) / self.cell_m, (y - self.y0) / self.cell_m);
+        let r = (radius_m / self.cell_m).ceil() as i64;
+        let (ci, cj) = (i.floor() as i64, j.floor() as i64);
+        let mut best: Option<(f64, f64)> = None;
+        for dj in -r..=r {
+            for di in -r..=r {
+                let (a, b) = (ci + di, cj + dj);
+                if a < 0 || b < 0 || a as usize >= self.nx || b as usize >= self.ny {
+                    continue;
+                }
+                let h = self.heights[b as usize * self.nx + a as usize];
+                let d2 = ((a as f64 + 0.5 - i).powi(2) + (b as f64 + 0.5 - j).powi(2))
+                    * self.cell_m
+                    * self.cell_m;
+                if !h.is_nan() && d2 <= radius_m * radius_m && best.is_none_or(|(bd, _)| d2 < bd) {
+                    best = Some((d2, h));
+                }
+            }
+        }
+        best.map(|(_, h)| h)
+    }
+
     pub fn covered_cells(&self) -> usize {
         self.heights.iter().filter(|h| !h.is_nan()).count()
     }
@@ -366,6 +394,33 @@ pub fn auto_labels(
 mod tests {
     use super::*;
     use rand_distr::{Distribution, Normal};
+
+    #[test]
+    fn height_near_fills_holes_from_the_nearest_cell_and_keeps_steps() {
+        // 4 x 1 cells of 1 m: road, road, hole, sidewalk 0.15 m up.
+        let f = HeightField {
+            x0: 0.0,
+            y0: 0.0,
+            cell_m: 1.0,
+            nx: 4,
+            ny: 1,
+            heights: vec![0.0, 0.0, f64::NAN, 0.15],
+        };
+        assert_eq!(f.height_at(2.5, 0.5), None);
+        assert_eq!(f.height_near(2.7, 0.5, 2.0), Some(0.15));
+        assert_eq!(f.height_near(2.3, 0.5, 2.0), Some(0.0));
+        assert_eq!(f.height_near(2.3, 0.5, 0.5), None);
+        assert_eq!(f.height_near(9.0, 0.5, 2.0), None);
+        let g = HeightField {
+            nx: 2,
+            ny: 2,
+            heights: vec![0.0, 0.15, 0.0, 0.15],
+            ..f.clone()
+        };
+        // Across the curb: the cell's own height, not a blend.
+        assert_eq!(g.height_at(0.9, 1.0), Some(0.0));
+        assert_eq!(g.height_at(1.1, 1.0), Some(0.15));
+    }
 
     #[test]
     fn recovers_a_tilted_crowned_road_and_ignores_cars() {

@@ -66,7 +66,8 @@ pub struct StaticResult {
 
 impl StaticResult {
     /// The modelled ground's height (scene CRS) at scene-CRS (x, y) where the height field
-    /// covers it, `None` elsewhere (outside the cloud, or a failed conversion): what the box
+    /// covers it or a cell within 2 m does, `None` elsewhere (outside the cloud, or a failed
+    /// conversion): what the box
     /// stage lifts road users onto. The CRS point is taken to the local ENU frame at the ENU
     /// origin's height, the field's height read there, and the ENU point at that height taken
     /// back to the CRS (one PROJ conversion each way per call).
@@ -75,7 +76,7 @@ impl StaticResult {
             .frame
             .enu_from_crs([x, y, self.frame.enu_origin_in_crs[2]])
             .ok()?;
-        let h = self.ground.field.height_at(e.x, e.y)?;
+        let h = self.ground.field.height_near(e.x, e.y, 2.0)?;
         Some(
             self.frame
                 .crs_from_enu(&nalgebra::Vector3::new(e.x, e.y, h))
