@@ -28,6 +28,11 @@ impl RoadUserClass {
         RoadUserClass::Motorcyclist,
     ];
 
+    /// Position in [`RoadUserClass::ALL`] (per-class tables are indexed by it).
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
     /// The lower-case name used in every file (`car`, `bus`, ...).
     pub fn name(self) -> &'static str {
         match self {
@@ -260,7 +265,8 @@ mod tests {
 
     #[test]
     fn class_names_and_coco_ids_round_trip() {
-        for class in RoadUserClass::ALL {
+        for (i, class) in RoadUserClass::ALL.into_iter().enumerate() {
+            assert_eq!(class.index(), i);
             assert_eq!(RoadUserClass::from_name(class.name()), Some(class));
             assert_eq!(
                 RoadUserClass::from_coco_category_id(class.coco_category_id()),

@@ -17,7 +17,6 @@ use roadtwin::boxes::truth::{
 };
 use roadtwin::boxes::{default_scales, BoxOptions};
 use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
-use roadtwin::domain::RoadUserClass;
 use roadtwin::scene::SceneBundle;
 use roadtwin::sim::{self, Preset, SimConfig};
 use roadtwin::static_stage;
@@ -211,10 +210,7 @@ fn boxes_of_simulated_road_users_per_class() {
             100.0 * f.rel_error_before[1],
             100.0 * f.rel_error_after[1]
         );
-        let k = RoadUserClass::ALL
-            .iter()
-            .position(|c| *c == f.class)
-            .unwrap();
+        let k = f.class.index();
         // The shipped defaults are this fit: they must follow the shape models.
         let d = default_scales(f.class);
         assert!(

@@ -243,9 +243,7 @@ impl BoxOptions {
     /// the defaults for the classes it names.
     pub fn with_scene(mut self, cfg: &crate::formats::scene_toml::SceneToml) -> BoxOptions {
         for (name, s) in cfg.boxes.iter().flat_map(|b| b.scales.iter()) {
-            if let Some(k) = RoadUserClass::from_name(name)
-                .and_then(|c| RoadUserClass::ALL.iter().position(|a| *a == c))
-            {
+            if let Some(k) = RoadUserClass::from_name(name).map(RoadUserClass::index) {
                 self.scales[k] = RectifyScales {
                     length: s.length,
                     width: s.width,
@@ -341,13 +339,7 @@ pub fn silhouette_hull(inst: &Instance, cal: &Calibration) -> Option<Vec<Vector2
     let k = &cal.camera.intrinsics;
     let ideal: Option<Vec<Vector2<f64>>> = image_hull
         .iter()
-        .map(|p| {
-            let n = k.normalized_from_px(*p).ok()?;
-            Some(Vector2::new(
-                k.fx_px * n.x + k.cx_px,
-                k.fy_px * n.y + k.cy_px,
-            ))
-        })
+        .map(|p| k.ideal_from_px(*p).ok())
         .collect();
     Some(convex_hull(&ideal?))
 }
@@ -389,9 +381,7 @@ fn ray_ground_z(
     z_plane: f64,
     ground_at: &dyn Fn(f64, f64) -> f64,
 ) -> Option<f64> {
-    let k = &cal.camera.intrinsics;
-    let n = nalgebra::Vector3::new((px.x - k.cx_px) / k.fx_px, (px.y - k.cy_px) / k.fy_px, 1.0);
-    let d = cal.camera.world_from_camera.rotation * n;
+    let d = cal.camera.ray_from_ideal_px(px);
     let c = cal.camera.center_in_world();
     if d.z >= -1e-9 {
         return None;
@@ -491,10 +481,8 @@ pub fn box_from_hull(
     };
     let limit = opts.max_outline_px + opts.max_outline_rel * diag;
     let search_limit = opts.max_outline_px + opts.search_outline_rel * diag;
-    let class_index =
-        |c: RoadUserClass| RoadUserClass::ALL.iter().position(|a| *a == c).unwrap_or(0);
     let model_of = |class: Option<RoadUserClass>| match class {
-        Some(c) => &opts.models[class_index(c)],
+        Some(c) => &opts.models[c.index()],
         None => &opts.unknown,
     };
     // `start`: a box to refine (the first fit's, warm) instead of constructing from the
@@ -599,7 +587,7 @@ pub fn box_from_hull(
         fit_at(z0, model, None)?
     };
     let gb = fit.ground_box;
-    let rect = rectify(&gb, opts.scales[class_index(class)]);
+    let rect = rectify(&gb, opts.scales[class.index()]);
     let corners = rect.corners();
     let footprint_world = [0, 1, 2, 3].map(|i| {
         let p = corners[i];

@@ -326,10 +326,7 @@ pub fn fit_scales(measured: &[Measured], min_samples: usize) -> Vec<FittedScales
     let mut per: BTreeMap<usize, Pairs> = BTreeMap::new();
     for m in measured {
         let Some(b) = m.clean_box(true) else { continue };
-        let k = RoadUserClass::ALL
-            .iter()
-            .position(|c| *c == m.truth.class)
-            .unwrap_or(0);
+        let k = m.truth.class.index();
         let (l, w) = size(&m.truth);
         per.entry(k)
             .or_default()

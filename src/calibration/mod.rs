@@ -340,9 +340,7 @@ impl Calibration {
     pub fn height_m(&self, base_px: Vector2<f64>, top_px: Vector2<f64>) -> Option<f64> {
         let b = self.ground_from_ideal_px(base_px)?;
         let c = self.camera.center_in_world();
-        let k_inv = self.camera.intrinsics.k().try_inverse()?;
-        let ray = self.camera.world_from_camera.rotation
-            * (k_inv * Vector3::new(top_px.x, top_px.y, 1.0));
+        let ray = self.camera.ray_from_ideal_px(top_px);
         let n = self.plane.normal();
         // Closest points of the lines b + s n and c + u ray.
         let w0 = b - c;
@@ -391,16 +389,14 @@ fn pairs(
         let px = Vector2::new(o.px_in_image[0], o.px_in_image[1]);
         let ideal = match intrinsics_for_undistortion {
             Some(k) if !k.distortion.is_zero() => {
-                let n = k
-                    .normalized_from_px(px)
+                k.ideal_from_px(px)
                     .map_err(|source| CalibrationError::Undistort {
                         camera: camera.into(),
                         name: name.clone(),
                         x: px.x,
                         y: px.y,
                         source,
-                    })?;
-                Vector2::new(k.fx_px * n.x + k.cx_px, k.fy_px * n.y + k.cy_px)
+                    })?
             }
             _ => px,
         };

@@ -260,6 +260,13 @@ pub fn report_json(r: &CameraResult) -> serde_json::Value {
     })
 }
 
+/// Where [`write`] puts a camera's calibration TOML: `<root>/calib/<scene>/<camera>.toml`.
+pub fn calibration_path(root: &Path, scene: &str, camera: &str) -> std::path::PathBuf {
+    root.join("calib")
+        .join(scene)
+        .join(format!("{camera}.toml"))
+}
+
 /// Writes `calib/<scene>/<camera>.toml`, `.report.json` and `.overlay.png` under `root`; returns
 /// a printable summary.
 pub fn write(results: &[CameraResult], scene: &str, root: &Path) -> Result<String, PipelineError> {
@@ -273,7 +280,7 @@ pub fn write(results: &[CameraResult], scene: &str, root: &Path) -> Result<Strin
         let c = &r.calibration;
         let name = &c.camera_name;
         let toml = calib_toml::to_string(&CalibToml::from_calibration(c, &r.crs));
-        atomic::write_bytes(&dir.join(format!("{name}.toml")), toml.as_bytes())?;
+        atomic::write_bytes(&calibration_path(root, scene, name), toml.as_bytes())?;
         let report = serde_json::to_string_pretty(&report_json(r)).expect("json");
         atomic::write_bytes(&dir.join(format!("{name}.report.json")), report.as_bytes())?;
         if let Some(img) = &r.reference_rgb {

@@ -150,10 +150,7 @@ pub fn collect_evidence(
     let to_full = |x: f64, y: f64| -> Vector2<f64> {
         let p = Vector2::new((x + 0.5) / s - 0.5, (y + 0.5) / s - 0.5);
         match intrinsics {
-            Some(k) if !k.distortion.is_zero() => k
-                .normalized_from_px(p)
-                .map(|n| Vector2::new(k.fx_px * n.x + k.cx_px, k.fy_px * n.y + k.cy_px))
-                .unwrap_or(p),
+            Some(k) if !k.distortion.is_zero() => k.ideal_from_px(p).unwrap_or(p),
             _ => p,
         }
     };

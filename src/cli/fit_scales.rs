@@ -5,7 +5,7 @@
 use anyhow::{bail, Context};
 use roadtwin::boxes::truth::{fit_scales, measure_bundle, GroundSource, HeadingSource, Truth};
 use roadtwin::boxes::BoxOptions;
-use roadtwin::calibration::pipeline::{run as run_calibration, PipelineOptions};
+use roadtwin::calibration::pipeline::{calibration_path, run as run_calibration, PipelineOptions};
 use roadtwin::calibration::Calibration;
 use roadtwin::formats::scene_toml::{set_box_scales, ScalesEntry};
 use roadtwin::formats::{calib_toml, gt_tracks};
@@ -43,10 +43,7 @@ fn calibration(
     root: &std::path::Path,
     cam: &str,
 ) -> anyhow::Result<Calibration> {
-    let p = root
-        .join("calib")
-        .join(&bundle.config.name)
-        .join(format!("{cam}.toml"));
+    let p = calibration_path(root, &bundle.config.name, cam);
     if p.exists() {
         println!("  {cam}: calibration from {}", p.display());
         return calib_toml::read(&p).with_context(|| format!("reading {}", p.display()));

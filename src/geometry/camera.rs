@@ -179,6 +179,16 @@ impl Intrinsics {
         Vector2::new(self.fx_px * d.x + self.cx_px, self.fy_px * d.y + self.cy_px)
     }
 
+    /// The ideal (undistorted) pixel of an observed one: the pixel a distortion-free camera with
+    /// the same `K` sees it at.
+    pub fn ideal_from_px(&self, px: Vector2<f64>) -> Result<Vector2<f64>, CameraError> {
+        let n = self.normalized_from_px(px)?;
+        Ok(Vector2::new(
+            self.fx_px * n.x + self.cx_px,
+            self.fy_px * n.y + self.cy_px,
+        ))
+    }
+
     /// Ideal normalised point of a pixel, distortion removed.
     pub fn normalized_from_px(&self, px: Vector2<f64>) -> Result<Vector2<f64>, CameraError> {
         let d = Vector2::new(
@@ -251,6 +261,14 @@ impl Camera {
             self.intrinsics
                 .px_from_normalized(Vector2::new(p.x / p.z, p.y / p.z)),
         )
+    }
+
+    /// Direction in the world (not unit: `z = 1` in the camera) of the ray through an ideal
+    /// (undistorted) pixel.
+    pub fn ray_from_ideal_px(&self, px: Vector2<f64>) -> Vector3<f64> {
+        let k = &self.intrinsics;
+        self.world_from_camera.rotation
+            * Vector3::new((px.x - k.cx_px) / k.fx_px, (px.y - k.cy_px) / k.fy_px, 1.0)
     }
 
     /// Unit direction in the world of the ray through a pixel.

@@ -286,10 +286,7 @@ pub fn run_bundle(
             .fps
             .unwrap_or(if info.fps > 0.0 { info.fps } else { 30.0 });
         let cal_path = opts.calibration.clone().or_else(|| {
-            let p = root
-                .join("calib")
-                .join(&cfg.name)
-                .join(format!("{}.toml", cam.name));
+            let p = crate::calibration::pipeline::calibration_path(root, &cfg.name, &cam.name);
             p.exists().then_some(p)
         });
         let cal = match &cal_path {
