@@ -557,7 +557,9 @@ pub fn box_from_hull(
     let (first, first_outline, first_searched) =
         fit_at(z_given.unwrap_or(z_first), first_model, None)?;
     let c = first.ground_box.center;
-    let z0 = ground_at(c.x, c.y);
+    // A given height (or the height field's under the lowest point) stands; else the plane's
+    // under the fitted centre.
+    let z0 = z_given.unwrap_or_else(|| ground_at(c.x, c.y));
     let (class, class_source) = match given_class {
         Some(c) => (c, ClassSource::MaskSource),
         None => {
