@@ -14,6 +14,7 @@
 //! - Homogeneous 2D points `(x, y, w)`: `w = 0` is a point at infinity (a direction); lines
 //!   `(a, b, c)` mean `a x + b y + c w = 0`.
 
+pub mod assignment;
 pub mod box3d;
 pub mod camera;
 pub mod geodesy;

@@ -70,6 +70,48 @@ pub fn convex_contains(poly: &[Vector2<f64>], p: Vector2<f64>) -> bool {
     n >= 3 && (0..n).all(|i| cross3(poly[i], poly[(i + 1) % n], p) >= 0.0)
 }
 
+/// The intersection of two counter-clockwise convex polygons (Sutherland-Hodgman clipping of
+/// `subject` by each edge of `clip`), counter-clockwise; empty when they do not overlap.
+/// parry3d's shapes are three-dimensional; footprints on the ground are 2D quadrilaterals, for
+/// which clipping is exact and cheaper.
+pub fn convex_intersection(subject: &[Vector2<f64>], clip: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    let mut out: Vec<Vector2<f64>> = subject.to_vec();
+    let n = clip.len();
+    let mut input = Vec::with_capacity(subject.len() + n);
+    for i in 0..n {
+        if out.is_empty() {
+            break;
+        }
+        let (a, b) = (clip[i], clip[(i + 1) % n]);
+        std::mem::swap(&mut input, &mut out);
+        out.clear();
+        let m = input.len();
+        for j in 0..m {
+            let (p, q) = (input[j], input[(j + 1) % m]);
+            let (dp, dq) = (cross3(a, b, p), cross3(a, b, q));
+            if dp >= 0.0 {
+                out.push(p);
+            }
+            if (dp >= 0.0) != (dq >= 0.0) {
+                let t = dp / (dp - dq);
+                out.push(p + (q - p) * t);
+            }
+        }
+    }
+    out
+}
+
+/// Intersection over union of two counter-clockwise convex polygons (0 when either is empty).
+pub fn convex_iou(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
+    let inter = signed_area(&convex_intersection(a, b)).max(0.0);
+    let union = signed_area(a).abs() + signed_area(b).abs() - inter;
+    if union > 0.0 {
+        inter / union
+    } else {
+        0.0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -126,5 +168,31 @@ mod tests {
                 assert!((0..n).all(|i| cross3(hull[i], hull[(i + 1) % n], *p) >= -1e-9));
             }
         }
+    }
+
+    #[test]
+    fn intersection_of_squares() {
+        let sq = |x: f64, y: f64, s: f64| {
+            vec![
+                Vector2::new(x, y),
+                Vector2::new(x + s, y),
+                Vector2::new(x + s, y + s),
+                Vector2::new(x, y + s),
+            ]
+        };
+        let a = sq(0.0, 0.0, 1.0);
+        assert!((convex_iou(&a, &a) - 1.0).abs() < 1e-12);
+        assert!((convex_iou(&a, &sq(0.5, 0.0, 1.0)) - 1.0 / 3.0).abs() < 1e-12);
+        assert_eq!(convex_iou(&a, &sq(2.0, 0.0, 1.0)), 0.0);
+        // A diamond inside the unit square's circumcircle: its corners cut off 4 triangles.
+        let d = vec![
+            Vector2::new(0.5, -0.2),
+            Vector2::new(1.2, 0.5),
+            Vector2::new(0.5, 1.2),
+            Vector2::new(-0.2, 0.5),
+        ];
+        let inter = signed_area(&convex_intersection(&a, &d));
+        // Diamond area 0.98, minus four corner triangles (base 0.4, height 0.2).
+        assert!((inter - (0.98 - 4.0 * 0.04)).abs() < 1e-12, "{inter}");
     }
 }

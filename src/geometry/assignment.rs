@@ -1,0 +1,202 @@
+//! The linear assignment problem (the Hungarian method's problem): rows to columns, each at
+//! most once, at least total cost. Shortest augmenting paths with potentials (the
+//! Jonker-Volgenant / Kuhn-Munkres O(n^2 m) form), on a rectangular matrix; forbidden pairs
+//! (infinite or NaN cost) are never assigned, so a gate is a cost of `f64::INFINITY`.
+
+/// A row-major `rows x cols` cost matrix.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CostMatrix {
+    pub rows: usize,
+    pub cols: usize,
+    pub cost: Vec<f64>,
+}
+
+impl CostMatrix {
+    /// Every pair forbidden.
+    pub fn forbidden(rows: usize, cols: usize) -> CostMatrix {
+        CostMatrix {
+            rows,
+            cols,
+            cost: vec![f64::INFINITY; rows * cols],
+        }
+    }
+
+    pub fn get(&self, r: usize, c: usize) -> f64 {
+        self.cost[r * self.cols + c]
+    }
+
+    pub fn set(&mut self, r: usize, c: usize, v: f64) {
+        self.cost[r * self.cols + c] = v;
+    }
+}
+
+/// The column of each row (`None`: unassigned), minimising the total cost over allowed pairs.
+/// Among assignments, the most pairs are made first (a forbidden pair costs more than any
+/// allowed total), then the least cost.
+pub fn solve(m: &CostMatrix) -> Vec<Option<usize>> {
+    if m.rows == 0 || m.cols == 0 {
+        return vec![None; m.rows];
+    }
+    // Forbidden pairs become one cost larger than any sum of allowed ones.
+    let allowed_max = m
+        .cost
+        .iter()
+        .filter(|c| c.is_finite())
+        .fold(0.0f64, |a, c| a.max(c.abs()));
+    let big = (allowed_max + 1.0) * (m.rows.min(m.cols) as f64 + 1.0) * 4.0;
+    let transpose = m.rows > m.cols;
+    let (n, k) = if transpose {
+        (m.cols, m.rows)
+    } else {
+        (m.rows, m.cols)
+    };
+    let at = |i: usize, j: usize| -> f64 {
+        let c = if transpose { m.get(j, i) } else { m.get(i, j) };
+        if c.is_finite() {
+            c
+        } else {
+            big
+        }
+    };
+    // 1-based potentials u (rows), v (columns); way/p as in the classic formulation.
+    let mut u = vec![0.0; n + 1];
+    let mut v = vec![0.0; k + 1];
+    let mut p = vec![0usize; k + 1]; // p[j]: row assigned to column j (0 = none)
+    let mut way = vec![0usize; k + 1];
+    let mut minv = vec![0.0; k + 1];
+    let mut used = vec![false; k + 1];
+    for i in 1..=n {
+        p[0] = i;
+        let mut j0 = 0usize;
+        minv.iter_mut().for_each(|x| *x = f64::INFINITY);
+        used.iter_mut().for_each(|x| *x = false);
+        loop {
+            used[j0] = true;
+            let i0 = p[j0];
+            let mut delta = f64::INFINITY;
+            let mut j1 = 0usize;
+            for j in 1..=k {
+                if !used[j] {
+                    let cur = at(i0 - 1, j - 1) - u[i0] - v[j];
+                    if cur < minv[j] {
+                        minv[j] = cur;
+                        way[j] = j0;
+                    }
+                    if minv[j] < delta {
+                        delta = minv[j];
+                        j1 = j;
+                    }
+                }
+            }
+            for j in 0..=k {
+                if used[j] {
+                    u[p[j]] += delta;
+                    v[j] -= delta;
+                } else {
+                    minv[j] -= delta;
+                }
+            }
+            j0 = j1;
+            if p[j0] == 0 {
+                break;
+            }
+        }
+        loop {
+            let j1 = way[j0];
+            p[j0] = p[j1];
+            j0 = j1;
+            if j0 == 0 {
+                break;
+            }
+        }
+    }
+    let mut out = vec![None; m.rows];
+    for (j, &row) in p.iter().enumerate().skip(1) {
+        if row == 0 {
+            continue;
+        }
+        let (r, c) = if transpose {
+            (j - 1, row - 1)
+        } else {
+            (row - 1, j - 1)
+        };
+        if m.get(r, c).is_finite() {
+            out[r] = Some(c);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Every assignment by brute force: the least cost among those with the most allowed pairs.
+    fn brute(m: &CostMatrix) -> (usize, f64) {
+        fn rec(
+            m: &CostMatrix,
+            r: usize,
+            used: &mut Vec<bool>,
+            n: usize,
+            c: f64,
+            best: &mut (usize, f64),
+        ) {
+            if r == m.rows {
+                if n > best.0 || (n == best.0 && c < best.1 - 1e-12) {
+                    *best = (n, c);
+                }
+                return;
+            }
+            rec(m, r + 1, used, n, c, best);
+            for j in 0..m.cols {
+                let x = m.get(r, j);
+                if !used[j] && x.is_finite() {
+                    used[j] = true;
+                    rec(m, r + 1, used, n + 1, c + x, best);
+                    used[j] = false;
+                }
+            }
+        }
+        let mut best = (0, f64::INFINITY);
+        rec(m, 0, &mut vec![false; m.cols], 0, 0.0, &mut best);
+        best
+    }
+
+    #[test]
+    fn matches_brute_force_on_random_gated_matrices() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..400 {
+            let rows = rng.gen_range(0..6);
+            let cols = rng.gen_range(0..6);
+            let mut m = CostMatrix::forbidden(rows, cols);
+            for r in 0..rows {
+                for c in 0..cols {
+                    if rng.gen_bool(0.7) {
+                        m.set(r, c, rng.gen_range(-1.0..3.0));
+                    }
+                }
+            }
+            let a = solve(&m);
+            let mut seen = vec![false; cols];
+            let (mut n, mut cost) = (0, 0.0);
+            for (r, c) in a.iter().enumerate() {
+                if let Some(c) = c {
+                    assert!(!seen[*c], "column {c} twice");
+                    seen[*c] = true;
+                    n += 1;
+                    cost += m.get(r, *c);
+                }
+            }
+            let (bn, bc) = brute(&m);
+            assert_eq!(n, bn, "{m:?}");
+            assert!((cost - bc).abs() < 1e-9, "{cost} vs {bc}: {m:?}");
+        }
+    }
+
+    #[test]
+    fn empty_and_all_forbidden() {
+        assert_eq!(solve(&CostMatrix::forbidden(3, 0)), vec![None; 3]);
+        assert_eq!(solve(&CostMatrix::forbidden(2, 3)), vec![None; 2]);
+    }
+}
