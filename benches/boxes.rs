@@ -21,7 +21,9 @@ use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
 use roadtwin::calibration::Calibration;
 use roadtwin::domain::RoadUserClass;
 use roadtwin::formats::{coco, gt_tracks};
-use roadtwin::geometry::box3d::{construct_box, project, synthetic_camera, BoxModel, GroundBox};
+use roadtwin::geometry::box3d::{
+    construct_box, project, synthetic_camera, BoxModel, GroundBox, Silhouette,
+};
 use roadtwin::geometry::polygon::convex_hull;
 use roadtwin::masks::{CropMask, Instance, Provenance};
 use roadtwin::scene::SceneBundle;
@@ -44,7 +46,16 @@ fn construct(c: &mut Criterion) {
     let hull = convex_hull(&px);
     let model = BoxModel::cuboid(&[[0.6, 0.6, 1.7], [4.5, 1.8, 1.5], [12.0, 2.5, 3.2]]);
     c.bench_function("construct_box_cuboid", |b| {
-        b.iter(|| construct_box(&p, &model, &hull, car.heading_rad, Vector2::zeros()).unwrap())
+        b.iter(|| {
+            construct_box(
+                &p,
+                &model,
+                &Silhouette::whole(&hull),
+                car.heading_rad,
+                Vector2::zeros(),
+            )
+            .unwrap()
+        })
     });
 }
 
@@ -140,7 +151,16 @@ fn whole_stage(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % hulls.len();
             let (hull, class, h) = &hulls[k];
-            box_from_hull(hull, *class, &cal, Some(*h), GroundHeight::Plane, &opts).unwrap()
+            box_from_hull(
+                hull,
+                &[],
+                *class,
+                &cal,
+                Some(*h),
+                GroundHeight::Plane,
+                &opts,
+            )
+            .unwrap()
         })
     });
     c.bench_function("box_of_car_track_heading", |b| {

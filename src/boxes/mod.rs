@@ -5,7 +5,12 @@
 //!    square of half-size 0.25 px about its centre (the hull of pixel centres lies inside the
 //!    true outline by 0 to 0.7 px along its normal, the hull of whole pixel squares outside by
 //!    the complement; the quarter-pixel squares split the difference), undistorted to ideal
-//!    pixels.
+//!    pixels. Vertices where the silhouette was cut ([`silhouette`]: on the image border, or
+//!    next to the mask of a nearer road user outside the hull) are marked hidden: a tangent line
+//!    through one is one-sided (the box must reach it and may pass it), and the size prior
+//!    decides what the hidden part does not show. The paper assumes whole silhouettes; a partly
+//!    hidden one taken whole reads its cut edge as the road user's end and, when the bottom is
+//!    cut, the box lands metres away along the view.
 //! 2. **Construction** ([`crate::geometry::box3d`]): the box of the road user's heading (its
 //!    track's, else the calibration's traffic direction) fitted to the six tangent lines. Without
 //!    a track heading, if the outline does not match the silhouette (a turning road user),
@@ -16,15 +21,15 @@
 //!    the world offset added back. The bottom is taken horizontal at the plane's height under the
 //!    first ground point, then under the fitted centre (a tilt of a few per cent moves the corners
 //!    by millimetres).
-//! 6. **Flags** instead of silent measurements: the mask touches the image border, touches
-//!    another road user's mask or is a blob the mask source could not split (occlusion), or no
-//!    box explains the silhouette well.
+//! 6. **Flags** instead of silent measurements: the mask touches the image border, touches the
+//!    mask of a road user nearer the camera or is a blob the mask source could not split
+//!    (occlusion), or no box explains the silhouette well.
 
 use crate::calibration::Calibration;
 use crate::domain::RoadUserClass;
 use crate::geometry::box3d::{
     construct_box, construct_box_any_heading, fit_box, outline_distance_px, rectify, BoxError,
-    BoxFit, BoxModel, GroundBox, RectifyScales, ShapeModel, ShapePart, SizePrior,
+    BoxFit, BoxModel, GroundBox, RectifyScales, ShapeModel, ShapePart, Silhouette, SizePrior,
 };
 use crate::geometry::polygon::{convex_hull, convex_hull_sorted};
 use crate::masks::{Instance, Provenance};
@@ -260,7 +265,8 @@ impl BoxOptions {
 pub enum BoxFlag {
     /// The mask touches the image border (the road user is truncated).
     TouchesBorder,
-    /// The mask touches another road user's, or is a blob that may hold several.
+    /// The mask touches the mask of a road user nearer the camera (one reaching lower in the
+    /// image), which may hide part of it, or is a blob that may hold several.
     Occluded,
     /// No box explains the silhouette (outline distance in pixels).
     PoorFit { outline_px: f64 },
@@ -342,6 +348,58 @@ pub fn silhouette_hull(inst: &Instance, cal: &Calibration) -> Option<Vec<Vector2
         .map(|p| k.ideal_from_px(*p).ok())
         .collect();
     Some(convex_hull(&ideal?))
+}
+
+/// The silhouette hull of instance `index` (as [`silhouette_hull`]) and which of its vertices
+/// are hidden: within 1.5 px of the image border, or within 2 px of a pixel, outside the hull,
+/// of the mask of a road user nearer the camera that touches it (one reaching lower in the
+/// image). Such a vertex is where the silhouette was cut, not where the road user ends.
+pub fn silhouette(
+    instances: &[Instance],
+    index: usize,
+    cal: &Calibration,
+) -> Option<(Vec<Vector2<f64>>, Vec<bool>)> {
+    let inst = &instances[index];
+    let hull = silhouette_hull(inst, cal)?;
+    let bb = inst.bbox();
+    let occluders: Vec<&Instance> = instances
+        .iter()
+        .enumerate()
+        .filter(|(j, o)| *j != index && o.bbox().y1 >= bb.y1 && touches(inst, o))
+        .map(|(_, o)| o)
+        .collect();
+    let k = &cal.camera.intrinsics;
+    let (w, h) = (k.width_px as f64, k.height_px as f64);
+    let image_hull: Vec<Vector2<f64>> = hull.iter().map(|q| k.px_from_ideal(*q)).collect();
+    // Outside the hull by more than half a pixel: an occluder's pixel inside the hull (in a
+    // notch the hull bridges) hides nothing of it.
+    let outside = |p: Vector2<f64>| {
+        let n = image_hull.len();
+        (0..n).any(|i| {
+            let (a, b) = (image_hull[i], image_hull[(i + 1) % n]);
+            crate::geometry::polygon::cross3(a, b, p) < -0.5 * (b - a).norm()
+        })
+    };
+    let hidden = image_hull
+        .iter()
+        .map(|p| {
+            if p.x < 1.0 || p.y < 1.0 || p.x > w - 2.0 || p.y > h - 2.0 {
+                return true;
+            }
+            let (cx, cy) = (p.x.round() as i64, p.y.round() as i64);
+            occluders.iter().any(|o| {
+                (cy - 2..=cy + 2).any(|y| {
+                    (cx - 2..=cx + 2).any(|x| {
+                        x >= 0
+                            && y >= 0
+                            && o.mask.get(x as u32, y as u32)
+                            && outside(Vector2::new(x as f64, y as f64))
+                    })
+                })
+            })
+        })
+        .collect();
+    Some((hull, hidden))
 }
 
 /// The camera as the box geometry wants it: ideal pixels from a frame whose ground is `z = 0`
@@ -426,8 +484,8 @@ pub fn box_of(
     opts: &BoxOptions,
 ) -> Result<RoadUserBox, BoxError> {
     let inst = &instances[index];
-    let hull = silhouette_hull(inst, cal).ok_or(BoxError::TooFewPoints)?;
-    let mut b = box_from_hull(&hull, inst.class, cal, heading_rad, ground, opts)?;
+    let (hull, hidden) = silhouette(instances, index, cal).ok_or(BoxError::TooFewPoints)?;
+    let mut b = box_from_hull(&hull, &hidden, inst.class, cal, heading_rad, ground, opts)?;
     let (w, h) = (
         cal.camera.intrinsics.width_px,
         cal.camera.intrinsics.height_px,
@@ -436,11 +494,13 @@ pub fn box_of(
     if bb.x0 == 0 || bb.y0 == 0 || bb.x1 + 1 >= w || bb.y1 + 1 >= h {
         b.flags.push(BoxFlag::TouchesBorder);
     }
+    // Touching masks: the road user nearer the camera (its silhouette reaches lower in the
+    // image, where its ground contact is) hides the other; its own silhouette is whole.
     if inst.provenance == Provenance::Unsplit
         || instances
             .iter()
             .enumerate()
-            .any(|(j, o)| j != index && touches(inst, o))
+            .any(|(j, o)| j != index && o.bbox().y1 >= bb.y1 && touches(inst, o))
     {
         b.flags.push(BoxFlag::Occluded);
     }
@@ -452,6 +512,7 @@ pub fn box_of(
 /// it can give is `PoorFit` ([`box_of`] adds the mask's).
 pub fn box_from_hull(
     hull: &[Vector2<f64>],
+    hidden: &[bool],
     given_class: Option<RoadUserClass>,
     cal: &Calibration,
     heading_rad: Option<f64>,
@@ -463,10 +524,14 @@ pub fn box_from_hull(
     let cam_xy = Vector2::new(cam.x, cam.y);
     // The plane's height under the lowest silhouette point, then under the fitted centre (or
     // the given height, or where that point's ray meets the height field).
-    let low = hull
+    let sil = Silhouette { hull, hidden };
+    let (low_k, low) = hull
         .iter()
-        .max_by(|a, b| a.y.total_cmp(&b.y))
+        .enumerate()
+        .max_by(|a, b| a.1.y.total_cmp(&b.1.y))
         .ok_or(BoxError::TooFewPoints)?;
+    // A hidden lowest point is not where the road user meets the ground.
+    let low_visible = !hidden.get(low_k).copied().unwrap_or(false);
     let z_first = cal
         .ground_from_ideal_px(*low)
         .map(|g| g.z)
@@ -493,17 +558,17 @@ pub fn box_from_hull(
      -> Result<(BoxFit, f64, bool), BoxError> {
         let p = image_from_ground(cal, z0);
         let outline_of =
-            |b: &GroundBox| outline_distance_px(&p, &model.shape, b, hull).unwrap_or(f64::INFINITY);
+            |b: &GroundBox| outline_distance_px(&p, &model.shape, b, &sil).unwrap_or(f64::INFINITY);
         if let Some(s) = start {
-            let fit = fit_box(&p, model, hull, s.heading_rad, s)?;
+            let fit = fit_box(&p, model, &sil, s.heading_rad, s)?;
             let outline = outline_of(&fit.ground_box);
             return Ok((fit, outline, false));
         }
-        let mut fit = construct_box(&p, model, hull, heading, cam_xy)?;
+        let mut fit = construct_box(&p, model, &sil, heading, cam_xy)?;
         let mut outline = outline_of(&fit.ground_box);
         // The traffic direction is an axis: a shape with a front is tried both ways along it.
         if heading_rad.is_none() && !model.shape.is_symmetric() {
-            if let Ok(f) = construct_box(&p, model, hull, heading + std::f64::consts::PI, cam_xy) {
+            if let Ok(f) = construct_box(&p, model, &sil, heading + std::f64::consts::PI, cam_xy) {
                 let o = outline_of(&f.ground_box);
                 if o < outline {
                     (fit, outline) = (f, o);
@@ -515,7 +580,7 @@ pub fn box_from_hull(
         if heading_rad.is_some() || (outline <= search_limit && fit.prior_rms <= 1.5) {
             return Ok((fit, outline, false));
         }
-        let any = construct_box_any_heading(&p, model, hull, cam_xy)?;
+        let any = construct_box_any_heading(&p, model, &sil, cam_xy)?;
         let o2 = outline_of(&any.ground_box);
         Ok(if o2 < outline {
             (any, o2, true)
@@ -548,7 +613,8 @@ pub fn box_from_hull(
     // tyre, a foot: the contact nearest the camera) meets it; the box stands level there.
     let z_given = match ground {
         GroundHeight::Fixed(z) => Some(z - off.z),
-        GroundHeight::Field(_) => ray_ground_z(cal, *low, z_first, &ground_at),
+        GroundHeight::Field(_) if low_visible => ray_ground_z(cal, *low, z_first, &ground_at),
+        GroundHeight::Field(_) => None,
         GroundHeight::Plane => None,
     };
     // A first fit finds the ground height under the road user and, for a road user of unknown

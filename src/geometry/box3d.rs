@@ -265,6 +265,27 @@ impl Pencil {
     }
 }
 
+/// A silhouette's convex hull (ideal pixels, counter-clockwise) and which of its vertices are
+/// hidden: on the boundary with a road user nearer the camera, or on the image border. The
+/// silhouette may reach beyond a hidden vertex, so a tangent line through one is one-sided
+/// (the box must reach it, and may pass it). `hidden` is empty or one flag per vertex.
+#[derive(Clone, Copy, Debug)]
+pub struct Silhouette<'a> {
+    pub hull: &'a [Vector2<f64>],
+    pub hidden: &'a [bool],
+}
+
+impl<'a> Silhouette<'a> {
+    /// A whole silhouette: nothing hidden.
+    pub fn whole(hull: &'a [Vector2<f64>]) -> Silhouette<'a> {
+        Silhouette { hull, hidden: &[] }
+    }
+
+    pub fn any_hidden(&self) -> bool {
+        self.hidden.iter().any(|h| *h)
+    }
+}
+
 /// A fitted box.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BoxFit {
@@ -295,6 +316,9 @@ struct Tangents<'a> {
     heading_rad: f64,
     pencils: Vec<Pencil>,
     targets: [f64; 6],
+    /// Lines whose tangent point is hidden (by a nearer road user, or the image border): the
+    /// silhouette may reach beyond them, so the box only has to reach them (one-sided).
+    open: [bool; 6],
 }
 
 impl<'a> Tangents<'a> {
@@ -302,6 +326,7 @@ impl<'a> Tangents<'a> {
         image_from_ground: &'a Matrix3x4<f64>,
         model: &'a BoxModel,
         hull: &[Vector2<f64>],
+        hidden: &[bool],
         heading_rad: f64,
     ) -> Result<Tangents<'a>, BoxError> {
         if hull.len() < 3 {
@@ -310,6 +335,7 @@ impl<'a> Tangents<'a> {
         let centroid = hull.iter().sum::<Vector2<f64>>() / hull.len() as f64;
         let mut pencils = Vec::with_capacity(3);
         let mut targets = [0.0; 6];
+        let mut open = [false; 6];
         for (i, vp) in box_vanishing_points(image_from_ground, heading_rad)
             .iter()
             .enumerate()
@@ -323,6 +349,8 @@ impl<'a> Tangents<'a> {
             let (lo, hi) = pencil.extremes(hull);
             targets[2 * i] = pencil.measure(&hull[lo]);
             targets[2 * i + 1] = pencil.measure(&hull[hi]);
+            open[2 * i] = hidden.get(lo).copied().unwrap_or(false);
+            open[2 * i + 1] = hidden.get(hi).copied().unwrap_or(false);
             pencils.push(pencil);
         }
         Ok(Tangents {
@@ -331,6 +359,7 @@ impl<'a> Tangents<'a> {
             heading_rad,
             pencils,
             targets,
+            open,
         })
     }
 
@@ -392,6 +421,17 @@ impl<'a> Tangents<'a> {
                 }
             }
         }
+        // An open line binds only when the box falls short of it: the box's smallest measure
+        // must not exceed the silhouette's (line 2i), its largest must not fall below (2i + 1).
+        for (k, open) in self.open.iter().enumerate() {
+            if *open {
+                r[k] = if k % 2 == 0 {
+                    r[k].max(0.0)
+                } else {
+                    r[k].min(0.0)
+                };
+            }
+        }
         if let Some(prior) = &self.model.prior {
             for k in 0..3 {
                 r[6 + k] = (q[2 + k] - prior.mean_m[k]) / prior.sigma_m[k];
@@ -410,12 +450,18 @@ fn params(b: &GroundBox) -> [f64; 5] {
 pub fn fit_box(
     image_from_ground: &Matrix3x4<f64>,
     model: &BoxModel,
-    hull: &[Vector2<f64>],
+    silhouette: &Silhouette,
     heading_rad: f64,
     start: &GroundBox,
 ) -> Result<BoxFit, BoxError> {
     fit_tangents(
-        &Tangents::new(image_from_ground, model, hull, heading_rad)?,
+        &Tangents::new(
+            image_from_ground,
+            model,
+            silhouette.hull,
+            silhouette.hidden,
+            heading_rad,
+        )?,
         start,
     )
 }
@@ -553,10 +599,11 @@ pub fn initial_boxes(
 pub fn construct_box(
     image_from_ground: &Matrix3x4<f64>,
     model: &BoxModel,
-    hull: &[Vector2<f64>],
+    silhouette: &Silhouette,
     heading_rad: f64,
     camera_xy: Vector2<f64>,
 ) -> Result<BoxFit, BoxError> {
+    let hull = silhouette.hull;
     let starts = initial_boxes(
         image_from_ground,
         hull,
@@ -567,7 +614,13 @@ pub fn construct_box(
     if starts.is_empty() {
         return Err(BoxError::BehindCamera);
     }
-    let tangents = Tangents::new(image_from_ground, model, hull, heading_rad)?;
+    let tangents = Tangents::new(
+        image_from_ground,
+        model,
+        hull,
+        silhouette.hidden,
+        heading_rad,
+    )?;
     // Order the starts by their initial residual (a fit with no iterations).
     let mut scored: Vec<(f64, &GroundBox)> = starts
         .iter()
@@ -604,12 +657,16 @@ pub fn construct_box(
 /// each polygon of their distance to the other's boundary, pixels. The six tangent lines do not
 /// pin the heading down (for a wrong heading another box can touch the same six lines while its
 /// outline differs elsewhere); the outline does.
+///
+/// With hidden hull vertices (a partly hidden silhouette) only the visible vertices' distance
+/// to the outline counts: the box may extend behind the occluder.
 pub fn outline_distance_px(
     image_from_ground: &Matrix3x4<f64>,
     shape: &ShapeModel,
     b: &GroundBox,
-    hull: &[Vector2<f64>],
+    silhouette: &Silhouette,
 ) -> Option<f64> {
+    let hull = silhouette.hull;
     let px: Option<Vec<Vector2<f64>>> = shape
         .points(b)
         .iter()
@@ -626,6 +683,22 @@ pub fn outline_distance_px(
             })
             .fold(f64::INFINITY, f64::min)
     };
+    if silhouette.any_hidden() {
+        let visible: Vec<&Vector2<f64>> = hull
+            .iter()
+            .zip(silhouette.hidden)
+            .filter(|(_, h)| !**h)
+            .map(|(p, _)| p)
+            .collect();
+        if visible.is_empty() {
+            return Some(0.0);
+        }
+        let s: f64 = visible
+            .iter()
+            .map(|p| to_boundary(p, &outline).powi(2))
+            .sum();
+        return Some((s / visible.len() as f64).sqrt());
+    }
     let n = (outline.len() + hull.len()) as f64;
     let s: f64 = outline
         .iter()
@@ -649,9 +722,10 @@ pub fn outline_distance_px(
 pub fn construct_box_any_heading(
     image_from_ground: &Matrix3x4<f64>,
     model: &BoxModel,
-    hull: &[Vector2<f64>],
+    silhouette: &Silhouette,
     camera_xy: Vector2<f64>,
 ) -> Result<BoxFit, BoxError> {
+    let hull = silhouette;
     let step = 3f64.to_radians();
     let score = |f: &BoxFit| {
         outline_distance_px(image_from_ground, &model.shape, &f.ground_box, hull)
@@ -864,7 +938,13 @@ mod tests {
             };
             let hull = convex_hull(&px);
             let model = BoxModel::cuboid(&TEMPLATES);
-            let fit = match construct_box(&p, &model, &hull, truth.heading_rad, cam_xy) {
+            let fit = match construct_box(
+                &p,
+                &model,
+                &Silhouette::whole(&hull),
+                truth.heading_rad,
+                cam_xy,
+            ) {
                 Ok(f) => f,
                 Err(BoxError::VanishingPointInside) => continue,
                 Err(e) => panic!("{e} for {truth:?}"),
@@ -895,6 +975,93 @@ mod tests {
             "worst vertex error {worst_px:.2e} px, footprint {worst_cm:.2e} cm over {done} boxes ({v3_inf} with v3 at infinity, {v1_inf} with v1)"
         );
         assert!(v3_inf >= 10 && v1_inf >= 10, "{v3_inf} / {v1_inf}");
+    }
+
+    /// A silhouette whose lower part is hidden (a nearer road user across it): with the cut
+    /// vertices marked hidden, the one-sided lines and the size prior give the box back; taken
+    /// as a whole silhouette, the cut bottom is read as the ground contact and the box lands
+    /// metres away.
+    #[test]
+    fn partly_hidden_silhouettes_with_one_sided_lines() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let (mut done, mut worst_open, mut mean_whole) = (0, 0.0f64, 0.0);
+        while done < 60 {
+            let (p, cam_xy) = camera(
+                rng.gen_range(5.0..10.0),
+                rng.gen_range(0.15..0.4),
+                rng.gen_range(-3.0..3.0),
+                rng.gen_range(1000.0..2000.0),
+            );
+            let fwd = p.row(2).transpose().xy().normalize();
+            let truth = GroundBox {
+                center: cam_xy + fwd * rng.gen_range(12.0..35.0),
+                heading_rad: rng.gen_range(0.0..std::f64::consts::PI),
+                length_m: rng.gen_range(4.0..5.0),
+                width_m: rng.gen_range(1.7..1.9),
+                height_m: rng.gen_range(1.4..1.6),
+            };
+            let Some(px) = inside_image(&p, &truth) else {
+                continue;
+            };
+            let hull = convex_hull(&px);
+            // Hide the lowest 40 % of the silhouette's height.
+            let (y0, y1) = hull
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| {
+                    (a.min(q.y), b.max(q.y))
+                });
+            let cut = y1 - 0.4 * (y1 - y0);
+            // Clip to y <= cut: the hull intersected with the half-plane above the cut.
+            let above = [
+                Vector2::new(-1e5, -1e5),
+                Vector2::new(1e5, -1e5),
+                Vector2::new(1e5, cut),
+                Vector2::new(-1e5, cut),
+            ];
+            let clipped = convex_hull(&crate::geometry::polygon::convex_intersection(
+                &hull, &above,
+            ));
+            let hidden: Vec<bool> = clipped.iter().map(|q| (q.y - cut).abs() < 1e-6).collect();
+            let mean = [truth.length_m, truth.width_m, truth.height_m];
+            let model = BoxModel {
+                shape: ShapeModel::cuboid(),
+                prior: Some(SizePrior {
+                    mean_m: mean,
+                    sigma_m: mean.map(|v| v * 0.03),
+                }),
+                templates: vec![mean],
+            };
+            let sil = Silhouette {
+                hull: &clipped,
+                hidden: &hidden,
+            };
+            let (Ok(open), Ok(whole)) = (
+                construct_box(&p, &model, &sil, truth.heading_rad, cam_xy),
+                construct_box(
+                    &p,
+                    &model,
+                    &Silhouette::whole(&clipped),
+                    truth.heading_rad,
+                    cam_xy,
+                ),
+            ) else {
+                continue;
+            };
+            let e_open = (open.ground_box.center - truth.center).norm();
+            let e_whole = (whole.ground_box.center - truth.center).norm();
+            worst_open = worst_open.max(e_open);
+            mean_whole += e_whole / 60.0;
+            done += 1;
+        }
+        // The prior is the true size here, so the one-sided fit is exact.
+        println!(
+            "partly hidden: one-sided worst {worst_open:.3} m, as whole mean {mean_whole:.2} m"
+        );
+        assert!(worst_open < 0.15, "{worst_open}");
+        assert!(
+            mean_whole > 5.0 * worst_open,
+            "{mean_whole} vs {worst_open}"
+        );
     }
 
     /// The paper's image-plane hierarchy H_S H_A H_P applied to the projected bottom vertices, then
@@ -990,7 +1157,8 @@ mod tests {
             };
             let hull = convex_hull(&px);
             let model = BoxModel::cuboid(&TEMPLATES);
-            let fit = match construct_box_any_heading(&p, &model, &hull, cam_xy) {
+            let fit = match construct_box_any_heading(&p, &model, &Silhouette::whole(&hull), cam_xy)
+            {
                 Ok(f) => f,
                 Err(BoxError::VanishingPointInside) => continue,
                 Err(e) => panic!("{e}"),

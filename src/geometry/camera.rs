@@ -189,6 +189,14 @@ impl Intrinsics {
         ))
     }
 
+    /// The observed pixel of an ideal one (the inverse of [`Intrinsics::ideal_from_px`]).
+    pub fn px_from_ideal(&self, ideal: Vector2<f64>) -> Vector2<f64> {
+        self.px_from_normalized(Vector2::new(
+            (ideal.x - self.cx_px) / self.fx_px,
+            (ideal.y - self.cy_px) / self.fy_px,
+        ))
+    }
+
     /// Ideal normalised point of a pixel, distortion removed.
     pub fn normalized_from_px(&self, px: Vector2<f64>) -> Result<Vector2<f64>, CameraError> {
         let d = Vector2::new(
