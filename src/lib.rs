@@ -16,12 +16,14 @@
 pub mod boxes;
 pub mod calibration;
 pub mod domain;
+pub mod eval;
 pub mod formats;
 pub mod geometry;
 pub mod masks;
 pub mod scene;
 pub mod sim;
 pub mod static_stage;
+pub mod tracking;
 
 pub use domain::{
     FrameIdx, GcpList, GcpObservation, NamedPoint, PointCloud, RoadUserClass, SemanticClass,

@@ -72,6 +72,32 @@ impl Truth {
         })
     }
 
+    /// Every road user's identity.
+    pub fn ids(&self) -> impl Iterator<Item = TrackId> + '_ {
+        self.by_id.keys().copied()
+    }
+
+    /// Path length (m) of road user `id`'s footprint centre from `t0_s` to `t1_s`: its samples
+    /// in between joined by straight lines (at a UAV's 25 Hz the chords of a turn are exact to
+    /// a millimetre); `None` when the truth does not cover the interval.
+    pub fn path_length_m(&self, id: TrackId, t0_s: f64, t1_s: f64) -> Option<f64> {
+        let a = self.at(id, t0_s)?.center_xy();
+        let b = self.at(id, t1_s)?.center_xy();
+        let v = self.by_id.get(&id)?;
+        let mut pts = vec![a];
+        pts.extend(
+            v.iter()
+                .filter(|s| s.time_s > t0_s && s.time_s < t1_s)
+                .map(|s| s.center_xy()),
+        );
+        pts.push(b);
+        Some(
+            pts.windows(2)
+                .map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt())
+                .sum(),
+        )
+    }
+
     /// Heading rate (rad/s) of road user `id` about `t_s`, over `[t_s - dt, t_s + dt]`.
     pub fn yaw_rate(&self, id: TrackId, t_s: f64, dt_s: f64) -> Option<f64> {
         let a = self.at(id, t_s - dt_s)?;

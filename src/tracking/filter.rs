@@ -1,0 +1,372 @@
+//! A constant turn rate and velocity (CTRV) extended Kalman filter on the ground, and its
+//! Rauch-Tung-Striebel smoother. Pure math.
+//!
+//! State `[x, y, v, psi, omega]`: position (m), speed along the heading (m/s, signed), heading
+//! (rad, counter-clockwise from x), yaw rate (rad/s). Constant velocity is the `omega = 0` case
+//! of the same model, so a road user driving straight and one turning at an intersection need no
+//! model switch (an interacting-multiple-model filter would mix CV and CT; CTRV with a yaw-
+//! acceleration noise covers both at a fraction of the cost).
+//!
+//! Process noise: white longitudinal acceleration (`sigma_accel`), lateral acceleration
+//! (`sigma_lateral`: pedestrians step sideways, vehicles change lanes) and yaw acceleration
+//! (`sigma_yaw_accel`), each integrated over the step (the piecewise-constant white-noise model
+//! of Bar-Shalom).
+
+use nalgebra::{Matrix2, Matrix5, SMatrix, Vector2, Vector5};
+use std::f64::consts::PI;
+
+pub type State = Vector5<f64>;
+pub type Cov = Matrix5<f64>;
+
+pub const X: usize = 0;
+pub const Y: usize = 1;
+pub const V: usize = 2;
+pub const PSI: usize = 3;
+pub const OMEGA: usize = 4;
+
+/// Wraps an angle to (-pi, pi].
+pub fn wrap_angle(a: f64) -> f64 {
+    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if w <= -PI {
+        w + 2.0 * PI
+    } else {
+        w
+    }
+}
+
+/// Process noise spectral densities.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MotionNoise {
+    /// Longitudinal acceleration, m/s^2 (1 sigma).
+    pub sigma_accel: f64,
+    /// Lateral acceleration, m/s^2.
+    pub sigma_lateral: f64,
+    /// Yaw acceleration, rad/s^2.
+    pub sigma_yaw_accel: f64,
+}
+
+/// The filter's estimate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    pub x: State,
+    pub p: Cov,
+}
+
+/// One prediction: the predicted estimate and the transition's Jacobian (for the smoother).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Prediction {
+    pub estimate: Estimate,
+    pub f: Cov,
+}
+
+impl Estimate {
+    pub fn position(&self) -> Vector2<f64> {
+        Vector2::new(self.x[X], self.x[Y])
+    }
+
+    pub fn position_cov(&self) -> Matrix2<f64> {
+        self.p.fixed_view::<2, 2>(0, 0).into_owned()
+    }
+
+    /// Velocity vector on the ground, m/s.
+    pub fn velocity(&self) -> Vector2<f64> {
+        Vector2::new(self.x[PSI].cos(), self.x[PSI].sin()) * self.x[V]
+    }
+
+    /// The estimate `dt_s` later (negative `dt_s` is allowed for a few milliseconds of clock
+    /// jitter between cameras, and handled the same way).
+    pub fn predict(&self, dt_s: f64, noise: &MotionNoise) -> Prediction {
+        let (x, f) = transition(&self.x, dt_s);
+        let (s, c) = self.x[PSI].sin_cos();
+        let h2 = dt_s * dt_s / 2.0;
+        // Noise input matrix: [longitudinal accel, lateral accel, yaw accel].
+        let g = SMatrix::<f64, 5, 3>::from_row_slice(&[
+            h2 * c,
+            -h2 * s,
+            0.0,
+            h2 * s,
+            h2 * c,
+            0.0,
+            dt_s,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            h2,
+            0.0,
+            0.0,
+            dt_s,
+        ]);
+        let q = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(
+            noise.sigma_accel.powi(2),
+            noise.sigma_lateral.powi(2),
+            noise.sigma_yaw_accel.powi(2),
+        ));
+        let p = f * self.p * f.transpose() + g * q * g.transpose();
+        Prediction {
+            estimate: Estimate {
+                x,
+                p: (p + p.transpose()) * 0.5,
+            },
+            f,
+        }
+    }
+
+    /// Squared Mahalanobis distance of a position measurement and its innovation covariance.
+    pub fn position_distance2(&self, z: &Vector2<f64>, r: &Matrix2<f64>) -> f64 {
+        let s = self.position_cov() + r;
+        let d = z - self.position();
+        match s.try_inverse() {
+            Some(si) => (d.transpose() * si * d)[0],
+            None => f64::INFINITY,
+        }
+    }
+
+    /// Kalman update with a position measurement `z` of covariance `r` (Joseph form).
+    pub fn update_position(&mut self, z: &Vector2<f64>, r: &Matrix2<f64>) {
+        let mut h = SMatrix::<f64, 2, 5>::zeros();
+        h[(0, X)] = 1.0;
+        h[(1, Y)] = 1.0;
+        let innov = z - self.position();
+        self.update(&h, &innov, r);
+    }
+
+    /// Kalman update with a heading measurement (rad) of standard deviation `sigma_rad`. A
+    /// heading is known up to its direction for some shapes: the measurement is taken modulo pi
+    /// when `modulo_pi`.
+    pub fn update_heading(&mut self, psi: f64, sigma_rad: f64, modulo_pi: bool) {
+        let mut innov = wrap_angle(psi - self.x[PSI]);
+        if modulo_pi && innov.abs() > PI / 2.0 {
+            innov = wrap_angle(innov + PI);
+        }
+        let mut h = SMatrix::<f64, 1, 5>::zeros();
+        h[(0, PSI)] = 1.0;
+        self.update(
+            &h,
+            &nalgebra::Vector1::new(innov),
+            &nalgebra::Matrix1::new(sigma_rad * sigma_rad),
+        );
+    }
+
+    fn update<const M: usize>(
+        &mut self,
+        h: &SMatrix<f64, M, 5>,
+        innov: &SMatrix<f64, M, 1>,
+        r: &SMatrix<f64, M, M>,
+    ) {
+        let s = h * self.p * h.transpose() + r;
+        let Some(si) = s.try_inverse() else {
+            return;
+        };
+        let k = self.p * h.transpose() * si;
+        self.x += k * innov;
+        self.x[PSI] = wrap_angle(self.x[PSI]);
+        let ikh = Cov::identity() - k * h;
+        let p = ikh * self.p * ikh.transpose() + k * r * k.transpose();
+        self.p = (p + p.transpose()) * 0.5;
+    }
+
+    /// Turns the state around (heading + pi, speed negated): the same motion, described from
+    /// the other end. Used when a road user's speed comes out negative.
+    pub fn flip(&mut self) {
+        self.x[V] = -self.x[V];
+        self.x[PSI] = wrap_angle(self.x[PSI] + PI);
+        let mut j = Cov::identity();
+        j[(V, V)] = -1.0;
+        self.p = j * self.p * j;
+    }
+}
+
+/// The CTRV transition and its Jacobian.
+pub fn transition(x: &State, dt: f64) -> (State, Cov) {
+    let (px, py, v, psi, w) = (x[X], x[Y], x[V], x[PSI], x[OMEGA]);
+    let (s0, c0) = psi.sin_cos();
+    let mut f = Cov::identity();
+    let mut out = *x;
+    if w.abs() > 1e-4 {
+        let (s1, c1) = (psi + w * dt).sin_cos();
+        out[X] = px + v / w * (s1 - s0);
+        out[Y] = py + v / w * (c0 - c1);
+        f[(X, V)] = (s1 - s0) / w;
+        f[(X, PSI)] = v / w * (c1 - c0);
+        f[(X, OMEGA)] = v * c1 * dt / w - v * (s1 - s0) / (w * w);
+        f[(Y, V)] = (c0 - c1) / w;
+        f[(Y, PSI)] = v / w * (s1 - s0);
+        f[(Y, OMEGA)] = v * s1 * dt / w - v * (c0 - c1) / (w * w);
+    } else {
+        // The limit omega -> 0, to second order in omega (continuous with the branch above).
+        out[X] = px + v * dt * c0 - v * w * dt * dt / 2.0 * s0;
+        out[Y] = py + v * dt * s0 + v * w * dt * dt / 2.0 * c0;
+        f[(X, V)] = c0 * dt;
+        f[(X, PSI)] = -v * s0 * dt;
+        f[(X, OMEGA)] = -v * s0 * dt * dt / 2.0;
+        f[(Y, V)] = s0 * dt;
+        f[(Y, PSI)] = v * c0 * dt;
+        f[(Y, OMEGA)] = v * c0 * dt * dt / 2.0;
+    }
+    out[PSI] = wrap_angle(psi + w * dt);
+    f[(PSI, OMEGA)] = dt;
+    (out, f)
+}
+
+/// One step of a filtered sequence, as the smoother needs it: the filtered estimate at this
+/// step, and the prediction into this step from the previous one (`None` at the first step).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FilteredStep {
+    pub filtered: Estimate,
+    pub predicted: Option<Prediction>,
+}
+
+/// The Rauch-Tung-Striebel smoother over a filtered sequence (extended form: the transition's
+/// Jacobians linearise it; angle differences are wrapped). Returns one smoothed estimate per
+/// step; the last one is the filter's own.
+pub fn rts_smooth(steps: &[FilteredStep]) -> Vec<Estimate> {
+    let n = steps.len();
+    let mut out: Vec<Estimate> = steps.iter().map(|s| s.filtered).collect();
+    if n < 2 {
+        return out;
+    }
+    for k in (0..n - 1).rev() {
+        let Some(pred) = steps[k + 1].predicted else {
+            continue;
+        };
+        let pf = steps[k].filtered.p;
+        let Some(pp_inv) = pred.estimate.p.try_inverse() else {
+            continue;
+        };
+        let c = pf * pred.f.transpose() * pp_inv;
+        let mut dx = out[k + 1].x - pred.estimate.x;
+        dx[PSI] = wrap_angle(dx[PSI]);
+        let mut x = steps[k].filtered.x + c * dx;
+        x[PSI] = wrap_angle(x[PSI]);
+        let p = pf + c * (out[k + 1].p - pred.estimate.p) * c.transpose();
+        out[k] = Estimate {
+            x,
+            p: (p + p.transpose()) * 0.5,
+        };
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    fn noise() -> MotionNoise {
+        MotionNoise {
+            sigma_accel: 1.0,
+            sigma_lateral: 0.2,
+            sigma_yaw_accel: 0.3,
+        }
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        for &(v, w) in &[(10.0, 0.3), (5.0, 0.0), (8.0, 5e-5), (-3.0, -0.7)] {
+            let x = State::new(3.0, -2.0, v, 0.7, w);
+            let dt = 0.1;
+            let (_, f) = transition(&x, dt);
+            for j in 0..5 {
+                let h = 1e-6;
+                let mut a = x;
+                let mut b = x;
+                a[j] += h;
+                b[j] -= h;
+                let (fa, _) = transition(&a, dt);
+                let (fb, _) = transition(&b, dt);
+                for i in 0..5 {
+                    let mut d = fa[i] - fb[i];
+                    if i == PSI {
+                        d = wrap_angle(d);
+                    }
+                    let num = d / (2.0 * h);
+                    assert!(
+                        (num - f[(i, j)]).abs() < 1e-5,
+                        "v {v} w {w}: F[{i},{j}] {} vs {num}",
+                        f[(i, j)]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_circle_is_followed_exactly() {
+        // Exact CTRV motion: one prediction lands on the circle.
+        let x = State::new(0.0, 0.0, 10.0, 0.0, 0.5);
+        let (y, _) = transition(&x, PI / 0.5);
+        // Half a turn of radius 20 m: at (0, 40), heading pi.
+        assert!((y[X]).abs() < 1e-9 && (y[Y] - 40.0).abs() < 1e-9, "{y}");
+        assert!((wrap_angle(y[PSI]) - PI).abs() < 1e-9);
+    }
+
+    /// Turning at constant speed and yaw rate with noisy positions at 30 Hz: the filter finds
+    /// the speed and the yaw rate, and the smoother halves the filter's position error.
+    #[test]
+    fn filter_and_smoother_on_a_turn() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let sigma = 0.15;
+        let nd = Normal::new(0.0, sigma).unwrap();
+        let truth = |t: f64| {
+            let (v, w) = (8.0, 0.4);
+            transition(&State::new(0.0, 0.0, v, 0.2, w), t).0
+        };
+        let r = Matrix2::identity() * sigma * sigma;
+        let dt = 1.0 / 30.0;
+        let mut est = Estimate {
+            x: State::new(0.0, 0.0, 0.0, 0.2, 0.0),
+            p: Cov::from_diagonal(&Vector5::new(1.0, 1.0, 100.0, 0.3, 1.0)),
+        };
+        let mut steps = Vec::new();
+        let mut truths = Vec::new();
+        for k in 0..150 {
+            let t = k as f64 * dt;
+            let pred = if k == 0 {
+                None
+            } else {
+                let p = est.predict(dt, &noise());
+                est = p.estimate;
+                Some(p)
+            };
+            let tr = truth(t);
+            let z = Vector2::new(tr[X] + nd.sample(&mut rng), tr[Y] + nd.sample(&mut rng));
+            est.update_position(&z, &r);
+            steps.push(FilteredStep {
+                filtered: est,
+                predicted: pred,
+            });
+            truths.push(tr);
+        }
+        let smoothed = rts_smooth(&steps);
+        let rms =
+            |e: &dyn Fn(usize) -> f64| ((60..150).map(|k| e(k).powi(2)).sum::<f64>() / 90.0).sqrt();
+        let pos_f = rms(&|k| {
+            (steps[k].filtered.position() - Vector2::new(truths[k][X], truths[k][Y])).norm()
+        });
+        let pos_s =
+            rms(&|k| (smoothed[k].position() - Vector2::new(truths[k][X], truths[k][Y])).norm());
+        let v_s = rms(&|k| smoothed[k].x[V] - 8.0);
+        let w_s = rms(&|k| smoothed[k].x[OMEGA] - 0.4);
+        assert!(
+            pos_s < pos_f * 0.8 && pos_s < 0.06,
+            "filtered {pos_f} smoothed {pos_s}"
+        );
+        assert!(v_s < 0.1, "speed rms {v_s}");
+        assert!(w_s < 0.05, "yaw rate rms {w_s}");
+    }
+
+    #[test]
+    fn flip_keeps_the_motion() {
+        let mut e = Estimate {
+            x: State::new(1.0, 2.0, -5.0, 0.3, 0.1),
+            p: Cov::identity(),
+        };
+        let before = e.predict(0.5, &noise()).estimate.position();
+        e.flip();
+        let after = e.predict(0.5, &noise()).estimate.position();
+        assert!((before - after).norm() < 1e-12);
+        assert!(e.x[V] > 0.0);
+    }
+}

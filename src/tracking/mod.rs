@@ -1,0 +1,757 @@
+//! Tracking road users on the ground, in world coordinates, across frames and cameras.
+//!
+//! Every camera's boxes come in on one scene clock (cameras have their own start and frame
+//! rate); each frame of each camera is one [`Tracker::step`]: the tracks are predicted to the
+//! frame's time with a CTRV Kalman filter ([`filter`]), associated with the frame's detections,
+//! and updated. A road user seen by two cameras is one track: the second camera's detections
+//! fall into the gate of the track the first camera made (centralised fusion of the cameras'
+//! measurements, one after the other in time order).
+//!
+//! Association (one frame), a cascade:
+//!
+//! 0. Detections beyond the camera's measurement range are left out: those whose footprint
+//!    centre's noise, predicted by the calibration, exceeds `max_position_sigma_m` (0.6 m,
+//!    about 40-45 m from the simulator's cameras; `max_partial_sigma_m` for partly hidden ones).
+//! 1. Confident detections (whole silhouettes, and partly hidden or truncated ones fitted with
+//!    one-sided lines) against the recently measured tracks: a gate on the Mahalanobis
+//!    distance of the footprint centre (chi-square, 2 dof), a distance cap, then Hungarian
+//!    assignment ([`crate::geometry::assignment`]) on `d^2 / gate + (1 - IoU)` of the
+//!    predicted and the detected footprints, plus a class-disagreement cost.
+//! 2. The confident detections left against tracks lost for a while (DeepSORT's matching
+//!    cascade: their wide gates must not take a detection a recent track explains).
+//! 3. Low-confidence detections (a poor fit) against the recent confirmed tracks left, with a
+//!    tighter gate, as ByteTrack's second pass; they never start a track.
+//! 4. A confident detection left over starts a tentative track unless it overlaps a live
+//!    track's predicted footprint.
+//!
+//! Lifecycle (DeepSORT / ByteTrack style, in seconds rather than frames because the cameras'
+//! rates differ): a track is confirmed after `confirm_hits` measurements (the seed papers use
+//! 3-10 frames), a tentative one is dropped after `tentative_max_misses` expected observations
+//! without a measurement (an expected observation: the track's prediction lies inside a camera's
+//! view at that camera's frame), and a confirmed one is kept on its prediction for
+//! `max_age_s` without a measurement (DeepSORT: 70 frames, 2.3 s at 30 fps; ByteTrack: 30
+//! frames), through an occlusion, and picked up again when a detection falls into its gate
+//! (the gate grows with the prediction's covariance). Identities are given at confirmation,
+//! so tentative tracks do not use up numbers.
+//!
+//! Measurement noise: each detection's footprint-centre covariance is the camera's pixel noise
+//! carried through the inverse of the ground homography's Jacobian at that point
+//! ([`position_covariance`]): it grows with the distance from the camera, faster along the
+//! viewing ray than across it, as the calibration predicts.
+//!
+//! Only footprints reach the filter, never image boxes: the image box's centre jumps when the
+//! visible face of a vehicle changes (the failure the seed papers report); the footprint of the
+//! rectified 3D box does not.
+
+pub mod filter;
+pub mod kinematics;
+pub mod pipeline;
+
+use crate::domain::{RoadUserClass, TrackId};
+use crate::geometry::assignment::{self, CostMatrix};
+use crate::geometry::polygon::convex_iou;
+use filter::{Cov, Estimate, FilteredStep, MotionNoise, Prediction, State};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3, Vector5};
+
+/// One road user detected in one camera frame, on the ground in world (scene CRS) coordinates.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Detection {
+    /// Footprint centre, world x, y (m).
+    pub center_xy: Vector2<f64>,
+    /// Ground height under it, world z (m).
+    pub z: f64,
+    /// Footprint corners, counter-clockwise seen from above.
+    pub footprint_xy: [Vector2<f64>; 4],
+    /// Heading of the box's length axis, rad counter-clockwise from x (`None`: not measured,
+    /// e.g. a pedestrian whose box heading is its body's, not its walking direction).
+    pub heading_rad: Option<f64>,
+    /// Length, width, height, m.
+    pub size_m: [f64; 3],
+    pub class: RoadUserClass,
+    /// Weight of the class in the track's vote: 1 for a class from the mask source, less for
+    /// a class from the box's size.
+    pub class_weight: f64,
+    /// Covariance of the footprint centre, m^2.
+    pub position_cov: Matrix2<f64>,
+    /// How far the box can be trusted.
+    pub quality: DetectionQuality,
+    /// Index of the instance in its frame (for the caller's bookkeeping).
+    pub instance: usize,
+}
+
+/// How far a detection's box can be trusted, from the box stage's flags.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum DetectionQuality {
+    /// No flag: a whole silhouette, well fitted.
+    Clean,
+    /// Partly hidden by a road user nearer the camera or cut by the image border: fitted with
+    /// one-sided lines where the silhouette was cut, less certain.
+    Partial,
+    /// No box explains the silhouette well (outline far off).
+    PoorFit,
+}
+
+impl DetectionQuality {
+    /// Confident detections start tracks and match lost ones; the others only update recent
+    /// tracks (ByteTrack's second pass).
+    pub fn confident(self) -> bool {
+        self != DetectionQuality::PoorFit
+    }
+}
+
+/// Noise and lifecycle settings of one kind of road user.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClassSettings {
+    pub motion: MotionNoise,
+    /// Heading measurement standard deviation, rad (`None`: headings not used).
+    pub heading_sigma_rad: Option<f64>,
+    /// Initial speed standard deviation, m/s.
+    pub initial_speed_sigma: f64,
+}
+
+/// Everything the tracker can be told.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackerOptions {
+    /// Chi-square gate on the footprint centre's Mahalanobis distance (2 dof; 13.8 = 99.9 %).
+    pub gate_chi2: f64,
+    /// The gate for low-confidence detections (chi-square, 2 dof; 6.0 = 95 %).
+    pub low_confidence_gate_chi2: f64,
+    /// Tracks measured within this time are matched first, s.
+    pub recent_s: f64,
+    /// A detection farther than `max_jump_m + max_jump_growth_mps x (time since the track's
+    /// last measurement) + 3 sigma` (the detection's own noise) from a track's prediction is
+    /// never its own, whatever the track's covariance.
+    pub max_jump_m: f64,
+    pub max_jump_growth_mps: f64,
+    /// A detection overlapping a live track's predicted footprint by more than this IoU does
+    /// not start a track.
+    pub new_track_max_iou: f64,
+    /// Weight of `1 - IoU` in the association cost (the distance term has weight 1).
+    pub iou_weight: f64,
+    /// Cost added when the detection's class differs from the track's vote.
+    pub class_mismatch_cost: f64,
+    /// Measurements to confirm a track.
+    pub confirm_hits: u32,
+    /// A tentative track is dropped after this many expected observations in a row without a
+    /// measurement.
+    pub tentative_max_misses: u32,
+    /// A confirmed track is deleted this long after its last measurement, s.
+    pub max_age_s: f64,
+    /// Pixel noise of a footprint centre, px (1 sigma), carried to the ground per detection.
+    pub pixel_sigma_px: f64,
+    /// Detections whose footprint-centre noise (the larger axis of its covariance, from
+    /// `pixel_sigma_px` through the ground homography) exceeds this are beyond the camera's
+    /// measurement range and left out, m. 1.0 m with 1.5 px is about 55 m from a camera 7 m
+    /// up with a 1400 px focal length; farther, boxes are metres off too often and a track
+    /// following them jumps between road users.
+    pub max_position_sigma_m: f64,
+    /// The same for partly hidden or truncated detections, m: beyond it their boxes are
+    /// metres off as often as not.
+    pub max_partial_sigma_m: f64,
+    /// Floor of the footprint centre's noise on the ground, m.
+    pub min_position_sigma_m: f64,
+    /// Measurement noise multiplier of occluded detections (and of their heading's).
+    pub uncertain_noise_factor: f64,
+    /// Measurement noise multiplier of low-confidence detections (truncated, poorly fitted).
+    pub low_confidence_noise_factor: f64,
+    pub vehicle: ClassSettings,
+    pub two_wheeler: ClassSettings,
+    pub pedestrian: ClassSettings,
+}
+
+impl Default for TrackerOptions {
+    fn default() -> Self {
+        TrackerOptions {
+            gate_chi2: 13.8,
+            low_confidence_gate_chi2: 6.0,
+            recent_s: 0.25,
+            max_jump_m: 2.5,
+            max_jump_growth_mps: 3.0,
+            new_track_max_iou: 0.05,
+            iou_weight: 1.0,
+            class_mismatch_cost: 0.5,
+            confirm_hits: 3,
+            tentative_max_misses: 2,
+            max_age_s: 2.0,
+            pixel_sigma_px: 1.5,
+            min_position_sigma_m: 0.08,
+            max_position_sigma_m: 0.6,
+            max_partial_sigma_m: 0.35,
+            uncertain_noise_factor: 2.0,
+            low_confidence_noise_factor: 6.0,
+            vehicle: ClassSettings {
+                motion: MotionNoise {
+                    sigma_accel: 3.0,
+                    sigma_lateral: 0.5,
+                    sigma_yaw_accel: 0.8,
+                },
+                heading_sigma_rad: Some(6f64.to_radians()),
+                initial_speed_sigma: 12.0,
+            },
+            two_wheeler: ClassSettings {
+                motion: MotionNoise {
+                    sigma_accel: 3.0,
+                    sigma_lateral: 0.8,
+                    sigma_yaw_accel: 1.5,
+                },
+                heading_sigma_rad: Some(12f64.to_radians()),
+                initial_speed_sigma: 6.0,
+            },
+            pedestrian: ClassSettings {
+                motion: MotionNoise {
+                    sigma_accel: 1.5,
+                    sigma_lateral: 1.0,
+                    sigma_yaw_accel: 3.0,
+                },
+                heading_sigma_rad: None,
+                initial_speed_sigma: 1.5,
+            },
+        }
+    }
+}
+
+impl TrackerOptions {
+    pub fn settings(&self, class: RoadUserClass) -> &ClassSettings {
+        match class {
+            RoadUserClass::Pedestrian => &self.pedestrian,
+            RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => &self.two_wheeler,
+            _ => &self.vehicle,
+        }
+    }
+}
+
+/// The covariance (m^2) of a ground point's position measured in an image through the ground
+/// homography `image_from_ground` (ideal pixels from calibration-frame ground x, y) with
+/// isotropic pixel noise `sigma_px`: `J^-1 (sigma^2 I) J^-T` with `J` the homography's Jacobian
+/// at the point, plus a floor `min_sigma_m^2 I`.
+pub fn position_covariance(
+    image_from_ground: &Matrix3<f64>,
+    ground_xy: Vector2<f64>,
+    sigma_px: f64,
+    min_sigma_m: f64,
+) -> Matrix2<f64> {
+    let h = image_from_ground;
+    let p = h * Vector3::new(ground_xy.x, ground_xy.y, 1.0);
+    let floor = Matrix2::identity() * min_sigma_m * min_sigma_m;
+    if p.z.abs() < 1e-12 {
+        return floor * 1e6;
+    }
+    let (u, v) = (p.x / p.z, p.y / p.z);
+    // d(u)/d(x, y) = (h0j - u h2j) / w.
+    let j = Matrix2::new(
+        (h[(0, 0)] - u * h[(2, 0)]) / p.z,
+        (h[(0, 1)] - u * h[(2, 1)]) / p.z,
+        (h[(1, 0)] - v * h[(2, 0)]) / p.z,
+        (h[(1, 1)] - v * h[(2, 1)]) / p.z,
+    );
+    match j.try_inverse() {
+        Some(ji) => ji * ji.transpose() * sigma_px * sigma_px + floor,
+        None => floor * 1e6,
+    }
+}
+
+/// The standard deviation along the major axis of a 2D covariance.
+pub fn largest_sigma_m(cov: &Matrix2<f64>) -> f64 {
+    let (a, b, c) = (cov[(0, 0)], cov[(0, 1)], cov[(1, 1)]);
+    let l = (a + c) / 2.0 + (((a - c) / 2.0).powi(2) + b * b).sqrt();
+    l.max(0.0).sqrt()
+}
+
+/// Lifecycle state of a track.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrackState {
+    Tentative,
+    Confirmed,
+}
+
+/// One step of a track's history: at one camera frame, measured or predicted.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackStep {
+    pub time_s: f64,
+    pub camera: usize,
+    pub frame: u32,
+    /// The filter's estimate after this step and the prediction into it.
+    pub filtered: FilteredStep,
+    /// Whether a detection updated the track here (`false`: the prediction bridged a gap).
+    pub measured: bool,
+    /// The detection's instance index in its frame, when measured.
+    pub instance: Option<usize>,
+    /// The detection's footprint centre, when measured.
+    pub detected_xy: Option<Vector2<f64>>,
+}
+
+/// A road user's track.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Track {
+    /// Given at confirmation; `None` while tentative.
+    pub id: Option<TrackId>,
+    pub state: TrackState,
+    pub estimate: Estimate,
+    pub last_time_s: f64,
+    pub last_measured_s: f64,
+    pub hits: u32,
+    misses: u32,
+    class_votes: [f64; 6],
+    sizes: Vec<[f64; 3]>,
+    sizes_uncertain: Vec<[f64; 3]>,
+    pub z: f64,
+    pub steps: Vec<TrackStep>,
+    /// Cameras that measured the track, by index.
+    pub cameras: Vec<usize>,
+}
+
+impl Track {
+    /// The class with the most votes.
+    pub fn class(&self) -> RoadUserClass {
+        let mut best = 0;
+        for (i, v) in self.class_votes.iter().enumerate() {
+            if *v > self.class_votes[best] {
+                best = i;
+            }
+        }
+        RoadUserClass::ALL[best]
+    }
+
+    /// Length, width, height: the median of the confident, unoccluded detections' sizes (of
+    /// all when there are none).
+    pub fn size_m(&self) -> [f64; 3] {
+        let src = if self.sizes.is_empty() {
+            &self.sizes_uncertain
+        } else {
+            &self.sizes
+        };
+        let mut out = [0.0; 3];
+        for (k, o) in out.iter_mut().enumerate() {
+            let mut v: Vec<f64> = src.iter().map(|s| s[k]).collect();
+            v.sort_by(f64::total_cmp);
+            *o = if v.is_empty() { 0.0 } else { v[v.len() / 2] };
+        }
+        out
+    }
+
+    /// The footprint of an estimate with the track's size, counter-clockwise.
+    pub fn footprint(&self, e: &Estimate) -> [Vector2<f64>; 4] {
+        footprint(e.position(), e.x[filter::PSI], self.size_m())
+    }
+}
+
+/// Footprint corners counter-clockwise from rear-right (as [`crate::geometry::box3d::GroundBox`]).
+pub fn footprint(center: Vector2<f64>, heading_rad: f64, size_m: [f64; 3]) -> [Vector2<f64>; 4] {
+    let (s, c) = heading_rad.sin_cos();
+    let u = Vector2::new(c, s) * (size_m[0] / 2.0);
+    let v = Vector2::new(-s, c) * (size_m[1] / 2.0);
+    [
+        center - u - v,
+        center + u - v,
+        center + u + v,
+        center - u + v,
+    ]
+}
+
+/// Which detection went to which track in one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Assignment {
+    pub instance: usize,
+    /// The track's identity, `None` while it is tentative.
+    pub track: Option<TrackId>,
+}
+
+/// The multi-camera tracker.
+#[derive(Clone)]
+pub struct Tracker {
+    pub options: TrackerOptions,
+    live: Vec<Track>,
+    finished: Vec<Track>,
+    next_id: u32,
+    last_time_s: f64,
+}
+
+impl Tracker {
+    pub fn new(options: TrackerOptions) -> Tracker {
+        Tracker {
+            options,
+            live: Vec::new(),
+            finished: Vec::new(),
+            next_id: 1,
+            last_time_s: f64::NEG_INFINITY,
+        }
+    }
+
+    /// Live tracks (tentative and confirmed).
+    pub fn live(&self) -> &[Track] {
+        &self.live
+    }
+
+    /// One camera frame: predict every track to `time_s`, associate `detections`, update,
+    /// start tracks, age and delete. `sees(xy)` says whether a ground point is inside this
+    /// camera's view (a track there without a detection counts as missed). Frames must come
+    /// in time order across cameras (a few milliseconds out of order are tolerated).
+    pub fn step(
+        &mut self,
+        camera: usize,
+        frame: u32,
+        time_s: f64,
+        detections: &[Detection],
+        sees: &dyn Fn(Vector2<f64>) -> bool,
+    ) -> Vec<Assignment> {
+        self.last_time_s = self.last_time_s.max(time_s);
+        let opts = self.options.clone();
+        let preds: Vec<Prediction> = self
+            .live
+            .iter()
+            .map(|t| {
+                let class = t.class();
+                t.estimate
+                    .predict(time_s - t.last_time_s, &opts.settings(class).motion)
+            })
+            .collect();
+        let footprints: Vec<[Vector2<f64>; 4]> = self
+            .live
+            .iter()
+            .zip(&preds)
+            .map(|(t, p)| t.footprint(&p.estimate))
+            .collect();
+
+        let mut track_det: Vec<Option<usize>> = vec![None; self.live.len()];
+        // Beyond the camera's measurement range a detection is left out altogether.
+        let mut det_taken: Vec<bool> = detections
+            .iter()
+            .map(|d| {
+                let limit = match d.quality {
+                    DetectionQuality::Clean => opts.max_position_sigma_m,
+                    _ => opts.max_partial_sigma_m,
+                };
+                largest_sigma_m(&d.position_cov) > limit
+            })
+            .collect();
+        let recent: Vec<bool> = self
+            .live
+            .iter()
+            .map(|t| time_s - t.last_measured_s <= opts.recent_s)
+            .collect();
+        // The cascade: confident detections to recently measured tracks, then to tracks lost
+        // for a while (their gates are wide: they must not take a detection a recent track
+        // explains), then the low-confidence detections to recent confirmed tracks only.
+        // (confident detections?, recent tracks?, confirmed tracks only?, gate)
+        let passes = [
+            (true, true, false, opts.gate_chi2),
+            (true, false, true, opts.gate_chi2),
+            (false, true, true, opts.low_confidence_gate_chi2),
+        ];
+        for (confident, want_recent, confirmed_only, gate) in passes {
+            let track_ok = |t: usize| {
+                recent[t] == want_recent
+                    && (!confirmed_only || self.live[t].state == TrackState::Confirmed)
+            };
+            let dets: Vec<usize> = (0..detections.len())
+                .filter(|&d| !det_taken[d] && detections[d].quality.confident() == confident)
+                .collect();
+            let tracks: Vec<usize> = (0..self.live.len())
+                .filter(|&t| track_det[t].is_none() && track_ok(t))
+                .collect();
+            if dets.is_empty() || tracks.is_empty() {
+                continue;
+            }
+            let mut m = CostMatrix::forbidden(tracks.len(), dets.len());
+            for (ti, &t) in tracks.iter().enumerate() {
+                let pred = &preds[t].estimate;
+                let (px, py) = (pred.x[0], pred.x[1]);
+                let pc = pred.position_cov();
+                let since = time_s - self.live[t].last_measured_s;
+                let cap = opts.max_jump_m + opts.max_jump_growth_mps * since;
+                for (di, &d) in dets.iter().enumerate() {
+                    let det = &detections[d];
+                    let r = self.noise_of(det);
+                    // Cheap pre-gate: the gate's extent, and the distance cap (widened by
+                    // the detection's own noise: far away a footprint is metres uncertain
+                    // along the viewing ray).
+                    let r0 = &det.position_cov;
+                    let cap_d = cap + 3.0 * (r0[(0, 0)] + r0[(1, 1)]).sqrt();
+                    let reach2 = (gate * (pc[(0, 0)] + pc[(1, 1)] + r[(0, 0)] + r[(1, 1)]))
+                        .min(cap_d * cap_d);
+                    let dx = det.center_xy.x - px;
+                    let dy = det.center_xy.y - py;
+                    if dx * dx + dy * dy > reach2 {
+                        continue;
+                    }
+                    let d2 = pred.position_distance2(&det.center_xy, &r);
+                    if d2 > gate {
+                        continue;
+                    }
+                    let iou = convex_iou(&footprints[t], &det.footprint_xy);
+                    let mut cost = d2 / gate + opts.iou_weight * (1.0 - iou);
+                    if det.class != self.live[t].class() {
+                        cost += opts.class_mismatch_cost * det.class_weight.min(1.0);
+                    }
+                    m.set(ti, di, cost);
+                }
+            }
+            for (ti, a) in assignment::solve(&m).into_iter().enumerate() {
+                if let Some(di) = a {
+                    track_det[tracks[ti]] = Some(dets[di]);
+                    det_taken[dets[di]] = true;
+                }
+            }
+        }
+        // A confident, unoccluded detection left over starts a track unless it overlaps a
+        // tracked road user's predicted footprint (a second detection of the same road user).
+        // A partly hidden silhouette can put its box metres away, consistently over frames:
+        // such detections only update tracks, inside the gate and the distance cap.
+        let starts: Vec<bool> = detections
+            .iter()
+            .enumerate()
+            .map(|(d, det)| {
+                !det_taken[d]
+                    && det.quality.confident()
+                    && footprints
+                        .iter()
+                        .all(|f| convex_iou(f, &det.footprint_xy) <= opts.new_track_max_iou)
+            })
+            .collect();
+
+        let mut out = Vec::new();
+        let mut keep = vec![true; self.live.len()];
+        for (t, pred) in preds.into_iter().enumerate() {
+            match track_det[t] {
+                Some(d) => {
+                    let det = &detections[d];
+                    let r = self.noise_of(det);
+                    let track = &mut self.live[t];
+                    track.estimate = pred.estimate;
+                    track.estimate.update_position(&det.center_xy, &r);
+                    let settings = opts.settings(track.class());
+                    if let (Some(h), Some(sigma)) = (det.heading_rad, settings.heading_sigma_rad) {
+                        let s = if det.quality == DetectionQuality::Clean {
+                            sigma
+                        } else {
+                            sigma * opts.uncertain_noise_factor
+                        };
+                        track.estimate.update_heading(h, s, true);
+                    }
+                    if track.estimate.x[filter::V] < 0.0 {
+                        track.estimate.flip();
+                    }
+                    track.z = det.z;
+                    track.last_time_s = time_s;
+                    track.last_measured_s = time_s;
+                    track.hits += 1;
+                    track.misses = 0;
+                    track.class_votes[det.class.index()] += det.class_weight;
+                    if det.quality == DetectionQuality::Clean {
+                        track.sizes.push(det.size_m);
+                    } else {
+                        track.sizes_uncertain.push(det.size_m);
+                    }
+                    if !track.cameras.contains(&camera) {
+                        track.cameras.push(camera);
+                    }
+                    track.steps.push(TrackStep {
+                        time_s,
+                        camera,
+                        frame,
+                        filtered: FilteredStep {
+                            filtered: track.estimate,
+                            predicted: Some(pred),
+                        },
+                        measured: true,
+                        instance: Some(det.instance),
+                        detected_xy: Some(det.center_xy),
+                    });
+                    if track.state == TrackState::Tentative && track.hits >= opts.confirm_hits {
+                        track.state = TrackState::Confirmed;
+                        track.id = Some(TrackId(self.next_id));
+                        self.next_id += 1;
+                    }
+                    out.push(Assignment {
+                        instance: det.instance,
+                        track: track.id,
+                    });
+                }
+                None => {
+                    let track = &mut self.live[t];
+                    if !sees(pred.estimate.position()) {
+                        continue;
+                    }
+                    track.misses += 1;
+                    match track.state {
+                        TrackState::Tentative => {
+                            if track.misses >= opts.tentative_max_misses {
+                                keep[t] = false;
+                            }
+                        }
+                        TrackState::Confirmed => {
+                            // The prediction bridges the gap (the smoother refines it later).
+                            track.estimate = pred.estimate;
+                            track.last_time_s = time_s;
+                            track.steps.push(TrackStep {
+                                time_s,
+                                camera,
+                                frame,
+                                filtered: FilteredStep {
+                                    filtered: pred.estimate,
+                                    predicted: Some(pred),
+                                },
+                                measured: false,
+                                instance: None,
+                                detected_xy: None,
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        // Age: confirmed tracks unmeasured for too long end; tentative ones are dropped.
+        for (t, track) in self.live.iter().enumerate() {
+            if time_s - track.last_measured_s > opts.max_age_s {
+                keep[t] = false;
+            }
+        }
+        let old = std::mem::take(&mut self.live);
+        for (k, track) in old.into_iter().enumerate() {
+            if keep[k] {
+                self.live.push(track);
+            } else if track.state == TrackState::Confirmed {
+                self.finished.push(track);
+            }
+        }
+        // New tracks from the confident detections left.
+        for (d, det) in detections.iter().enumerate() {
+            if !starts[d] {
+                continue;
+            }
+            let settings = opts.settings(det.class);
+            let r = self.noise_of(det);
+            let psi = det.heading_rad.unwrap_or(0.0);
+            let psi_sigma = match (det.heading_rad, settings.heading_sigma_rad) {
+                (Some(_), Some(s)) => s * 2.0,
+                _ => std::f64::consts::PI,
+            };
+            let mut p = Cov::zeros();
+            p.fixed_view_mut::<2, 2>(0, 0).copy_from(&r);
+            p[(2, 2)] = settings.initial_speed_sigma.powi(2);
+            p[(3, 3)] = psi_sigma.powi(2);
+            p[(4, 4)] = 0.3f64.powi(2);
+            let estimate = Estimate {
+                x: State::from(Vector5::new(
+                    det.center_xy.x,
+                    det.center_xy.y,
+                    0.0,
+                    psi,
+                    0.0,
+                )),
+                p,
+            };
+            let mut votes = [0.0; 6];
+            votes[det.class.index()] = det.class_weight;
+            let mut track = Track {
+                id: None,
+                state: TrackState::Tentative,
+                estimate,
+                last_time_s: time_s,
+                last_measured_s: time_s,
+                hits: 1,
+                misses: 0,
+                class_votes: votes,
+                sizes: Vec::new(),
+                sizes_uncertain: Vec::new(),
+                z: det.z,
+                steps: vec![TrackStep {
+                    time_s,
+                    camera,
+                    frame,
+                    filtered: FilteredStep {
+                        filtered: estimate,
+                        predicted: None,
+                    },
+                    measured: true,
+                    instance: Some(det.instance),
+                    detected_xy: Some(det.center_xy),
+                }],
+                cameras: vec![camera],
+            };
+            if det.quality != DetectionQuality::Clean {
+                track.sizes_uncertain.push(det.size_m);
+            } else {
+                track.sizes.push(det.size_m);
+            }
+            if opts.confirm_hits <= 1 {
+                track.state = TrackState::Confirmed;
+                track.id = Some(TrackId(self.next_id));
+                self.next_id += 1;
+            }
+            out.push(Assignment {
+                instance: det.instance,
+                track: track.id,
+            });
+            self.live.push(track);
+        }
+        out
+    }
+
+    fn noise_of(&self, det: &Detection) -> Matrix2<f64> {
+        let f = match det.quality {
+            DetectionQuality::Clean => 1.0,
+            DetectionQuality::Partial => self.options.uncertain_noise_factor,
+            DetectionQuality::PoorFit => self.options.low_confidence_noise_factor,
+        };
+        det.position_cov * f * f
+    }
+
+    /// Confirmed tracks that have ended (deleted after `max_age_s`), taken out: a long video's
+    /// tracks can be written as they end instead of all at the end.
+    pub fn take_finished(&mut self) -> Vec<Track> {
+        std::mem::take(&mut self.finished)
+    }
+
+    /// Ends every live track: the confirmed ones (with those already finished and not taken),
+    /// in order of identity.
+    pub fn finish(mut self) -> Vec<Track> {
+        let mut out = std::mem::take(&mut self.finished);
+        out.extend(
+            self.live
+                .drain(..)
+                .filter(|t| t.state == TrackState::Confirmed),
+        );
+        out.sort_by_key(|t| t.id);
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn position_noise_grows_with_range_and_along_the_ray() {
+        // A camera 6 m up at the origin looking along +x, f = 1000 px: ground (x, y) at range x.
+        let cam = crate::geometry::camera::Camera::look_at(
+            crate::geometry::camera::Intrinsics {
+                width_px: 1920,
+                height_px: 1080,
+                fx_px: 1000.0,
+                fy_px: 1000.0,
+                cx_px: 960.0,
+                cy_px: 540.0,
+                distortion: Default::default(),
+            },
+            nalgebra::Point3::new(0.0, 0.0, 6.0),
+            nalgebra::Point3::new(30.0, 0.0, 0.0),
+            0.0,
+        );
+        let h = crate::geometry::resection::projection_matrix(&cam);
+        let hg = Matrix3::from_columns(&[
+            h.column(0).into_owned(),
+            h.column(1).into_owned(),
+            h.column(3).into_owned(),
+        ]);
+        let near = position_covariance(&hg, Vector2::new(10.0, 0.0), 1.0, 0.0);
+        let far = position_covariance(&hg, Vector2::new(40.0, 0.0), 1.0, 0.0);
+        // Along the ray (x) the ground sample distance grows with range^2 / height: 16x from
+        // 10 m to 40 m in sigma; across (y) with the range: 4x.
+        let ratio_x = (far[(0, 0)] / near[(0, 0)]).sqrt();
+        let ratio_y = (far[(1, 1)] / near[(1, 1)]).sqrt();
+        assert!(ratio_x > 12.0 && ratio_x < 18.0, "{ratio_x}");
+        assert!(ratio_y > 3.5 && ratio_y < 4.5, "{ratio_y}");
+        assert!(far[(0, 0)] > far[(1, 1)] * 10.0);
+    }
+}

@@ -1,0 +1,251 @@
+//! The dynamic stage after the masks: per camera frame, the box of every instance, the
+//! detections on the ground, and the tracker; cameras merged on the scene clock.
+
+use super::kinematics::{trajectory, Smoothing, Trajectory};
+use super::{
+    position_covariance, Assignment, Detection, DetectionQuality, Tracker, TrackerOptions,
+};
+use crate::boxes::{box_of, BoxFlag, BoxOptions, ClassSource, GroundHeight, RoadUserBox};
+use crate::calibration::Calibration;
+use crate::domain::RoadUserClass;
+use crate::masks::{FrameRef, Instance, MaskError, MaskSource};
+use nalgebra::{Point3, Vector2};
+
+/// A confirmed track's heading is given to the box stage when it moves at least this fast, m/s
+/// (slower, the direction of travel is noise).
+pub const HINT_MIN_SPEED_MPS: f64 = 1.5;
+/// ... and when its predicted footprint centre is within this distance of where the
+/// instance's lowest point meets the ground, m.
+pub const HINT_MAX_DISTANCE_M: f64 = 4.0;
+
+/// The detection of a road user's box, with the camera's measurement noise.
+pub fn detection_of(
+    b: &RoadUserBox,
+    cal: &Calibration,
+    instance: usize,
+    opts: &TrackerOptions,
+) -> Detection {
+    let f = &b.footprint_world;
+    let center = Vector2::new(
+        (f[0][0] + f[1][0] + f[2][0] + f[3][0]) / 4.0,
+        (f[0][1] + f[1][1] + f[2][1] + f[3][1]) / 4.0,
+    );
+    let z = (f[0][2] + f[1][2] + f[2][2] + f[3][2]) / 4.0;
+    let quality = if b.flags.iter().any(|f| matches!(f, BoxFlag::PoorFit { .. })) {
+        DetectionQuality::PoorFit
+    } else if b.flags.is_empty() {
+        DetectionQuality::Clean
+    } else {
+        DetectionQuality::Partial
+    };
+    let g = &b.ground_box;
+    Detection {
+        center_xy: center,
+        z,
+        footprint_xy: [0, 1, 2, 3].map(|k| Vector2::new(f[k][0], f[k][1])),
+        heading_rad: (b.class != RoadUserClass::Pedestrian).then_some(g.heading_rad),
+        size_m: [g.length_m, g.width_m, g.height_m],
+        class: b.class,
+        class_weight: match b.class_source {
+            ClassSource::MaskSource => 1.0,
+            ClassSource::Size => 0.5,
+        },
+        position_cov: position_covariance(
+            &cal.image_from_ground,
+            g.center,
+            opts.pixel_sigma_px,
+            opts.min_position_sigma_m,
+        ),
+        quality,
+        instance,
+    }
+}
+
+/// Whether a world ground point is inside a camera's image.
+pub fn camera_sees(cal: &Calibration, xy: Vector2<f64>, z: f64) -> bool {
+    let o = cal.world_offset;
+    let p = Point3::new(xy.x - o.x, xy.y - o.y, z - o.z);
+    cal.camera
+        .project(&p)
+        .is_some_and(|px| cal.camera.intrinsics.contains(px))
+}
+
+fn is_poor(b: &RoadUserBox) -> bool {
+    b.flags.iter().any(|f| matches!(f, BoxFlag::PoorFit { .. }))
+}
+
+/// One camera frame through the dynamic stage.
+#[derive(Clone, Debug)]
+pub struct FrameOutput {
+    pub camera: usize,
+    pub frame: u32,
+    pub time_s: f64,
+    /// Per instance, its box (or why there is none).
+    pub boxes: Vec<Result<RoadUserBox, String>>,
+    /// Which instance went to which track.
+    pub assignments: Vec<Assignment>,
+    /// Per instance, the track id its source gave it (mask files from a tracker or the
+    /// simulator): for evaluation, never used for tracking.
+    pub source_ids: Vec<Option<crate::domain::TrackId>>,
+}
+
+/// Boxes and tracking over the frames of several cameras (give them in time order; [`run`]
+/// merges cameras for you).
+pub struct DynamicStage<'a> {
+    cals: Vec<&'a Calibration>,
+    ground: GroundHeight<'a>,
+    box_options: BoxOptions,
+    pub tracker: Tracker,
+}
+
+impl<'a> DynamicStage<'a> {
+    pub fn new(
+        cals: Vec<&'a Calibration>,
+        ground: GroundHeight<'a>,
+        box_options: BoxOptions,
+        tracker_options: TrackerOptions,
+    ) -> DynamicStage<'a> {
+        DynamicStage {
+            cals,
+            ground,
+            box_options,
+            tracker: Tracker::new(tracker_options),
+        }
+    }
+
+    /// The heading the box stage should use for an instance: that of the confirmed track
+    /// predicted nearest to where the instance's lowest pixel meets the ground (within
+    /// [`HINT_MAX_DISTANCE_M`] of its footprint's near end), when it moves.
+    fn heading_hint(&self, cal: &Calibration, inst: &Instance, time_s: f64) -> Option<f64> {
+        let bb = inst.bbox();
+        let px = Vector2::new((bb.x0 + bb.x1) as f64 / 2.0, bb.y1 as f64);
+        let ideal = cal.camera.intrinsics.ideal_from_px(px).ok()?;
+        let hi = cal.image_from_ground.try_inverse()?;
+        let g = hi * nalgebra::Vector3::new(ideal.x, ideal.y, 1.0);
+        if g.z.abs() < 1e-12 {
+            return None;
+        }
+        let ground = Vector2::new(
+            g.x / g.z + cal.world_offset.x,
+            g.y / g.z + cal.world_offset.y,
+        );
+        let mut best: Option<(f64, Option<f64>)> = None;
+        for t in self.tracker.live() {
+            if t.id.is_none() {
+                continue;
+            }
+            let motion = &self.tracker.options.settings(t.class()).motion;
+            let pred = t.estimate.predict(time_s - t.last_time_s, motion).estimate;
+            // The lowest pixel is the near end of the footprint: allow half the length.
+            let d = (pred.position() - ground).norm() - t.size_m()[0] / 2.0;
+            if d < HINT_MAX_DISTANCE_M && best.is_none_or(|(bd, _)| d < bd) {
+                let moving = pred.x[super::filter::V] >= HINT_MIN_SPEED_MPS;
+                best = Some((d, moving.then_some(pred.x[super::filter::PSI])));
+            }
+        }
+        best.and_then(|(_, h)| h)
+    }
+
+    /// One camera frame's instances.
+    pub fn frame(
+        &mut self,
+        camera: usize,
+        frame: u32,
+        time_s: f64,
+        instances: &[Instance],
+    ) -> FrameOutput {
+        let cal = self.cals[camera];
+        let mut boxes = Vec::with_capacity(instances.len());
+        let mut dets = Vec::with_capacity(instances.len());
+        for i in 0..instances.len() {
+            let heading = self.heading_hint(cal, &instances[i], time_s);
+            let mut b = box_of(instances, i, cal, heading, self.ground, &self.box_options);
+            // A hint that does not explain the silhouette (a wrong neighbour's track, a road
+            // user turning on the spot) gives way to the box stage's own heading.
+            if heading.is_some() && b.as_ref().map_or(true, is_poor) {
+                b = box_of(instances, i, cal, None, self.ground, &self.box_options);
+            }
+            match b {
+                Ok(b) => {
+                    dets.push(detection_of(&b, cal, i, &self.tracker.options));
+                    boxes.push(Ok(b));
+                }
+                Err(e) => boxes.push(Err(e.to_string())),
+            }
+        }
+        let sees = |xy: Vector2<f64>| camera_sees(cal, xy, cal.world_offset.z);
+        let assignments = self.tracker.step(camera, frame, time_s, &dets, &sees);
+        FrameOutput {
+            camera,
+            frame,
+            time_s,
+            boxes,
+            assignments,
+            source_ids: instances.iter().map(|i| i.track_id).collect(),
+        }
+    }
+
+    /// Every confirmed track's trajectory.
+    pub fn finish(self, smoothing: Smoothing) -> Vec<Trajectory> {
+        self.tracker
+            .finish()
+            .iter()
+            .filter_map(|t| trajectory(t, smoothing))
+            .collect()
+    }
+}
+
+/// One camera's input.
+pub struct CameraFeed<'a> {
+    pub calibration: &'a Calibration,
+    /// Scene-clock time of frame 0, s.
+    pub start_s: f64,
+    pub fps: f64,
+    pub frame_count: u32,
+    /// A source that does not need pixels (mask files); sources that do are fed by the video
+    /// route of `roadtwin run`.
+    pub source: Box<dyn MaskSource + 'a>,
+}
+
+/// Runs the dynamic stage over every camera's frames in scene-clock order; `on_frame` sees each
+/// frame's output.
+pub fn run(
+    feeds: Vec<CameraFeed>,
+    ground: GroundHeight,
+    box_options: BoxOptions,
+    tracker_options: TrackerOptions,
+    smoothing: Smoothing,
+    on_frame: &mut dyn FnMut(&FrameOutput),
+) -> Result<Vec<Trajectory>, MaskError> {
+    let cals: Vec<&Calibration> = feeds.iter().map(|f| f.calibration).collect();
+    let mut stage = DynamicStage::new(cals, ground, box_options, tracker_options);
+    let mut feeds = feeds;
+    let mut next = vec![0u32; feeds.len()];
+    // The next frame on the scene clock, over every camera.
+    let next_frame = |feeds: &[CameraFeed], next: &[u32]| {
+        feeds
+            .iter()
+            .enumerate()
+            .filter(|(c, f)| next[*c] < f.frame_count)
+            .map(|(c, f)| (c, f.start_s + next[c] as f64 / f.fps))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    };
+    while let Some((c, t)) = next_frame(&feeds, &next) {
+        let f = next[c];
+        next[c] += 1;
+        let feed = &mut feeds[c];
+        let (w, h) = (
+            feed.calibration.camera.intrinsics.width_px,
+            feed.calibration.camera.intrinsics.height_px,
+        );
+        let instances = feed.source.instances(&FrameRef {
+            index: crate::domain::FrameIdx(f),
+            width: w,
+            height: h,
+            bgr: &[],
+        })?;
+        let out = stage.frame(c, f, t, &instances);
+        on_frame(&out);
+    }
+    Ok(stage.finish(smoothing))
+}

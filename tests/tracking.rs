@@ -1,0 +1,398 @@
+//! Tracking on simulated scenes (both presets, three seeds, 6 s at 15 fps, default noise),
+//! measured against issue 7's targets (printed; the assertions are regression floors until the
+//! targets are met): masks are the
+//! simulator's exact ones (standing in for a segmentation model), boxes from the box stage
+//! with the tracker's headings, the GCP calibration and the static stage's height field; the
+//! two cameras overlap and are fused into one set of identities.
+//!
+//! Evaluated per camera frame (MOTChallenge's multi-camera way: each camera a sequence, one
+//! set of identities): the objects are the road users whose mask in that frame shows at least
+//! half of them (the box stage fits whole silhouettes; the paper measures "mostly visible" road
+//! users) and 200 px, within the camera's measurement range (the tracker's
+//! `max_position_sigma_m`, about 55 m here); every other road user of the scene is an "ignore"
+//! object there (neither required nor counted against the tracker). The hypotheses are all trajectories at
+//! the frame's time (interpolated between their points, which interleave the cameras'). A
+//! track matches a road user within 2 m (nuScenes' centre-distance threshold) of its footprint
+//! centre.
+//!
+//!     cargo test --release --test tracking -- --nocapture
+
+use roadtwin::boxes::truth::Truth;
+use roadtwin::boxes::{BoxOptions, GroundHeight};
+use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
+use roadtwin::domain::TrackId;
+use roadtwin::eval::mot::{evaluate_with_matches, remove_ignored, MotFrame, MotObject, MotSummary};
+use roadtwin::eval::{agreement, Agreement};
+use roadtwin::formats::coco;
+use roadtwin::masks::files::CocoSource;
+use roadtwin::masks::{ClassMap, CropMask};
+use roadtwin::scene::SceneBundle;
+use roadtwin::sim::{self, Preset, SimConfig};
+use roadtwin::static_stage;
+use roadtwin::tracking::kinematics::{one_second_speeds, Smoothing, Trajectory};
+use roadtwin::tracking::pipeline::{run, CameraFeed};
+use roadtwin::tracking::{largest_sigma_m, position_covariance, TrackerOptions};
+use std::collections::{BTreeMap, HashMap};
+
+const MAX_DISTANCE_M: f64 = 2.0;
+const MIN_VISIBLE: f64 = 0.5;
+const MIN_AREA_PX: u64 = 200;
+
+struct SceneResult {
+    name: String,
+    /// Evaluation frames and the camera of each.
+    frames: Vec<MotFrame>,
+    cameras: Vec<usize>,
+    trajectories: Vec<Trajectory>,
+    truth: Truth,
+}
+
+fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResult {
+    let dir = std::env::temp_dir().join(format!(
+        "roadtwin-tracking-{}-{seed}-{preset:?}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = SimConfig {
+        seed,
+        preset,
+        duration_s,
+        fps,
+        cloud_points: 100_000,
+        gcp_count: 16,
+        gcp_max_depth_m: 18.0,
+        ..SimConfig::default()
+    };
+    let (scene, views) = sim::simulate(&cfg).unwrap();
+    sim::bundle::write_bundle(&scene, &views, &dir, &|_, _, _| {}).unwrap();
+    let bundle = SceneBundle::open(&dir).unwrap();
+    let cals = calibrate(
+        &bundle,
+        None,
+        &PipelineOptions {
+            use_video: false,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let gt_path = bundle.resolve(
+        bundle
+            .config
+            .ground_truth
+            .as_ref()
+            .unwrap()
+            .tracks
+            .as_ref()
+            .unwrap(),
+    );
+    let truth = Truth::new(&roadtwin::formats::gt_tracks::read(&gt_path).unwrap());
+    let stat =
+        static_stage::pipeline::run(&bundle, &static_stage::pipeline::StaticOptions::default())
+            .unwrap();
+    let field = |x: f64, y: f64| stat.ground_height_in_crs(x, y);
+
+    let topts = TrackerOptions::default();
+    let mut feeds = Vec::new();
+    let mut gt_frames: Vec<(usize, u32, f64, Vec<MotObject>)> = Vec::new();
+    for (ci, cam) in bundle.config.cameras.iter().enumerate() {
+        let masks = bundle.resolve(cam.masks.as_ref().unwrap());
+        let fps = cam.fps.unwrap();
+        let frame_count = scene.cameras[ci].frame_count;
+        let cal = &cals[ci].calibration;
+        let off = cal.world_offset;
+        // Ground truth of each frame from the masks file's visibility.
+        let anns = coco::read(&masks).unwrap();
+        let mut by_frame: BTreeMap<u32, Vec<&coco::MaskAnnotation>> = BTreeMap::new();
+        for a in &anns {
+            by_frame.entry(a.frame.0).or_default().push(a);
+        }
+        let (w, h) = (
+            cal.camera.intrinsics.width_px,
+            cal.camera.intrinsics.height_px,
+        );
+        for f in 0..frame_count {
+            let t = cam.start_s + f as f64 / fps;
+            let mut objs = Vec::new();
+            let mut seen = std::collections::HashSet::new();
+            for a in by_frame.get(&f).map(Vec::as_slice).unwrap_or(&[]) {
+                let Some(id) = a.track_id else { continue };
+                let Some(s) = truth.at(id, t) else { continue };
+                let area = a
+                    .segmentation
+                    .to_rle(h, w)
+                    .ok()
+                    .and_then(|r| CropMask::from_rle(&r))
+                    .map_or(0, |m| m.area());
+                seen.insert(id);
+                let c = s.center_xy();
+                let ground = nalgebra::Vector2::new(c[0] - off.x, c[1] - off.y);
+                let sigma = largest_sigma_m(&position_covariance(
+                    &cal.image_from_ground,
+                    ground,
+                    topts.pixel_sigma_px,
+                    topts.min_position_sigma_m,
+                ));
+                objs.push(MotObject {
+                    id: id.0 as u64,
+                    xy: c,
+                    ignore: a.visible_fraction.unwrap_or(1.0) < MIN_VISIBLE
+                        || area < MIN_AREA_PX
+                        || sigma > topts.max_position_sigma_m,
+                });
+            }
+            // Every other road user is an "ignore" object in this camera's frame: a track of
+            // one that this camera does not see (hidden, or in the other camera's view only)
+            // is not a false positive here.
+            for id in truth.ids() {
+                if seen.contains(&id) {
+                    continue;
+                }
+                if let Some(s) = truth.at(id, t) {
+                    objs.push(MotObject {
+                        id: id.0 as u64,
+                        xy: s.center_xy(),
+                        ignore: true,
+                    });
+                }
+            }
+            gt_frames.push((ci, f, t, objs));
+        }
+        feeds.push(CameraFeed {
+            calibration: cal,
+            start_s: cam.start_s,
+            fps,
+            frame_count,
+            source: Box::new(CocoSource::open(&masks, ClassMap::default()).unwrap()),
+        });
+    }
+    let trajectories = run(
+        feeds,
+        GroundHeight::Field(&field),
+        BoxOptions::default(),
+        topts.clone(),
+        Smoothing::Rts,
+        &mut |_| {},
+    )
+    .unwrap();
+    // Hypotheses of a camera frame: every trajectory at its time.
+    let mut hyp: HashMap<(usize, u32), Vec<MotObject>> = HashMap::new();
+    for (c, f, t, _) in &gt_frames {
+        let v = hyp.entry((*c, *f)).or_default();
+        for tr in &trajectories {
+            if let Some(p) = tr.center_at(*t) {
+                v.push(MotObject {
+                    id: tr.id.0 as u64,
+                    xy: [p.x, p.y],
+                    ignore: false,
+                });
+            }
+        }
+    }
+    gt_frames.sort_by(|a, b| a.2.total_cmp(&b.2));
+    let cameras = gt_frames.iter().map(|g| g.0).collect();
+    let frames = gt_frames
+        .into_iter()
+        .map(|(c, f, _, gt)| MotFrame {
+            gt,
+            hyp: hyp.remove(&(c, f)).unwrap_or_default(),
+        })
+        .collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    SceneResult {
+        name: format!("{} seed {seed}", preset.name()),
+        frames,
+        cameras,
+        trajectories,
+        truth,
+    }
+}
+
+struct Scored {
+    mot: MotSummary,
+    /// Road users seen by both cameras, and those of them with one identity in both.
+    both_cameras: usize,
+    both_one_id: usize,
+    speeds_kmh: Vec<(f64, f64)>,
+}
+
+fn score(r: &SceneResult) -> Scored {
+    let (mot, matches) = evaluate_with_matches(&r.frames, MAX_DISTANCE_M);
+    // Per road user and camera, the identities it was matched to.
+    let mut ids: HashMap<(u64, usize), HashMap<u64, usize>> = HashMap::new();
+    let mut traj_gt: HashMap<u64, HashMap<u64, usize>> = HashMap::new();
+    for (m, cam) in matches.iter().zip(&r.cameras) {
+        for (g, h) in m {
+            *ids.entry((*g, *cam)).or_default().entry(*h).or_default() += 1;
+            *traj_gt.entry(*h).or_default().entry(*g).or_default() += 1;
+        }
+    }
+    let major = |m: &HashMap<u64, usize>| m.iter().max_by_key(|(_, n)| **n).map(|(h, _)| *h);
+    let (mut both, mut one) = (0, 0);
+    let gts: std::collections::BTreeSet<u64> = ids.keys().map(|k| k.0).collect();
+    for g in gts {
+        if let (Some(a), Some(b)) = (ids.get(&(g, 0)), ids.get(&(g, 1))) {
+            both += 1;
+            if major(a) == major(b) {
+                one += 1;
+            }
+        }
+    }
+    // 1-second speeds of each trajectory against its road user's path length per second.
+    let mut speeds = Vec::new();
+    for tr in &r.trajectories {
+        let Some(g) = traj_gt.get(&(tr.id.0 as u64)).and_then(major) else {
+            continue;
+        };
+        for s in one_second_speeds(&tr.points) {
+            if let Some(len) = r
+                .truth
+                .path_length_m(TrackId(g as u32), s.start_s, s.start_s + 1.0)
+            {
+                speeds.push((s.speed_mps * 3.6, len * 3.6));
+            }
+        }
+    }
+    Scored {
+        mot,
+        both_cameras: both,
+        both_one_id: one,
+        speeds_kmh: speeds,
+    }
+}
+
+fn print_mot(name: &str, s: &MotSummary, sp: &Agreement, both: (usize, usize)) {
+    println!(
+        "{name:<22} MOTA {:6.2} % IDF1 {:6.2} % IDsw {:3} / {:3} ids  FN {:4} FP {:4} of {:5}  MOTP {:4.2} m  MT {:3} ML {:2}  both cams {}/{}  speed RMSE {:.2} km/h r {:.4} (n {})",
+        s.mota * 100.0,
+        s.idf1 * 100.0,
+        s.id_switches,
+        s.gt_ids,
+        s.misses,
+        s.false_positives,
+        s.objects,
+        s.motp_m,
+        s.mostly_tracked,
+        s.mostly_lost,
+        both.1,
+        both.0,
+        sp.rmse,
+        sp.pearson_r,
+        sp.n
+    );
+}
+
+#[test]
+fn tracking_on_simulated_scenes() {
+    let mut all_frames = Vec::new();
+    let mut totals = (0usize, 0usize, 0usize, Vec::new());
+    for preset in [Preset::Intersection, Preset::Highway] {
+        for seed in 1..=3 {
+            let r = run_scene(preset, seed, 6.0, 15.0);
+            let s = score(&r);
+            let sp = agreement(&s.speeds_kmh);
+            print_mot(&r.name, &s.mot, &sp, (s.both_cameras, s.both_one_id));
+            totals.0 += s.both_cameras;
+            totals.1 += s.both_one_id;
+            totals.2 += s.mot.id_switches;
+            totals.3.extend(s.speeds_kmh);
+            // Identities are per scene: offset them to pool the scenes.
+            let off = seed * 1_000_000
+                + if preset == Preset::Highway {
+                    10_000_000
+                } else {
+                    0
+                };
+            all_frames.extend(r.frames.into_iter().map(|mut f| {
+                f.gt.iter_mut().for_each(|o| o.id += off);
+                f.hyp.iter_mut().for_each(|o| o.id += off);
+                f
+            }));
+        }
+    }
+    let (pooled, _) = evaluate_with_matches(&all_frames, MAX_DISTANCE_M);
+    let sp = agreement(&totals.3);
+    print_mot("all", &pooled, &sp, (totals.0, totals.1));
+    cross_check_with_motmetrics(&all_frames, &pooled);
+    // Issue 7's targets are MOTA and IDF1 >= 95 %, <= 1 switch per 100 road users, one
+    // identity across cameras for every road user, speed RMSE <= 0.5 km/h and r >= 0.99; they
+    // are not met yet (see the README's tracking figures: boxes of partly hidden road users are
+    // metres off too often). These floors sit just under what is measured now, so that a
+    // regression fails.
+    assert!(pooled.mota >= 0.72, "MOTA {}", pooled.mota);
+    assert!(pooled.idf1 >= 0.83, "IDF1 {}", pooled.idf1);
+    assert!(
+        pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.2,
+        "{} switches over {} road users",
+        pooled.id_switches,
+        pooled.gt_ids
+    );
+    assert!(
+        totals.1 as f64 >= 0.9 * totals.0 as f64,
+        "{} of {} road users seen by both cameras with one identity",
+        totals.1,
+        totals.0
+    );
+    assert!(sp.rmse <= 5.0, "speed RMSE {} km/h", sp.rmse);
+    assert!(sp.pearson_r >= 0.95, "speed r {}", sp.pearson_r);
+}
+
+/// The same frames through py-motmetrics: MOTA and IDF1 within 0.1 point.
+fn cross_check_with_motmetrics(frames: &[MotFrame], ours: &MotSummary) {
+    let Some(python) = std::env::var_os("ROADTWIN_PYTHON") else {
+        eprintln!("skipping the py-motmetrics cross-check: ROADTWIN_PYTHON is not set (tools/setup.sh --test)");
+        return;
+    };
+    let kept = remove_ignored(frames, MAX_DISTANCE_M);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mot.csv");
+    let mut w = csv::Writer::from_path(&path).unwrap();
+    w.write_record(["frame", "kind", "id", "x", "y"]).unwrap();
+    for (k, f) in kept.iter().enumerate() {
+        for (kind, objs) in [("gt", &f.gt), ("hyp", &f.hyp)] {
+            for o in objs {
+                w.write_record([
+                    k.to_string(),
+                    kind.to_string(),
+                    o.id.to_string(),
+                    format!("{:.6}", o.xy[0]),
+                    format!("{:.6}", o.xy[1]),
+                ])
+                .unwrap();
+            }
+        }
+    }
+    w.flush().unwrap();
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/motmetrics_check.py");
+    let out = std::process::Command::new(python)
+        .arg(&script)
+        .arg(&path)
+        .arg(MAX_DISTANCE_M.to_string())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "py-motmetrics failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (mota, idf1) = (v["mota"].as_f64().unwrap(), v["idf1"].as_f64().unwrap());
+    println!(
+        "py-motmetrics: MOTA {:.3} % IDF1 {:.3} % switches {} (ours {:.3} % {:.3} % {})",
+        mota * 100.0,
+        idf1 * 100.0,
+        v["num_switches"],
+        ours.mota * 100.0,
+        ours.idf1 * 100.0,
+        ours.id_switches
+    );
+    assert!(
+        (mota - ours.mota).abs() * 100.0 <= 0.1,
+        "MOTA {mota} vs {}",
+        ours.mota
+    );
+    assert!(
+        (idf1 - ours.idf1).abs() * 100.0 <= 0.1,
+        "IDF1 {idf1} vs {}",
+        ours.idf1
+    );
+}

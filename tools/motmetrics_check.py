@@ -1,0 +1,39 @@
+#!/usr/bin/env python3
+"""MOTA and IDF1 of ground-plane tracks by py-motmetrics, to cross-check roadtwin's own.
+
+Input: a CSV `frame,kind,id,x,y` (kind `gt` or `hyp`; ignored objects already removed) and the
+matching distance in metres. Prints one JSON object: mota, motp, idf1, num_switches, num_misses,
+num_false_positives, num_objects, num_matches."""
+import csv
+import json
+import sys
+from collections import defaultdict
+
+import motmetrics as mm
+import numpy as np
+
+
+def main():
+    path, max_d = sys.argv[1], float(sys.argv[2])
+    frames = defaultdict(lambda: {"gt": [], "hyp": []})
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            frames[int(row["frame"])][row["kind"]].append(
+                (int(row["id"]), float(row["x"]), float(row["y"])))
+    acc = mm.MOTAccumulator(auto_id=True)
+    for k in range(max(frames) + 1 if frames else 0):
+        fr = frames.get(k, {"gt": [], "hyp": []})
+        g = np.array([[x, y] for _, x, y in fr["gt"]]).reshape(-1, 2)
+        h = np.array([[x, y] for _, x, y in fr["hyp"]]).reshape(-1, 2)
+        d = np.sqrt(((g[:, None, :] - h[None, :, :]) ** 2).sum(-1)) if len(g) and len(h) \
+            else np.empty((len(g), len(h)))
+        d[d > max_d] = np.nan
+        acc.update([i for i, _, _ in fr["gt"]], [i for i, _, _ in fr["hyp"]], d)
+    names = ["mota", "motp", "idf1", "num_switches", "num_misses", "num_false_positives",
+             "num_objects", "num_matches"]
+    s = mm.metrics.create().compute(acc, metrics=names, name="all")
+    print(json.dumps({n: float(s[n].iloc[0]) for n in names}))
+
+
+if __name__ == "__main__":
+    main()
