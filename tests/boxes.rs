@@ -12,14 +12,13 @@
 //!
 //!     cargo test --release --test boxes -- --nocapture
 
+mod common;
+
 use roadtwin::boxes::truth::{
-    fit_scales, measure_bundle, size, GroundSource, HeadingSource, Measured, Truth,
+    fit_scales, measure_bundle, size, GroundSource, HeadingSource, Measured,
 };
 use roadtwin::boxes::{default_scales, BoxOptions};
-use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
-use roadtwin::scene::SceneBundle;
-use roadtwin::sim::{self, Preset, SimConfig};
-use roadtwin::static_stage;
+use roadtwin::sim::{Preset, SimConfig};
 use std::collections::BTreeMap;
 
 /// Measures every fully visible road user every `step`-th frame of a simulated scene, with the
@@ -38,11 +37,6 @@ fn measure(
     step: u32,
     opts: &BoxOptions,
 ) -> Scene {
-    let dir = std::env::temp_dir().join(format!(
-        "roadtwin-boxes-{}-{seed}-{preset:?}",
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&dir);
     let cfg = SimConfig {
         seed,
         preset,
@@ -53,45 +47,17 @@ fn measure(
         gcp_max_depth_m: 18.0,
         ..SimConfig::default()
     };
-    let (scene, views) = sim::simulate(&cfg).unwrap();
-    sim::bundle::write_bundle(&scene, &views, &dir, &|_, _, _| {}).unwrap();
-    let bundle = SceneBundle::open(&dir).unwrap();
-    let cals = calibrate(
-        &bundle,
-        None,
-        &PipelineOptions {
-            use_video: false,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    let truth = Truth::new(
-        &roadtwin::formats::gt_tracks::read(
-            &bundle.resolve(
-                bundle
-                    .config
-                    .ground_truth
-                    .as_ref()
-                    .unwrap()
-                    .tracks
-                    .as_ref()
-                    .unwrap(),
-            ),
-        )
-        .unwrap(),
-    );
+    let sim = common::Simulated::new("boxes", &cfg);
+    let (bundle, cals, truth) = (&sim.bundle, &sim.cals, &sim.truth);
     let cal_refs: Vec<_> = cals.iter().map(|c| Some(&c.calibration)).collect();
     // The ground under the road users from the static stage's height field (sidewalks stand a
     // curb above the road plane), the calibration's plane where the cloud has no ground.
-    let stat =
-        static_stage::pipeline::run(&bundle, &static_stage::pipeline::StaticOptions::default())
-            .unwrap();
-    let field = |x: f64, y: f64| stat.ground_height_in_crs(x, y);
+    let field = |x: f64, y: f64| sim.static_result.ground_height_in_crs(x, y);
     let run = |heading, step| {
         measure_bundle(
-            &bundle,
+            bundle,
             &cal_refs,
-            &truth,
+            truth,
             step,
             heading,
             TURNING_RAD_S,
@@ -115,12 +81,10 @@ fn measure(
             (m, raised)
         })
         .collect();
-    let out = Scene {
+    Scene {
         straight,
         searched: run(HeadingSource::Search, step),
-    };
-    let _ = std::fs::remove_dir_all(&dir);
-    out
+    }
 }
 
 #[derive(Default)]

@@ -17,18 +17,17 @@
 //!
 //!     cargo test --release --test tracking -- --nocapture
 
+mod common;
+
 use roadtwin::boxes::truth::Truth;
 use roadtwin::boxes::{BoxOptions, GroundHeight};
-use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
 use roadtwin::domain::TrackId;
 use roadtwin::eval::mot::{evaluate_with_matches, remove_ignored, MotFrame, MotObject, MotSummary};
 use roadtwin::eval::{agreement, Agreement};
 use roadtwin::formats::coco;
 use roadtwin::masks::files::CocoSource;
 use roadtwin::masks::{ClassMap, CropMask};
-use roadtwin::scene::SceneBundle;
-use roadtwin::sim::{self, Preset, SimConfig};
-use roadtwin::static_stage;
+use roadtwin::sim::{Preset, SimConfig};
 use roadtwin::tracking::kinematics::{one_second_speeds, Smoothing, Trajectory};
 use roadtwin::tracking::pipeline::{run, CameraFeed};
 use roadtwin::tracking::{largest_sigma_m, position_covariance, TrackerOptions};
@@ -48,11 +47,6 @@ struct SceneResult {
 }
 
 fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResult {
-    let dir = std::env::temp_dir().join(format!(
-        "roadtwin-tracking-{}-{seed}-{preset:?}",
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&dir);
     let cfg = SimConfig {
         seed,
         preset,
@@ -63,33 +57,10 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
         gcp_max_depth_m: 18.0,
         ..SimConfig::default()
     };
-    let (scene, views) = sim::simulate(&cfg).unwrap();
-    sim::bundle::write_bundle(&scene, &views, &dir, &|_, _, _| {}).unwrap();
-    let bundle = SceneBundle::open(&dir).unwrap();
-    let cals = calibrate(
-        &bundle,
-        None,
-        &PipelineOptions {
-            use_video: false,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    let gt_path = bundle.resolve(
-        bundle
-            .config
-            .ground_truth
-            .as_ref()
-            .unwrap()
-            .tracks
-            .as_ref()
-            .unwrap(),
-    );
-    let truth = Truth::new(&roadtwin::formats::gt_tracks::read(&gt_path).unwrap());
-    let stat =
-        static_stage::pipeline::run(&bundle, &static_stage::pipeline::StaticOptions::default())
-            .unwrap();
-    let field = |x: f64, y: f64| stat.ground_height_in_crs(x, y);
+    let sim = common::Simulated::new("tracking", &cfg);
+    let (scene, bundle, cals) = (&sim.scene, &sim.bundle, &sim.cals);
+    let truth = &sim.truth;
+    let field = |x: f64, y: f64| sim.static_result.ground_height_in_crs(x, y);
 
     let topts = TrackerOptions::default();
     let mut feeds = Vec::new();
@@ -197,13 +168,12 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
             hyp: hyp.remove(&(c, f)).unwrap_or_default(),
         })
         .collect();
-    let _ = std::fs::remove_dir_all(&dir);
     SceneResult {
         name: format!("{} seed {seed}", preset.name()),
         frames,
         cameras,
         trajectories,
-        truth,
+        truth: sim.truth.clone(),
     }
 }
 

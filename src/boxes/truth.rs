@@ -13,6 +13,7 @@ use crate::masks::Instance;
 use std::collections::BTreeMap;
 
 /// Ground-truth footprints by road user, for interpolation at frame times.
+#[derive(Clone, Debug)]
 pub struct Truth {
     by_id: BTreeMap<TrackId, Vec<FootprintSample>>,
     /// Largest gap between two samples that is interpolated across, seconds.

@@ -329,9 +329,27 @@ impl Track {
         out
     }
 
+    /// A detection's size, among the trusted ones when its silhouette was whole.
+    fn add_size(&mut self, det: &Detection) {
+        if det.quality == DetectionQuality::Clean {
+            self.sizes.push(det.size_m);
+        } else {
+            self.sizes_uncertain.push(det.size_m);
+        }
+    }
+
     /// The footprint of an estimate with the track's size, counter-clockwise.
     pub fn footprint(&self, e: &Estimate) -> [Vector2<f64>; 4] {
         footprint(e.position(), e.x[filter::PSI], self.size_m())
+    }
+}
+
+/// A tentative track becomes confirmed and gets the next identity.
+fn confirm(track: &mut Track, next_id: &mut u32) {
+    if track.state == TrackState::Tentative {
+        track.state = TrackState::Confirmed;
+        track.id = Some(TrackId(*next_id));
+        *next_id += 1;
     }
 }
 
@@ -537,11 +555,7 @@ impl Tracker {
                     track.hits += 1;
                     track.misses = 0;
                     track.class_votes[det.class.index()] += det.class_weight;
-                    if det.quality == DetectionQuality::Clean {
-                        track.sizes.push(det.size_m);
-                    } else {
-                        track.sizes_uncertain.push(det.size_m);
-                    }
+                    track.add_size(det);
                     if !track.cameras.contains(&camera) {
                         track.cameras.push(camera);
                     }
@@ -557,10 +571,8 @@ impl Tracker {
                         instance: Some(det.instance),
                         detected_xy: Some(det.center_xy),
                     });
-                    if track.state == TrackState::Tentative && track.hits >= opts.confirm_hits {
-                        track.state = TrackState::Confirmed;
-                        track.id = Some(TrackId(self.next_id));
-                        self.next_id += 1;
+                    if track.hits >= opts.confirm_hits {
+                        confirm(track, &mut self.next_id);
                     }
                     out.push(Assignment {
                         instance: det.instance,
@@ -669,15 +681,9 @@ impl Tracker {
                 }],
                 cameras: vec![camera],
             };
-            if det.quality != DetectionQuality::Clean {
-                track.sizes_uncertain.push(det.size_m);
-            } else {
-                track.sizes.push(det.size_m);
-            }
+            track.add_size(det);
             if opts.confirm_hits <= 1 {
-                track.state = TrackState::Confirmed;
-                track.id = Some(TrackId(self.next_id));
-                self.next_id += 1;
+                confirm(&mut track, &mut self.next_id);
             }
             out.push(Assignment {
                 instance: det.instance,

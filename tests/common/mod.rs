@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 /// `../shared/fixtures`, or `None` (with a note) where it is absent; in CI (CI set) a missing
 /// folder fails the test instead.
+#[allow(dead_code)]
 pub fn fixtures() -> Option<PathBuf> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures");
     if p.is_dir() {
@@ -19,5 +20,73 @@ pub fn fixtures() -> Option<PathBuf> {
             p.display()
         );
         None
+    }
+}
+
+/// A simulated scene written as a bundle in a temporary folder (removed on drop), calibrated
+/// from its GCPs, with its ground truth and the static stage's result (the height field).
+#[allow(dead_code)]
+pub struct Simulated {
+    pub dir: PathBuf,
+    pub scene: roadtwin::sim::SimScene,
+    pub bundle: roadtwin::scene::SceneBundle,
+    pub cals: Vec<roadtwin::calibration::pipeline::CameraResult>,
+    pub truth: roadtwin::boxes::truth::Truth,
+    pub static_result: roadtwin::static_stage::pipeline::StaticResult,
+}
+
+#[allow(dead_code)]
+impl Simulated {
+    /// Simulates `cfg` into `<tmp>/roadtwin-<tag>-<pid>-<seed>-<preset>`.
+    pub fn new(tag: &str, cfg: &roadtwin::sim::SimConfig) -> Simulated {
+        use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
+        let dir = std::env::temp_dir().join(format!(
+            "roadtwin-{tag}-{}-{}-{:?}",
+            std::process::id(),
+            cfg.seed,
+            cfg.preset
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        let (scene, views) = roadtwin::sim::simulate(cfg).unwrap();
+        roadtwin::sim::bundle::write_bundle(&scene, &views, &dir, &|_, _, _| {}).unwrap();
+        let bundle = roadtwin::scene::SceneBundle::open(&dir).unwrap();
+        let cals = calibrate(
+            &bundle,
+            None,
+            &PipelineOptions {
+                use_video: false,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let gt = bundle.resolve(
+            bundle
+                .config
+                .ground_truth
+                .as_ref()
+                .and_then(|g| g.tracks.as_ref())
+                .expect("the simulator writes ground-truth tracks"),
+        );
+        let truth =
+            roadtwin::boxes::truth::Truth::new(&roadtwin::formats::gt_tracks::read(&gt).unwrap());
+        let static_result = roadtwin::static_stage::pipeline::run(
+            &bundle,
+            &roadtwin::static_stage::pipeline::StaticOptions::default(),
+        )
+        .unwrap();
+        Simulated {
+            dir,
+            scene,
+            bundle,
+            cals,
+            truth,
+            static_result,
+        }
+    }
+}
+
+impl Drop for Simulated {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
     }
 }
