@@ -23,6 +23,9 @@
 //!    tighter gate, as ByteTrack's second pass; they never start a track.
 //! 4. A confident detection left over starts a tentative track unless it overlaps a live
 //!    track's predicted footprint.
+//! 5. Two confirmed tracks that move together (centres within half a length, speeds within
+//!    1.5 m/s) for five steps are one road user: the younger is merged into the older (each
+//!    camera may have started its own before they met).
 //!
 //! Lifecycle (DeepSORT / ByteTrack style, in seconds rather than frames because the cameras'
 //! rates differ): a track is confirmed after `confirm_hits` measurements (the seed papers use
@@ -126,6 +129,12 @@ pub struct TrackerOptions {
     /// A detection overlapping a live track's predicted footprint by more than this IoU does
     /// not start a track.
     pub new_track_max_iou: f64,
+    /// Two confirmed tracks closer than half the longer one's length (at least this, m) at
+    /// speeds within `merge_max_speed_diff_mps` for `merge_steps` steps in a row are one road
+    /// user: the younger is merged into the older.
+    pub merge_min_distance_m: f64,
+    pub merge_max_speed_diff_mps: f64,
+    pub merge_steps: u32,
     /// Weight of `1 - IoU` in the association cost (the distance term has weight 1).
     pub iou_weight: f64,
     /// Cost added when the detection's class differs from the track's vote.
@@ -168,6 +177,9 @@ impl Default for TrackerOptions {
             max_jump_m: 2.5,
             max_jump_growth_mps: 3.0,
             new_track_max_iou: 0.05,
+            merge_min_distance_m: 0.6,
+            merge_max_speed_diff_mps: 1.5,
+            merge_steps: 5,
             iou_weight: 1.0,
             class_mismatch_cost: 0.5,
             confirm_hits: 3,
@@ -257,6 +269,10 @@ pub fn largest_sigma_m(cov: &Matrix2<f64>) -> f64 {
     l.max(0.0).sqrt()
 }
 
+/// How many of a track's latest sizes its median is taken over (a bounded cost per detection
+/// however long the track).
+pub const SIZE_SAMPLES: usize = 61;
+
 /// Lifecycle state of a track.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TrackState {
@@ -292,8 +308,10 @@ pub struct Track {
     pub hits: u32,
     misses: u32,
     class_votes: [f64; 6],
-    sizes: Vec<[f64; 3]>,
-    sizes_uncertain: Vec<[f64; 3]>,
+    /// The latest [`SIZE_SAMPLES`] sizes of whole and of partial views, and their median.
+    sizes: std::collections::VecDeque<[f64; 3]>,
+    sizes_uncertain: std::collections::VecDeque<[f64; 3]>,
+    size_median: [f64; 3],
     pub z: f64,
     pub steps: Vec<TrackStep>,
     /// Cameras that measured the track, by index.
@@ -312,29 +330,38 @@ impl Track {
         RoadUserClass::ALL[best]
     }
 
-    /// Length, width, height: the median of the confident, unoccluded detections' sizes (of
-    /// all when there are none).
+    /// Length, width, height: the median of the latest whole views' sizes (of the partial
+    /// views' when there is none).
     pub fn size_m(&self) -> [f64; 3] {
+        self.size_median
+    }
+
+    /// A detection's size, among the trusted ones when its silhouette was whole.
+    fn add_size(&mut self, det: &Detection) {
+        let v = if det.quality == DetectionQuality::Clean {
+            &mut self.sizes
+        } else {
+            &mut self.sizes_uncertain
+        };
+        v.push_back(det.size_m);
+        if v.len() > SIZE_SAMPLES {
+            v.pop_front();
+        }
+        self.update_size();
+    }
+
+    fn update_size(&mut self) {
         let src = if self.sizes.is_empty() {
             &self.sizes_uncertain
         } else {
             &self.sizes
         };
-        let mut out = [0.0; 3];
-        for (k, o) in out.iter_mut().enumerate() {
-            let mut v: Vec<f64> = src.iter().map(|s| s[k]).collect();
+        let mut v: Vec<f64> = Vec::with_capacity(src.len());
+        for (k, o) in self.size_median.iter_mut().enumerate() {
+            v.clear();
+            v.extend(src.iter().map(|s| s[k]));
             v.sort_by(f64::total_cmp);
             *o = if v.is_empty() { 0.0 } else { v[v.len() / 2] };
-        }
-        out
-    }
-
-    /// A detection's size, among the trusted ones when its silhouette was whole.
-    fn add_size(&mut self, det: &Detection) {
-        if det.quality == DetectionQuality::Clean {
-            self.sizes.push(det.size_m);
-        } else {
-            self.sizes_uncertain.push(det.size_m);
         }
     }
 
@@ -382,6 +409,8 @@ pub struct Tracker {
     finished: Vec<Track>,
     next_id: u32,
     last_time_s: f64,
+    /// Steps in a row that pairs of confirmed tracks (identities, older first) moved together.
+    together: std::collections::HashMap<(u32, u32), u32>,
 }
 
 impl Tracker {
@@ -392,6 +421,7 @@ impl Tracker {
             finished: Vec::new(),
             next_id: 1,
             last_time_s: f64::NEG_INFINITY,
+            together: std::collections::HashMap::new(),
         }
     }
 
@@ -612,6 +642,10 @@ impl Tracker {
                 }
             }
         }
+        // Two confirmed tracks on one road user (each camera's boxes made their own before
+        // they met, or a partly hidden box started a second): merged into the older once they
+        // have moved together for `merge_steps` steps.
+        self.merge_duplicates(time_s, &mut keep);
         // Age: confirmed tracks unmeasured for too long end; tentative ones are dropped.
         for (t, track) in self.live.iter().enumerate() {
             if time_s - track.last_measured_s > opts.max_age_s {
@@ -664,8 +698,9 @@ impl Tracker {
                 hits: 1,
                 misses: 0,
                 class_votes: votes,
-                sizes: Vec::new(),
-                sizes_uncertain: Vec::new(),
+                sizes: Default::default(),
+                sizes_uncertain: Default::default(),
+                size_median: [0.0; 3],
                 z: det.z,
                 steps: vec![TrackStep {
                     time_s,
@@ -692,6 +727,102 @@ impl Tracker {
             self.live.push(track);
         }
         out
+    }
+
+    /// Counts, per pair of recently measured confirmed tracks, the steps in a row their centres
+    /// stayed within `merge_distance` (half the longer one's length, at least
+    /// `merge_min_distance_m`) at speeds within `merge_max_speed_diff_mps`; at `merge_steps`
+    /// the younger is dropped (`keep[t] = false`, not kept as finished).
+    fn merge_duplicates(&mut self, time_s: f64, keep: &mut [bool]) {
+        let opts = &self.options;
+        let idx: Vec<usize> = (0..self.live.len())
+            .filter(|&t| {
+                let tr = &self.live[t];
+                keep[t]
+                    && tr.state == TrackState::Confirmed
+                    && time_s - tr.last_measured_s <= opts.recent_s
+            })
+            .collect();
+        let info: Vec<(Vector2<f64>, Vector2<f64>, f64, u32)> = idx
+            .iter()
+            .map(|&t| {
+                let tr = &self.live[t];
+                (
+                    tr.estimate.position(),
+                    tr.estimate.velocity(),
+                    tr.size_m()[0],
+                    tr.id.map_or(0, |i| i.0),
+                )
+            })
+            .collect();
+        let mut close = std::collections::HashMap::new();
+        for (a, (pa, va, la, ia)) in info.iter().enumerate() {
+            for (pb, vb, lb, ib) in &info[a + 1..] {
+                let reach = (la.max(*lb) / 2.0).max(opts.merge_min_distance_m);
+                let dp = pa - pb;
+                if dp.x.abs() > reach || dp.y.abs() > reach || dp.norm() > reach {
+                    continue;
+                }
+                if (va - vb).norm() <= opts.merge_max_speed_diff_mps {
+                    let key = ((*ia).min(*ib), (*ia).max(*ib));
+                    let n = self.together.get(&key).copied().unwrap_or(0) + 1;
+                    close.insert(key, n);
+                }
+            }
+        }
+        self.together = close;
+        let mut dropped = Vec::new();
+        for (&(older, younger), &n) in &self.together {
+            if n >= opts.merge_steps {
+                dropped.push((older, younger));
+            }
+        }
+        dropped.sort_unstable();
+        for (older, younger) in dropped {
+            let Some(y) = self
+                .live
+                .iter()
+                .position(|t| t.id == Some(TrackId(younger)))
+            else {
+                continue;
+            };
+            let Some(o) = self.live.iter().position(|t| t.id == Some(TrackId(older))) else {
+                continue;
+            };
+            if !keep[o] || !keep[y] {
+                continue;
+            }
+            keep[y] = false;
+            // The younger's class votes and sizes count for the older.
+            let (votes, sizes, uncertain, cams) = {
+                let t = &mut self.live[y];
+                t.state = TrackState::Tentative;
+                (
+                    t.class_votes,
+                    std::mem::take(&mut t.sizes),
+                    std::mem::take(&mut t.sizes_uncertain),
+                    t.cameras.clone(),
+                )
+            };
+            let t = &mut self.live[o];
+            for (v, w) in t.class_votes.iter_mut().zip(votes) {
+                *v += w;
+            }
+            t.sizes.extend(sizes);
+            t.sizes_uncertain.extend(uncertain);
+            while t.sizes.len() > SIZE_SAMPLES {
+                t.sizes.pop_front();
+            }
+            while t.sizes_uncertain.len() > SIZE_SAMPLES {
+                t.sizes_uncertain.pop_front();
+            }
+            t.update_size();
+            for c in cams {
+                if !t.cameras.contains(&c) {
+                    t.cameras.push(c);
+                }
+            }
+        }
     }
 
     fn noise_of(&self, det: &Detection) -> Matrix2<f64> {
