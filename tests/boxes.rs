@@ -18,7 +18,7 @@ use roadtwin::boxes::truth::{
     fit_scales, measure_bundle, size, GroundSource, HeadingSource, Measured,
 };
 use roadtwin::boxes::{default_scales, BoxOptions};
-use roadtwin::sim::{Preset, SimConfig};
+use roadtwin::sim::Preset;
 use std::collections::BTreeMap;
 
 /// Measures every fully visible road user every `step`-th frame of a simulated scene, with the
@@ -37,17 +37,7 @@ fn measure(
     step: u32,
     opts: &BoxOptions,
 ) -> Scene {
-    let cfg = SimConfig {
-        seed,
-        preset,
-        duration_s,
-        fps,
-        cloud_points: 100_000,
-        gcp_count: 16,
-        gcp_max_depth_m: 18.0,
-        ..SimConfig::default()
-    };
-    let sim = common::Simulated::new("boxes", &cfg);
+    let sim = common::Simulated::accuracy_scene("boxes", preset, seed, duration_s, fps);
     let (bundle, cals, truth) = (&sim.bundle, &sim.cals, &sim.truth);
     let cal_refs: Vec<_> = cals.iter().map(|c| Some(&c.calibration)).collect();
     // The ground under the road users from the static stage's height field (sidewalks stand a

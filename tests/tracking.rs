@@ -27,7 +27,7 @@ use roadtwin::eval::{agreement, Agreement};
 use roadtwin::formats::coco;
 use roadtwin::masks::files::CocoSource;
 use roadtwin::masks::{ClassMap, CropMask};
-use roadtwin::sim::{Preset, SimConfig};
+use roadtwin::sim::Preset;
 use roadtwin::tracking::kinematics::{one_second_speeds, Smoothing, Trajectory};
 use roadtwin::tracking::pipeline::{run, CameraFeed};
 use roadtwin::tracking::{largest_sigma_m, position_covariance, TrackerOptions};
@@ -47,17 +47,7 @@ struct SceneResult {
 }
 
 fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResult {
-    let cfg = SimConfig {
-        seed,
-        preset,
-        duration_s,
-        fps,
-        cloud_points: 100_000,
-        gcp_count: 16,
-        gcp_max_depth_m: 18.0,
-        ..SimConfig::default()
-    };
-    let sim = common::Simulated::new("tracking", &cfg);
+    let sim = common::Simulated::accuracy_scene("tracking", preset, seed, duration_s, fps);
     let (scene, bundle, cals) = (&sim.scene, &sim.bundle, &sim.cals);
     let truth = &sim.truth;
     let field = |x: f64, y: f64| sim.static_result.ground_height_in_crs(x, y);

@@ -37,6 +37,30 @@ pub struct Simulated {
 
 #[allow(dead_code)]
 impl Simulated {
+    /// The box and tracking tests' scene: `duration_s` at `fps`, 1080p, default noise, a
+    /// 100 000-point cloud, 16 GCPs surveyed within 18 m of each camera.
+    pub fn accuracy_scene(
+        tag: &str,
+        preset: roadtwin::sim::Preset,
+        seed: u64,
+        duration_s: f64,
+        fps: f64,
+    ) -> Simulated {
+        Simulated::new(
+            tag,
+            &roadtwin::sim::SimConfig {
+                seed,
+                preset,
+                duration_s,
+                fps,
+                cloud_points: 100_000,
+                gcp_count: 16,
+                gcp_max_depth_m: 18.0,
+                ..roadtwin::sim::SimConfig::default()
+            },
+        )
+    }
+
     /// Simulates `cfg` into `<tmp>/roadtwin-<tag>-<pid>-<seed>-<preset>`.
     pub fn new(tag: &str, cfg: &roadtwin::sim::SimConfig) -> Simulated {
         use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
