@@ -278,10 +278,10 @@ fn tracking_on_simulated_scenes() {
     // are not met yet (see the README's tracking figures: boxes of partly hidden road users are
     // metres off too often). These floors sit just under what is measured now, so that a
     // regression fails.
-    assert!(pooled.mota >= 0.72, "MOTA {}", pooled.mota);
-    assert!(pooled.idf1 >= 0.83, "IDF1 {}", pooled.idf1);
+    assert!(pooled.mota >= 0.78, "MOTA {}", pooled.mota);
+    assert!(pooled.idf1 >= 0.86, "IDF1 {}", pooled.idf1);
     assert!(
-        pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.2,
+        pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.15,
         "{} switches over {} road users",
         pooled.id_switches,
         pooled.gt_ids
@@ -292,8 +292,8 @@ fn tracking_on_simulated_scenes() {
         totals.1,
         totals.0
     );
-    assert!(sp.rmse <= 5.0, "speed RMSE {} km/h", sp.rmse);
-    assert!(sp.pearson_r >= 0.95, "speed r {}", sp.pearson_r);
+    assert!(sp.rmse <= 4.0, "speed RMSE {} km/h", sp.rmse);
+    assert!(sp.pearson_r >= 0.97, "speed r {}", sp.pearson_r);
 }
 
 /// The same frames through py-motmetrics: MOTA and IDF1 within 0.1 point.

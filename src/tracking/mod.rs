@@ -139,7 +139,8 @@ pub struct TrackerOptions {
     pub iou_weight: f64,
     /// Cost added when the detection's class differs from the track's vote.
     pub class_mismatch_cost: f64,
-    /// Measurements to confirm a track.
+    /// Measurements, from any camera, to confirm a track (6: about three frames of each of two
+    /// overlapping cameras; the seed papers use 3-10 frames).
     pub confirm_hits: u32,
     /// A tentative track is dropped after this many expected observations in a row without a
     /// measurement.
@@ -182,14 +183,14 @@ impl Default for TrackerOptions {
             merge_steps: 5,
             iou_weight: 1.0,
             class_mismatch_cost: 0.5,
-            confirm_hits: 3,
+            confirm_hits: 6,
             tentative_max_misses: 2,
             max_age_s: 2.0,
             pixel_sigma_px: 1.5,
             min_position_sigma_m: 0.08,
             max_position_sigma_m: 0.6,
             max_partial_sigma_m: 0.35,
-            uncertain_noise_factor: 2.0,
+            uncertain_noise_factor: 3.0,
             low_confidence_noise_factor: 6.0,
             vehicle: ClassSettings {
                 motion: MotionNoise {
