@@ -9,7 +9,7 @@
 //! set of identities): the objects are the road users whose mask in that frame shows at least
 //! half of them (the box stage fits whole silhouettes; the paper measures "mostly visible" road
 //! users) and 200 px, within the camera's measurement range (the tracker's
-//! `max_position_sigma_m`, about 55 m here); every other road user of the scene is an "ignore"
+//! `max_position_sigma_m`, about 58 m along the view here); every other road user of the scene is an "ignore"
 //! object there (neither required nor counted against the tracker). The hypotheses are all trajectories at
 //! the frame's time (interpolated between their points, which interleave the cameras'). A
 //! track matches a road user within 2 m (nuScenes' centre-distance threshold) of its footprint

@@ -11,7 +11,7 @@
 //!
 //! 0. Detections beyond the camera's measurement range are left out: those whose footprint
 //!    centre's noise, predicted by the calibration, exceeds `max_position_sigma_m` (0.6 m,
-//!    about 40-45 m from the simulator's cameras; `max_partial_sigma_m` for partly hidden ones).
+//!    about 58 m along the view of the simulator's cameras, 6 m up with f = 1330-1450 px; `max_partial_sigma_m` for partly hidden ones).
 //! 1. Confident detections (whole silhouettes, and partly hidden or truncated ones fitted with
 //!    one-sided lines) against the recently measured tracks: a gate on the Mahalanobis
 //!    distance of the footprint centre (chi-square, 2 dof), a distance cap, then Hungarian
@@ -151,9 +151,9 @@ pub struct TrackerOptions {
     pub pixel_sigma_px: f64,
     /// Detections whose footprint-centre noise (the larger axis of its covariance, from
     /// `pixel_sigma_px` through the ground homography) exceeds this are beyond the camera's
-    /// measurement range and left out, m. 1.0 m with 1.5 px is about 55 m from a camera 7 m
-    /// up with a 1400 px focal length; farther, boxes are metres off too often and a track
-    /// following them jumps between road users.
+    /// measurement range and left out, m. 0.6 m with 1.5 px is about 58 m along the view of
+    /// a camera 6 m up with a 1400 px focal length; farther, boxes are metres off too often
+    /// and a track following them jumps between road users.
     pub max_position_sigma_m: f64,
     /// The same for partly hidden or truncated detections, m: beyond it their boxes are
     /// metres off as often as not.
