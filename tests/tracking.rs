@@ -31,7 +31,7 @@ use roadtwin::sim::Preset;
 use roadtwin::tracking::kinematics::{one_second_speeds, Smoothing, Trajectory};
 use roadtwin::tracking::pipeline::{run, CameraFeed};
 use roadtwin::tracking::{largest_sigma_m, position_covariance, TrackerOptions};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 
 const MAX_DISTANCE_M: f64 = 2.0;
 const MIN_VISIBLE: f64 = 0.5;
@@ -63,10 +63,7 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
         let off = cal.world_offset;
         // Ground truth of each frame from the masks file's visibility.
         let anns = coco::read(&masks).unwrap();
-        let mut by_frame: BTreeMap<u32, Vec<&coco::MaskAnnotation>> = BTreeMap::new();
-        for a in &anns {
-            by_frame.entry(a.frame.0).or_default().push(a);
-        }
+        let by_frame = coco::by_frame(&anns);
         let (w, h) = (
             cal.camera.intrinsics.width_px,
             cal.camera.intrinsics.height_px,

@@ -359,15 +359,30 @@ pub fn silhouette(
     index: usize,
     cal: &Calibration,
 ) -> Option<(Vec<Vector2<f64>>, Vec<bool>)> {
+    silhouette_cut(&instances[index], &nearer_touching(instances, index), cal)
+}
+
+/// The masks that touch instance `index`'s and belong to road users nearer the camera (their
+/// silhouettes reach at least as low in the image, where the ground contact is): those that
+/// may hide part of it.
+fn nearer_touching(instances: &[Instance], index: usize) -> Vec<&Instance> {
     let inst = &instances[index];
-    let hull = silhouette_hull(inst, cal)?;
-    let bb = inst.bbox();
-    let occluders: Vec<&Instance> = instances
+    let y1 = inst.bbox().y1;
+    instances
         .iter()
         .enumerate()
-        .filter(|(j, o)| *j != index && o.bbox().y1 >= bb.y1 && touches(inst, o))
+        .filter(|(j, o)| *j != index && o.bbox().y1 >= y1 && touches(inst, o))
         .map(|(_, o)| o)
-        .collect();
+        .collect()
+}
+
+/// [`silhouette`] with its occluders found.
+fn silhouette_cut(
+    inst: &Instance,
+    occluders: &[&Instance],
+    cal: &Calibration,
+) -> Option<(Vec<Vector2<f64>>, Vec<bool>)> {
+    let hull = silhouette_hull(inst, cal)?;
     let k = &cal.camera.intrinsics;
     let (w, h) = (k.width_px as f64, k.height_px as f64);
     let image_hull: Vec<Vector2<f64>> = hull.iter().map(|q| k.px_from_ideal(*q)).collect();
@@ -484,7 +499,8 @@ pub fn box_of(
     opts: &BoxOptions,
 ) -> Result<RoadUserBox, BoxError> {
     let inst = &instances[index];
-    let (hull, hidden) = silhouette(instances, index, cal).ok_or(BoxError::TooFewPoints)?;
+    let occluders = nearer_touching(instances, index);
+    let (hull, hidden) = silhouette_cut(inst, &occluders, cal).ok_or(BoxError::TooFewPoints)?;
     let mut b = box_from_hull(&hull, &hidden, inst.class, cal, heading_rad, ground, opts)?;
     let (w, h) = (
         cal.camera.intrinsics.width_px,
@@ -494,14 +510,9 @@ pub fn box_of(
     if bb.x0 == 0 || bb.y0 == 0 || bb.x1 + 1 >= w || bb.y1 + 1 >= h {
         b.flags.push(BoxFlag::TouchesBorder);
     }
-    // Touching masks: the road user nearer the camera (its silhouette reaches lower in the
-    // image, where its ground contact is) hides the other; its own silhouette is whole.
-    if inst.provenance == Provenance::Unsplit
-        || instances
-            .iter()
-            .enumerate()
-            .any(|(j, o)| j != index && o.bbox().y1 >= bb.y1 && touches(inst, o))
-    {
+    // Touching masks: the road user nearer the camera hides the other; its own silhouette is
+    // whole.
+    if inst.provenance == Provenance::Unsplit || !occluders.is_empty() {
         b.flags.push(BoxFlag::Occluded);
     }
     Ok(b)

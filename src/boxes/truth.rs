@@ -275,10 +275,7 @@ pub fn measure_bundle(
         })?;
         let path = bundle.resolve(masks);
         let anns = coco::read(&path)?;
-        let mut by_frame: BTreeMap<u32, Vec<&coco::MaskAnnotation>> = BTreeMap::new();
-        for a in &anns {
-            by_frame.entry(a.frame.0).or_default().push(a);
-        }
+        let by_frame = coco::by_frame(&anns);
         let (w, h) = (
             cal.camera.intrinsics.width_px,
             cal.camera.intrinsics.height_px,

@@ -295,6 +295,15 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<MaskAnnotation>, FormatError
         .collect()
 }
 
+/// Annotations grouped by frame (`image_id`), frames in order, each frame's in file order.
+pub fn by_frame(anns: &[MaskAnnotation]) -> std::collections::BTreeMap<u32, Vec<&MaskAnnotation>> {
+    let mut out: std::collections::BTreeMap<u32, Vec<&MaskAnnotation>> = Default::default();
+    for a in anns {
+        out.entry(a.frame.0).or_default().push(a);
+    }
+    out
+}
+
 pub fn read(path: &Path) -> Result<Vec<MaskAnnotation>, FormatError> {
     parse(&read_text(path)?, path)
 }

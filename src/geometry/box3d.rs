@@ -725,10 +725,9 @@ pub fn construct_box_any_heading(
     silhouette: &Silhouette,
     camera_xy: Vector2<f64>,
 ) -> Result<BoxFit, BoxError> {
-    let hull = silhouette;
     let step = 3f64.to_radians();
     let score = |f: &BoxFit| {
-        outline_distance_px(image_from_ground, &model.shape, &f.ground_box, hull)
+        outline_distance_px(image_from_ground, &model.shape, &f.ground_box, silhouette)
             .unwrap_or(f64::INFINITY)
             + f.rms_px
             + f.prior_rms
@@ -739,7 +738,13 @@ pub fn construct_box_any_heading(
     let mut best: Option<(f64, BoxFit)> = None;
     let mut last_err = BoxError::BehindCamera;
     for k in 0..turns {
-        match construct_box(image_from_ground, model, hull, k as f64 * step, camera_xy) {
+        match construct_box(
+            image_from_ground,
+            model,
+            silhouette,
+            k as f64 * step,
+            camera_xy,
+        ) {
             Ok(f) => {
                 let sc = score(&f);
                 if best.is_none_or(|(b, _)| sc < b) {
@@ -756,7 +761,7 @@ pub fn construct_box_any_heading(
             heading_rad: h,
             ..*start
         };
-        fit_box(image_from_ground, model, hull, h, &s).ok()
+        fit_box(image_from_ground, model, silhouette, h, &s).ok()
     };
     let g = (5f64.sqrt() - 1.0) / 2.0;
     let (mut lo, mut hi) = (

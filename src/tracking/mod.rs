@@ -293,8 +293,6 @@ pub struct TrackStep {
     pub measured: bool,
     /// The detection's instance index in its frame, when measured.
     pub instance: Option<usize>,
-    /// The detection's footprint centre, when measured.
-    pub detected_xy: Option<Vector2<f64>>,
 }
 
 /// A road user's track.
@@ -409,7 +407,6 @@ pub struct Tracker {
     live: Vec<Track>,
     finished: Vec<Track>,
     next_id: u32,
-    last_time_s: f64,
     /// Steps in a row that pairs of confirmed tracks (identities, older first) moved together.
     together: std::collections::HashMap<(u32, u32), u32>,
 }
@@ -421,7 +418,6 @@ impl Tracker {
             live: Vec::new(),
             finished: Vec::new(),
             next_id: 1,
-            last_time_s: f64::NEG_INFINITY,
             together: std::collections::HashMap::new(),
         }
     }
@@ -443,7 +439,6 @@ impl Tracker {
         detections: &[Detection],
         sees: &dyn Fn(Vector2<f64>) -> bool,
     ) -> Vec<Assignment> {
-        self.last_time_s = self.last_time_s.max(time_s);
         let opts = self.options.clone();
         let preds: Vec<Prediction> = self
             .live
@@ -542,10 +537,9 @@ impl Tracker {
                 }
             }
         }
-        // A confident, unoccluded detection left over starts a track unless it overlaps a
-        // tracked road user's predicted footprint (a second detection of the same road user).
-        // A partly hidden silhouette can put its box metres away, consistently over frames:
-        // such detections only update tracks, inside the gate and the distance cap.
+        // A confident detection left over (in range, not a poor fit) starts a track unless it
+        // overlaps a tracked road user's predicted footprint (a second detection of the same
+        // road user).
         let starts: Vec<bool> = detections
             .iter()
             .enumerate()
@@ -600,7 +594,6 @@ impl Tracker {
                         },
                         measured: true,
                         instance: Some(det.instance),
-                        detected_xy: Some(det.center_xy),
                     });
                     if track.hits >= opts.confirm_hits {
                         confirm(track, &mut self.next_id);
@@ -636,7 +629,6 @@ impl Tracker {
                                 },
                                 measured: false,
                                 instance: None,
-                                detected_xy: None,
                             });
                         }
                     }
@@ -713,7 +705,6 @@ impl Tracker {
                     },
                     measured: true,
                     instance: Some(det.instance),
-                    detected_xy: Some(det.center_xy),
                 }],
                 cameras: vec![camera],
             };

@@ -74,6 +74,30 @@ fn is_poor(b: &RoadUserBox) -> bool {
     b.flags.iter().any(|f| matches!(f, BoxFlag::PoorFit { .. }))
 }
 
+/// The heading the box stage should use for an instance: that of the confirmed track
+/// predicted nearest to where the instance's lowest pixel meets the ground (within
+/// [`HINT_MAX_DISTANCE_M`] of its footprint's near end), when it moves. `tracks` as
+/// [`DynamicStage::predicted_tracks`] gives them.
+fn heading_hint(
+    cal: &Calibration,
+    inst: &Instance,
+    tracks: &[(Vector2<f64>, f64, Option<f64>)],
+) -> Option<f64> {
+    let bb = inst.bbox();
+    let px = Vector2::new((bb.x0 + bb.x1) as f64 / 2.0, bb.y1 as f64);
+    let g = cal.ground_from_ideal_px(cal.camera.intrinsics.ideal_from_px(px).ok()?)?;
+    let ground = Vector2::new(g.x + cal.world_offset.x, g.y + cal.world_offset.y);
+    let mut best: Option<(f64, Option<f64>)> = None;
+    for (centre, half_length, heading) in tracks {
+        // The lowest pixel is the near end of the footprint: allow half the length.
+        let d = (centre - ground).norm() - half_length;
+        if d < HINT_MAX_DISTANCE_M && best.is_none_or(|(bd, _)| d < bd) {
+            best = Some((d, *heading));
+        }
+    }
+    best.and_then(|(_, h)| h)
+}
+
 /// One camera frame through the dynamic stage.
 #[derive(Clone, Debug)]
 pub struct FrameOutput {
@@ -113,37 +137,23 @@ impl<'a> DynamicStage<'a> {
         }
     }
 
-    /// The heading the box stage should use for an instance: that of the confirmed track
-    /// predicted nearest to where the instance's lowest pixel meets the ground (within
-    /// [`HINT_MAX_DISTANCE_M`] of its footprint's near end), when it moves.
-    fn heading_hint(&self, cal: &Calibration, inst: &Instance, time_s: f64) -> Option<f64> {
-        let bb = inst.bbox();
-        let px = Vector2::new((bb.x0 + bb.x1) as f64 / 2.0, bb.y1 as f64);
-        let ideal = cal.camera.intrinsics.ideal_from_px(px).ok()?;
-        let hi = cal.image_from_ground.try_inverse()?;
-        let g = hi * nalgebra::Vector3::new(ideal.x, ideal.y, 1.0);
-        if g.z.abs() < 1e-12 {
-            return None;
-        }
-        let ground = Vector2::new(
-            g.x / g.z + cal.world_offset.x,
-            g.y / g.z + cal.world_offset.y,
-        );
-        let mut best: Option<(f64, Option<f64>)> = None;
-        for t in self.tracker.live() {
-            if t.id.is_none() {
-                continue;
-            }
-            let motion = &self.tracker.options.settings(t.class()).motion;
-            let pred = t.estimate.predict(time_s - t.last_time_s, motion).estimate;
-            // The lowest pixel is the near end of the footprint: allow half the length.
-            let d = (pred.position() - ground).norm() - t.size_m()[0] / 2.0;
-            if d < HINT_MAX_DISTANCE_M && best.is_none_or(|(bd, _)| d < bd) {
-                let moving = pred.x[super::filter::V] >= HINT_MIN_SPEED_MPS;
-                best = Some((d, moving.then_some(pred.x[super::filter::PSI])));
-            }
-        }
-        best.and_then(|(_, h)| h)
+    /// Where the confirmed tracks are predicted at `time_s` (state only, no covariance), for
+    /// [`heading_hint`]: centre, half length, heading when moving.
+    fn predicted_tracks(&self, time_s: f64) -> Vec<(Vector2<f64>, f64, Option<f64>)> {
+        self.tracker
+            .live()
+            .iter()
+            .filter(|t| t.id.is_some())
+            .map(|t| {
+                let (x, _) = super::filter::transition(&t.estimate.x, time_s - t.last_time_s);
+                let moving = x[super::filter::V] >= HINT_MIN_SPEED_MPS;
+                (
+                    Vector2::new(x[super::filter::X], x[super::filter::Y]),
+                    t.size_m()[0] / 2.0,
+                    moving.then_some(x[super::filter::PSI]),
+                )
+            })
+            .collect()
     }
 
     /// One camera frame's instances.
@@ -155,10 +165,11 @@ impl<'a> DynamicStage<'a> {
         instances: &[Instance],
     ) -> FrameOutput {
         let cal = self.cals[camera];
+        let tracks = self.predicted_tracks(time_s);
         let mut boxes = Vec::with_capacity(instances.len());
         let mut dets = Vec::with_capacity(instances.len());
         for i in 0..instances.len() {
-            let heading = self.heading_hint(cal, &instances[i], time_s);
+            let heading = heading_hint(cal, &instances[i], &tracks);
             let mut b = box_of(instances, i, cal, heading, self.ground, &self.box_options);
             // A hint that does not explain the silhouette (a wrong neighbour's track, a road
             // user turning on the spot) gives way to the box stage's own heading.
