@@ -1,0 +1,445 @@
+//! The twin's outputs read back by the programs users open them with: tracks.csv by a CSV
+//! reader, scene.glb by the Khronos glTF Validator and trimesh, scenario.xosc by an XSD
+//! validator against ASAM's OpenSCENARIO 1.2 schema, scene.rrd by `rerun rrd verify` and the
+//! Rerun SDK's dataframe API. First on known trajectories (every value checked), then on a
+//! short simulated scene through `roadtwin run`'s pipeline.
+
+mod common;
+
+use nalgebra::Vector2;
+use roadtwin::domain::{PointCloud, RoadUserClass, TrackId};
+use roadtwin::export::{self, SceneInfo};
+use roadtwin::static_stage::crs::WorldFrame;
+use roadtwin::tracking::kinematics::{TrackPoint, Trajectory};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// A tool the checks need, or `None` (skip, with a note) outside CI; in CI a missing tool fails.
+fn tool(env: &str, what: &str) -> Option<PathBuf> {
+    match std::env::var_os(env) {
+        Some(p) => Some(PathBuf::from(p)),
+        None if std::env::var_os("CI").is_some() => {
+            panic!("{env} is not set: CI must run the {what} check (tools/setup.sh --test)")
+        }
+        None => {
+            eprintln!("skipping the {what} check: {env} is not set (. tools/env.sh after tools/setup.sh --test)");
+            None
+        }
+    }
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs tools/check_outputs.py; panics with its mismatches.
+fn check(kind: &str, args: &[&Path], expect: &serde_json::Value) -> Option<serde_json::Value> {
+    let python = tool("ROADTWIN_PYTHON", kind)?;
+    let dir = tempfile::tempdir().unwrap();
+    let e = dir.path().join("expect.json");
+    std::fs::write(&e, serde_json::to_vec(expect).unwrap()).unwrap();
+    let out = Command::new(python)
+        .arg(repo().join("tools/check_outputs.py"))
+        .arg(kind)
+        .args(args)
+        .arg(&e)
+        .env("RERUN_ANALYTICS", "0")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{kind} check failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let found: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    println!("{kind}: {found}");
+    Some(found)
+}
+
+/// The Khronos validator's report (errors, warnings, infos, hints).
+fn validate_gltf(path: &Path) -> Option<serde_json::Value> {
+    let node = match Command::new("node").arg("--version").output() {
+        Ok(o) if o.status.success() => "node",
+        _ if std::env::var_os("CI").is_some() => {
+            panic!("node is missing: CI must run the glTF validator")
+        }
+        _ => {
+            eprintln!("skipping the glTF validator: node is not installed");
+            return None;
+        }
+    };
+    if !repo().join("tools/node_modules/gltf-validator").is_dir() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "tools/node_modules/gltf-validator is missing in CI"
+        );
+        eprintln!("skipping the glTF validator: run tools/setup.sh");
+        return None;
+    }
+    let out = Command::new(node)
+        .arg(repo().join("tools/gltf_validate.js"))
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        (r["errors"].as_u64(), r["warnings"].as_u64()),
+        (Some(0), Some(0)),
+        "glTF validator: {}",
+        r["messages"]
+    );
+    println!(
+        "glTF validator: 0 errors, 0 warnings, {} infos, {} hints",
+        r["infos"], r["hints"]
+    );
+    Some(r)
+}
+
+fn xsd() -> Option<PathBuf> {
+    common::fixtures().map(|f| f.join("openscenario/schema/OpenSCENARIOv1.2.xsd"))
+}
+
+/// A trajectory from a function of time (centre, heading) at 10 Hz over [t0, t1].
+fn synthetic(
+    id: u32,
+    class: RoadUserClass,
+    size_m: [f64; 3],
+    (t0, t1): (f64, f64),
+    at: impl Fn(f64) -> (Vector2<f64>, f64, f64),
+) -> Trajectory {
+    let n = ((t1 - t0) * 10.0).round() as u32;
+    Trajectory {
+        id: TrackId(id),
+        class,
+        size_m,
+        cameras: vec![0],
+        points: (0..=n)
+            .map(|k| {
+                let t = t0 + k as f64 / 10.0;
+                let (c, h, v) = at(t);
+                TrackPoint {
+                    time_s: t,
+                    camera: 0,
+                    frame: (t * 10.0).round() as u32,
+                    center_xy: c,
+                    z: 0.0,
+                    heading_rad: h,
+                    speed_mps: v,
+                    accel_mps2: 0.0,
+                    yaw_rate_rad_s: 0.0,
+                    interpolated: k == 3,
+                    instance: Some(0),
+                }
+            })
+            .collect(),
+    }
+}
+
+fn scene_trajectories() -> Vec<Trajectory> {
+    let wrap = |a: f64| {
+        (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+    };
+    vec![
+        synthetic(1, RoadUserClass::Car, [4.5, 1.8, 1.5], (0.0, 3.0), |t| {
+            (Vector2::new(10.0 + 10.0 * t, 20.0), 0.0, 10.0)
+        }),
+        synthetic(
+            2,
+            RoadUserClass::Pedestrian,
+            [0.5, 0.6, 1.7],
+            (1.0, 2.5),
+            |t| {
+                (
+                    Vector2::new(5.0, 1.4 * (t - 1.0)),
+                    std::f64::consts::FRAC_PI_2,
+                    1.4,
+                )
+            },
+        ),
+        // A bus turning through the +-pi wrap of the heading.
+        synthetic(3, RoadUserClass::Bus, [12.0, 2.5, 3.2], (0.0, 4.0), |t| {
+            let a = std::f64::consts::FRAC_PI_4 * (1.0 + t / 2.0);
+            (
+                Vector2::new(15.0 * a.cos(), 15.0 * a.sin()),
+                wrap(a + std::f64::consts::FRAC_PI_2),
+                15.0 * std::f64::consts::FRAC_PI_4 / 2.0,
+            )
+        }),
+    ]
+}
+
+#[test]
+fn exporters_on_known_trajectories() {
+    let frame = WorldFrame::local(Some([48.2, 16.37, 180.0])).unwrap();
+    let names = vec!["cam1".to_string()];
+    let scene = SceneInfo {
+        name: "synthetic",
+        frame: &frame,
+        camera_names: &names,
+        start_s: 0.0,
+        end_s: 4.0,
+    };
+    let trajectories = scene_trajectories();
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+
+    // tracks.csv: the contract's columns, every value.
+    let mut w = export::tracks::TracksWriter::create(&d.join("tracks.csv")).unwrap();
+    for t in &trajectories {
+        w.write(t, &scene).unwrap();
+    }
+    let rows_written = w.rows;
+    w.commit().unwrap();
+    let mut r = csv::Reader::from_path(d.join("tracks.csv")).unwrap();
+    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    assert_eq!(
+        header.join(","),
+        "time_s,frame,camera,id,class,x,y,z,heading_rad,length_m,width_m,height_m,speed_mps,accel_mps2,x1,y1,x2,y2,x3,y3,x4,y4,lat_deg,lon_deg,interpolated"
+    );
+    let rows: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len() as u64, rows_written);
+    assert_eq!(rows.len(), 31 + 16 + 41);
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let car_at_1s = rows
+        .iter()
+        .find(|r| &r[col("id")] == "1" && &r[col("time_s")] == "1.000000")
+        .unwrap();
+    let num = |r: &csv::StringRecord, c: &str| r[col(c)].parse::<f64>().unwrap();
+    assert_eq!(&car_at_1s[col("class")], "car");
+    assert_eq!(&car_at_1s[col("camera")], "cam1");
+    assert_eq!(&car_at_1s[col("frame")], "10");
+    assert_eq!((num(car_at_1s, "x"), num(car_at_1s, "y")), (20.0, 20.0));
+    // Counter-clockwise from front-left: the car heads east.
+    let corners: Vec<f64> = ["x1", "y1", "x2", "y2", "x3", "y3", "x4", "y4"]
+        .iter()
+        .map(|c| num(car_at_1s, c))
+        .collect();
+    assert_eq!(
+        corners,
+        vec![22.25, 20.9, 17.75, 20.9, 17.75, 19.1, 22.25, 19.1]
+    );
+    let (lat, lon) = (num(car_at_1s, "lat_deg"), num(car_at_1s, "lon_deg"));
+    let back = frame
+        .crs_from_geodetic(&roadtwin::geometry::geodesy::Geodetic {
+            lat_deg: lat,
+            lon_deg: lon,
+            h_m: 0.0,
+        })
+        .unwrap();
+    assert!(
+        (back[0] - 20.0).abs() < 2e-3 && (back[1] - 20.0).abs() < 2e-3,
+        "{back:?}"
+    );
+    assert!(rows
+        .iter()
+        .filter(|r| &r[col("interpolated")] == "1")
+        .all(|r| r[col("time_s")].ends_with("00000")));
+    assert_eq!(
+        rows.iter()
+            .filter(|r| &r[col("interpolated")] == "1")
+            .count(),
+        3
+    );
+
+    // tracks_summary.csv and tracks.geojson.
+    let sums: Vec<_> = trajectories
+        .iter()
+        .map(|t| export::tracks::summary(t, &names))
+        .collect();
+    assert!((sums[0].path_length_m - 30.0).abs() < 1e-9);
+    assert!((sums[0].mean_speed_mps - 10.0).abs() < 1e-9);
+    export::tracks::write_summary(&d.join("tracks_summary.csv"), &sums).unwrap();
+    let text = std::fs::read_to_string(d.join("tracks_summary.csv")).unwrap();
+    assert!(text.starts_with("id,class,first_time_s,last_time_s,length_m,width_m,height_m,mean_speed_mps,max_speed_mps,path_length_m,points,measured_points,cameras\n1,car,0.000000,3.000000,4.500,1.800,1.500,10.000,10.000,30.000,31,30,cam1\n"), "{text}");
+    export::tracks::write_geojson(&d.join("tracks.geojson"), &trajectories, &scene, 0.5).unwrap();
+    let gj: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("tracks.geojson")).unwrap()).unwrap();
+    assert_eq!(gj["features"].as_array().unwrap().len(), 3);
+    let c0 = &gj["features"][0]["geometry"]["coordinates"][0];
+    let first = frame.geodetic_from_crs([10.0, 20.0, 0.0]).unwrap();
+    assert!((c0[0].as_f64().unwrap() - first.lon_deg).abs() < 1e-8);
+    assert!((c0[1].as_f64().unwrap() - first.lat_deg).abs() < 1e-8);
+
+    // scenario.xosc: the XSD, then the values.
+    let xosc = d.join("scenario.xosc");
+    let n = export::xosc::write(&xosc, &trajectories, &scene, &Default::default()).unwrap();
+    assert_eq!(n, 3);
+    if let Some(xsd) = xsd() {
+        let expect = json!({
+            "entities": 3,
+            "entity_checks": [
+                {"name": "car_1", "category": "car", "dimensions": [4.5, 1.8, 1.5],
+                 "first_time_s": 0.0, "last_time_s": 3.0, "first_xyh": [10.0, 20.0, 0.0]},
+                {"name": "pedestrian_2", "category": "pedestrian", "dimensions": [0.5, 0.6, 1.7],
+                 "first_time_s": 1.0, "last_time_s": 2.5, "first_xyh": [5.0, 0.0, std::f64::consts::FRAC_PI_2]},
+                {"name": "bus_3", "category": "bus", "dimensions": [12.0, 2.5, 3.2],
+                 "first_time_s": 0.0, "last_time_s": 4.0,
+                 "first_xyh": [15.0 * std::f64::consts::FRAC_PI_4.cos(), 15.0 * std::f64::consts::FRAC_PI_4.sin(), 3.0 * std::f64::consts::FRAC_PI_4]},
+            ]
+        });
+        check("xosc", &[&xosc, &xsd], &expect);
+        // The validator does fail: a scenario without its Storyboard is caught.
+        let text = std::fs::read_to_string(&xosc).unwrap();
+        let a = text.find("<Storyboard>").unwrap();
+        let b = text.find("</Storyboard>").unwrap() + "</Storyboard>".len();
+        let broken = d.join("broken.xosc");
+        std::fs::write(&broken, format!("{}{}", &text[..a], &text[b..])).unwrap();
+        if let Some(python) = std::env::var_os("ROADTWIN_PYTHON") {
+            let e = d.join("e.json");
+            std::fs::write(&e, b"{\"entities\": 3}").unwrap();
+            let out = Command::new(python)
+                .arg(repo().join("tools/check_outputs.py"))
+                .args([
+                    "xosc".as_ref(),
+                    broken.as_os_str(),
+                    xsd.as_os_str(),
+                    e.as_os_str(),
+                ])
+                .output()
+                .unwrap();
+            assert!(
+                !out.status.success(),
+                "a scenario without a Storyboard passed the XSD"
+            );
+        }
+    }
+
+    // scene.glb: a 1000-point cloud within a 300-point budget, three animated road users.
+    let cloud = PointCloud {
+        positions: (0..1000)
+            .map(|k| [k as f64 * 0.05, (k % 10) as f64, 0.0])
+            .collect(),
+        colors: Some((0..1000).map(|k| [(k % 255) as u8, 100, 50]).collect()),
+        normals: None,
+        labels: Some((0..1000).map(|k| (k % 3) as u8).collect()),
+    };
+    let glb = d.join("scene.glb");
+    let g = export::glb::write(
+        &glb,
+        &trajectories,
+        Some(&cloud),
+        &[],
+        &scene,
+        &export::glb::GlbOptions {
+            point_budget: 300,
+            key_interval_s: 0.1,
+        },
+    )
+    .unwrap();
+    assert_eq!((g.points, g.road_users, g.cameras, g.nodes), (300, 3, 0, 5));
+    let doc = gltf::Gltf::open(&glb).unwrap();
+    assert_eq!(doc.animations().count(), 1);
+    assert_eq!(doc.nodes().count(), 5);
+    validate_gltf(&glb);
+    check(
+        "glb",
+        &[&glb],
+        &json!({"nodes": 5, "points": 300, "duration_s": 4.001, "crs": "local",
+                "origin_lat_lon": [48.2, 16.37], "node_names": ["cloud", "car_1", "pedestrian_2", "bus_3"]}),
+    );
+
+    // scene.rrd: frames of the road users as the tracker would have them, read back.
+    let rrd = d.join("scene.rrd");
+    let mut rec = export::rrd::RrdWriter::create(
+        &scene,
+        &export::rrd::RrdOptions {
+            save: Some(rrd.clone()),
+            point_budget: 300,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let gcps = vec![
+        roadtwin::static_stage::register::GcpResidual {
+            name: "G1".into(),
+            point_in_world: [1.0, 2.0, 0.0],
+            predicted_in_world: [1.01, 2.0, 0.0],
+            residual_m: 0.01,
+            inlier: true,
+            leave_one_out_m: None,
+        },
+        roadtwin::static_stage::register::GcpResidual {
+            name: "G2".into(),
+            point_in_world: [3.0, 2.0, 0.0],
+            predicted_in_world: [3.25, 2.0, 0.0],
+            residual_m: 0.25,
+            inlier: false,
+            leave_one_out_m: None,
+        },
+    ];
+    rec.log_static_scene(Some(&cloud), &gcps, &scene).unwrap();
+    let mut frames = Vec::new();
+    for k in 0..=40u32 {
+        let t = k as f64 / 10.0;
+        let live: Vec<export::rrd::LiveRoadUser> = trajectories
+            .iter()
+            .filter_map(|tr| {
+                let p = tr.points.iter().find(|p| (p.time_s - t).abs() < 1e-9)?;
+                Some(export::rrd::LiveRoadUser {
+                    id: tr.id.0,
+                    class: tr.class,
+                    center_crs: [p.center_xy.x, p.center_xy.y, p.z],
+                    heading_rad: p.heading_rad,
+                    size_m: tr.size_m,
+                    velocity_mps: [
+                        p.speed_mps * p.heading_rad.cos(),
+                        p.speed_mps * p.heading_rad.sin(),
+                    ],
+                })
+            })
+            .collect();
+        if k % 10 == 5 {
+            frames.push(json!({
+                "frame": k,
+                "time_s": t,
+                "labels": live.iter().map(|r| format!("{} {}", r.class.name(), r.id)).collect::<Vec<_>>(),
+                "centers": live.iter().map(|r| [r.center_crs[0], r.center_crs[1], r.size_m[2] / 2.0]).collect::<Vec<_>>(),
+                "half_sizes": live.iter().map(|r| [r.size_m[0] / 2.0, r.size_m[1] / 2.0, r.size_m[2] / 2.0]).collect::<Vec<_>>(),
+                "lat_lon": live.iter().map(|r| {
+                    let g = frame.geodetic_from_crs(r.center_crs).unwrap();
+                    [g.lat_deg, g.lon_deg]
+                }).collect::<Vec<_>>(),
+            }));
+        }
+        rec.log_frame(
+            &export::rrd::FrameLog {
+                camera: 0,
+                frame: k,
+                time_s: t,
+                image_jpeg: None,
+                outlines_px: vec![],
+                boxes: vec![],
+                road_users: live,
+            },
+            &scene,
+        )
+        .unwrap();
+    }
+    rec.log_trajectories(&trajectories, &scene).unwrap();
+    assert_eq!(rec.finish().unwrap().as_deref(), Some(rrd.as_path()));
+    let leftovers: Vec<_> = std::fs::read_dir(d)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    check(
+        "rrd",
+        &[&rrd],
+        &json!({
+            "cloud_points": 300,
+            "cloud_classes": [0, 1, 2],
+            "gcp_labels": ["G1: 1.0 cm", "G2: 25.0 cm (outlier)"],
+            "cameras": [],
+            "frames": frames,
+            "trajectories": 3,
+        }),
+    );
+}
