@@ -17,6 +17,7 @@ pub mod boxes;
 pub mod calibration;
 pub mod domain;
 pub mod eval;
+pub mod export;
 pub mod formats;
 pub mod geometry;
 pub mod masks;
@@ -24,6 +25,7 @@ pub mod scene;
 pub mod sim;
 pub mod static_stage;
 pub mod tracking;
+pub mod twin;
 
 pub use domain::{
     FrameIdx, GcpList, GcpObservation, NamedPoint, PointCloud, RoadUserClass, SemanticClass,

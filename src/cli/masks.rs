@@ -24,13 +24,9 @@ pub enum Source {
     Ids,
 }
 
+/// Where the masks come from: shared by `masks` and `run`.
 #[derive(clap::Args)]
-pub struct Args {
-    /// The scene: a folder with a scene.toml, or the scene.toml itself.
-    pub scene: PathBuf,
-    /// Only this camera.
-    #[arg(long)]
-    pub camera: Option<String>,
+pub struct SourceArgs {
     /// Where the masks come from.
     #[arg(long, value_enum, default_value_t = Source::Background)]
     pub source: Source,
@@ -43,15 +39,102 @@ pub struct Args {
     /// Id-map values are KITTI MOTS's class*1000+instance (--source ids).
     #[arg(long)]
     pub mots: bool,
+    /// Background-model processing resolution: full, half or quarter.
+    #[arg(long, default_value = "half")]
+    pub scale: String,
+    /// Model confidence threshold.
+    #[arg(long, default_value_t = 0.25)]
+    pub conf: f32,
+    /// Model NMS IoU threshold.
+    #[arg(long, default_value_t = 0.7)]
+    pub iou: f32,
+    /// Run the model on the CPU even when ONNX Runtime has the CUDA execution provider.
+    #[arg(long)]
+    pub cpu: bool,
+    /// Map a model's or a file's label to a road-user class: NAME=CLASS (or NAME=ignore); repeatable.
+    #[arg(long = "class-map")]
+    pub class_map: Vec<String>,
+}
+
+impl SourceArgs {
+    /// The validated source.
+    pub fn spec(&self) -> anyhow::Result<SourceSpec> {
+        let scale = ProcessingScale::parse(&self.scale)?;
+        let mut classes = ClassMap::default();
+        for m in &self.class_map {
+            classes.add(m)?;
+        }
+        anyhow::ensure!(
+            (0.0..=1.0).contains(&self.conf) && (0.0..=1.0).contains(&self.iou),
+            "--conf {} and --iou {} must be in [0, 1]",
+            self.conf,
+            self.iou
+        );
+        let yolo = YoloOptions {
+            conf_threshold: self.conf,
+            iou_threshold: self.iou,
+            classes: classes.clone(),
+            cuda: !self.cpu,
+            ..Default::default()
+        };
+        let background = BackgroundOptions {
+            scale,
+            ..Default::default()
+        };
+        let need_model = || {
+            self.model.clone().ok_or_else(|| {
+                anyhow::anyhow!("--source {:?} needs --model MODEL.onnx", self.source)
+            })
+        };
+        Ok(match self.source {
+            Source::Background => SourceSpec::Background(background),
+            Source::Onnx => SourceSpec::Onnx {
+                model: need_model()?,
+                options: yolo,
+            },
+            Source::Detector => SourceSpec::DetectorWithBackground {
+                model: need_model()?,
+                options: yolo,
+                background,
+            },
+            Source::Coco => SourceSpec::Coco {
+                file: self.file.clone(),
+                classes,
+            },
+            Source::Ids => SourceSpec::IdMaps {
+                pattern: self
+                    .file
+                    .as_ref()
+                    .ok_or_else(|| {
+                        anyhow::anyhow!("--source ids needs --file 'dir/{{camera}}/%06d.png'")
+                    })?
+                    .to_string_lossy()
+                    .to_string(),
+                encoding: if self.mots {
+                    IdEncoding::Mots
+                } else {
+                    IdEncoding::Plain
+                },
+            },
+        })
+    }
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The scene: a folder with a scene.toml, or the scene.toml itself.
+    pub scene: PathBuf,
+    /// Only this camera.
+    #[arg(long)]
+    pub camera: Option<String>,
+    #[command(flatten)]
+    pub source: SourceArgs,
     /// Folder under which masks/<scene>/ is written (and calib/<scene>/ is read).
     #[arg(long, default_value = ".")]
     pub root: PathBuf,
     /// Calibration TOML for the area prior [default: <root>/calib/<scene>/<camera>.toml when it exists].
     #[arg(long)]
     pub calib: Option<PathBuf>,
-    /// Background-model processing resolution: full, half or quarter.
-    #[arg(long, default_value = "half")]
-    pub scale: String,
     /// Do not start the background model from the camera's reference image.
     #[arg(long)]
     pub no_seed: bool,
@@ -65,18 +148,6 @@ pub struct Args {
     /// Largest instance, pixels.
     #[arg(long)]
     pub max_area_px: Option<u64>,
-    /// Model confidence threshold.
-    #[arg(long, default_value_t = 0.25)]
-    pub conf: f32,
-    /// Model NMS IoU threshold.
-    #[arg(long, default_value_t = 0.7)]
-    pub iou: f32,
-    /// Run the model on the CPU even when ONNX Runtime has the CUDA execution provider.
-    #[arg(long)]
-    pub cpu: bool,
-    /// Map a model's or a file's label to a road-user class: NAME=CLASS (or NAME=ignore); repeatable.
-    #[arg(long = "class-map")]
-    pub class_map: Vec<String>,
     /// Stop after this many frames.
     #[arg(long)]
     pub max_frames: Option<u32>,
@@ -88,64 +159,7 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let bundle = SceneBundle::open(&args.scene)
         .with_context(|| format!("opening scene {}", args.scene.display()))?;
-    let scale = ProcessingScale::parse(&args.scale)?;
-    let mut classes = ClassMap::default();
-    for m in &args.class_map {
-        classes.add(m)?;
-    }
-    anyhow::ensure!(
-        (0.0..=1.0).contains(&args.conf) && (0.0..=1.0).contains(&args.iou),
-        "--conf {} and --iou {} must be in [0, 1]",
-        args.conf,
-        args.iou
-    );
-    let yolo = YoloOptions {
-        conf_threshold: args.conf,
-        iou_threshold: args.iou,
-        classes: classes.clone(),
-        cuda: !args.cpu,
-        ..Default::default()
-    };
-    let background = BackgroundOptions {
-        scale,
-        ..Default::default()
-    };
-    let need_model = || {
-        args.model
-            .clone()
-            .ok_or_else(|| anyhow::anyhow!("--source {:?} needs --model MODEL.onnx", args.source))
-    };
-    let source = match args.source {
-        Source::Background => SourceSpec::Background(background),
-        Source::Onnx => SourceSpec::Onnx {
-            model: need_model()?,
-            options: yolo,
-        },
-        Source::Detector => SourceSpec::DetectorWithBackground {
-            model: need_model()?,
-            options: yolo,
-            background,
-        },
-        Source::Coco => SourceSpec::Coco {
-            file: args.file.clone(),
-            classes,
-        },
-        Source::Ids => SourceSpec::IdMaps {
-            pattern: args
-                .file
-                .as_ref()
-                .ok_or_else(|| {
-                    anyhow::anyhow!("--source ids needs --file 'dir/{{camera}}/%06d.png'")
-                })?
-                .to_string_lossy()
-                .to_string(),
-            encoding: if args.mots {
-                IdEncoding::Mots
-            } else {
-                IdEncoding::Plain
-            },
-        },
-    };
+    let source = args.source.spec()?;
     let opts = BundleOptions {
         source,
         roi: args.roi.clone(),
@@ -169,7 +183,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!("{}", r.summary_line());
         match &r.calibration {
             Some(c) => println!("  area prior from {}", c.display()),
-            None if args.source == Source::Background || args.source == Source::Detector => println!(
+            None if args.source.source == Source::Background || args.source.source == Source::Detector => println!(
                 "  no calibration found (run `roadtwin calibrate` first, or give --calib): fixed minimum area instead of the calibrated prior"
             ),
             None => {}

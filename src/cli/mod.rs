@@ -6,6 +6,7 @@ mod demo;
 mod fit_scales;
 mod georegister;
 mod masks;
+mod run;
 mod simulate;
 mod validate;
 
@@ -59,6 +60,11 @@ enum Verb {
         after_help = "Example:\n  roadtwin fit-scales out/demo/bundle --root out/demo\n  (needs [ground_truth] tracks and masks with the truth's track ids; writes [boxes.scales] into scene.toml)"
     )]
     FitScales(fit_scales::Args),
+    /// Run the whole pipeline on a scene and write the twin: scene.rrd, scene.glb, tracks.csv, scenario.xosc.
+    #[command(
+        after_help = "Example:\n  roadtwin run out/demo/bundle --out out/demo\n  (static stage, calibration (read from <root>/calib/<scene>/ when there), masks, boxes, tracking; progress per camera)"
+    )]
+    Run(run::Args),
     /// Simulate the default scene into out/demo/ and run every stage on it.
     #[command(after_help = "Example:\n  roadtwin demo --out out/demo")]
     Demo(demo::Args),
@@ -79,6 +85,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Verb::CalibrateVps(a) => calibrate::run_vps(a),
         Verb::Masks(a) => masks::run(a),
         Verb::FitScales(a) => fit_scales::run(a),
+        Verb::Run(a) => run::run(a),
         Verb::Demo(a) => demo::run(a),
     }
 }

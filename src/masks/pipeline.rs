@@ -254,6 +254,53 @@ fn background_model(
     Ok(m)
 }
 
+/// Opens a camera's mask source (`cam` of `bundle`, its video `w` x `h` at `fps`).
+pub fn open_source(
+    bundle: &crate::scene::SceneBundle,
+    cam: &crate::formats::scene_toml::CameraSection,
+    source: &SourceSpec,
+    (w, h): (u32, u32),
+    fps: f64,
+    cal: Option<&crate::calibration::Calibration>,
+    reference: Option<&Path>,
+) -> Result<Box<dyn MaskSource>, MaskError> {
+    Ok(match source {
+        SourceSpec::Background(b) => Box::new(background_model(w, h, cal, b, fps, reference)?),
+        SourceSpec::Onnx { model, options } => {
+            Box::new(super::onnx::YoloSeg::open(model, options.clone())?)
+        }
+        SourceSpec::DetectorWithBackground {
+            model,
+            options,
+            background,
+        } => Box::new(super::onnx::DetectorWithBackground {
+            detector: super::onnx::YoloSeg::open(model, options.clone())?,
+            background: background_model(w, h, cal, background, fps, reference)?,
+        }),
+        SourceSpec::Coco { file, classes } => {
+            let path = match (file, &cam.masks) {
+                (Some(f), _) => f.clone(),
+                (None, Some(m)) => bundle.resolve(m),
+                (None, None) => {
+                    return Err(MaskError::Config(format!(
+                        "camera '{}' has no masks file in scene.toml: give one with --file",
+                        cam.name
+                    )))
+                }
+            };
+            Box::new(super::files::CocoSource::open(&path, classes.clone())?)
+        }
+        SourceSpec::IdMaps { pattern, encoding } => {
+            let pattern = pattern.replace("{camera}", &cam.name);
+            let resolved = bundle.resolve(&pattern);
+            Box::new(super::files::IdMapSource::new(
+                &resolved.to_string_lossy(),
+                *encoding,
+            )?)
+        }
+    })
+}
+
 /// `roadtwin masks` on a bundle: every camera (or the one named) through the source, written to
 /// `<root>/masks/<scene>/<camera>.json` and `<camera>.summary.json`.
 pub fn run_bundle(
@@ -297,55 +344,15 @@ pub fn run_bundle(
             .seed_from_reference
             .then(|| bundle.resolve(&cam.image))
             .filter(|p| p.exists());
-        let mut source: Box<dyn MaskSource> = match &opts.source {
-            SourceSpec::Background(b) => Box::new(background_model(
-                w,
-                h,
-                cal.as_ref(),
-                b,
-                fps,
-                reference.as_deref(),
-            )?),
-            SourceSpec::Onnx { model, options } => {
-                Box::new(super::onnx::YoloSeg::open(model, options.clone())?)
-            }
-            SourceSpec::DetectorWithBackground {
-                model,
-                options,
-                background,
-            } => Box::new(super::onnx::DetectorWithBackground {
-                detector: super::onnx::YoloSeg::open(model, options.clone())?,
-                background: background_model(
-                    w,
-                    h,
-                    cal.as_ref(),
-                    background,
-                    fps,
-                    reference.as_deref(),
-                )?,
-            }),
-            SourceSpec::Coco { file, classes } => {
-                let path = match (file, &cam.masks) {
-                    (Some(f), _) => f.clone(),
-                    (None, Some(m)) => bundle.resolve(m),
-                    (None, None) => {
-                        return Err(MaskError::Config(format!(
-                            "camera '{}' has no masks file in scene.toml: give one with --file",
-                            cam.name
-                        )))
-                    }
-                };
-                Box::new(super::files::CocoSource::open(&path, classes.clone())?)
-            }
-            SourceSpec::IdMaps { pattern, encoding } => {
-                let pattern = pattern.replace("{camera}", &cam.name);
-                let resolved = bundle.resolve(&pattern);
-                Box::new(super::files::IdMapSource::new(
-                    &resolved.to_string_lossy(),
-                    *encoding,
-                )?)
-            }
-        };
+        let mut source = open_source(
+            bundle,
+            cam,
+            &opts.source,
+            (w, h),
+            fps,
+            cal.as_ref(),
+            reference.as_deref(),
+        )?;
         let mut filter = opts.filter.clone();
         if let Some(pattern) = &opts.roi {
             let p = bundle.resolve(&pattern.replace("{camera}", &cam.name));
