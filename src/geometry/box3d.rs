@@ -734,10 +734,17 @@ pub fn construct_box_any_heading(
     };
     // A shape with a front and a back (a car's cabin behind its middle) is searched over a
     // whole turn, a symmetric one over half.
-    let turns = if model.shape.is_symmetric() { 60 } else { 120 };
-    let mut best: Option<(f64, BoxFit)> = None;
+    // Coarse to fine: every third heading of the 3-degree grid, then the grid's headings
+    // around the best three coarse ones (the outline's agreement varies smoothly over tens of
+    // degrees; this is 40 % of the constructions of the whole grid).
+    let turns: i64 = if model.shape.is_symmetric() { 60 } else { 120 };
     let mut last_err = BoxError::BehindCamera;
-    for k in 0..turns {
+    let mut tried: Vec<(i64, f64, BoxFit)> = Vec::new();
+    let mut try_at = |k: i64, tried: &mut Vec<(i64, f64, BoxFit)>| {
+        let k = k.rem_euclid(turns);
+        if tried.iter().any(|t| t.0 == k) {
+            return;
+        }
         match construct_box(
             image_from_ground,
             model,
@@ -745,16 +752,24 @@ pub fn construct_box_any_heading(
             k as f64 * step,
             camera_xy,
         ) {
-            Ok(f) => {
-                let sc = score(&f);
-                if best.is_none_or(|(b, _)| sc < b) {
-                    best = Some((sc, f));
-                }
-            }
+            Ok(f) => tried.push((k, score(&f), f)),
             Err(e) => last_err = e,
         }
+    };
+    for k in (0..turns).step_by(3) {
+        try_at(k, &mut tried);
     }
-    let (mut best_score, mut best) = best.ok_or(last_err)?;
+    let mut coarse: Vec<(i64, f64)> = tried.iter().map(|t| (t.0, t.1)).collect();
+    coarse.sort_by(|a, b| a.1.total_cmp(&b.1));
+    for &(k, _) in coarse.iter().take(3) {
+        for d in [-2, -1, 1, 2] {
+            try_at(k + d, &mut tried);
+        }
+    }
+    let (_, mut best_score, mut best) = tried
+        .into_iter()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .ok_or(last_err)?;
     // Golden-section search of the RMS over [a - step, a + step], warm-started fits.
     let at = |h: f64, start: &GroundBox| -> Option<BoxFit> {
         let s = GroundBox {
@@ -789,7 +804,8 @@ pub fn construct_box_any_heading(
             x2 = lo + g * (hi - lo);
             f2 = at(x2, &f1.map_or(start, |f| f.ground_box));
         }
-        if hi - lo < 1e-9 {
+        // 1e-4 rad (0.006 deg) moves a 5 m box's corners by a quarter millimetre.
+        if hi - lo < 1e-4 {
             break;
         }
     }
