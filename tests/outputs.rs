@@ -443,3 +443,176 @@ fn exporters_on_known_trajectories() {
         }),
     );
 }
+
+/// Files under `dir` whose names mark them as unfinished temporary outputs.
+fn temporaries(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(temporaries(&p));
+        } else if e.file_name().to_string_lossy().contains(".tmp-") {
+            out.push(p);
+        }
+    }
+    out
+}
+
+#[test]
+fn run_writes_a_twin_its_consumers_read() {
+    use roadtwin::twin::{run, TwinOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let bundle_dir = dir.path().join("bundle");
+    let cfg = roadtwin::sim::SimConfig {
+        seed: 5,
+        duration_s: 3.0,
+        cloud_points: 100_000,
+        ..roadtwin::sim::SimConfig::default()
+    }
+    .scaled(0.5);
+    let (sim, views) = roadtwin::sim::simulate(&cfg).unwrap();
+    roadtwin::sim::bundle::write_bundle(&sim, &views, &bundle_dir, &|_, _, _| {}).unwrap();
+    let bundle = roadtwin::scene::SceneBundle::open(&bundle_dir).unwrap();
+    let out = dir.path().join("out");
+    let opts = TwinOptions {
+        calibration: roadtwin::calibration::pipeline::PipelineOptions {
+            use_video: false,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let s = run(&bundle, &out, &out, &opts, &mut |_, _| {}).unwrap();
+    print!("{}", s.to_text());
+    let frames = sim.cameras[0].frame_count;
+    assert!(s
+        .cameras
+        .iter()
+        .all(|c| c.frames == frames && c.warnings.is_empty()));
+    assert!(s.road_users >= 3, "{} road users", s.road_users);
+    for f in [
+        "tracks.csv",
+        "tracks_summary.csv",
+        "tracks.geojson",
+        "scenario.xosc",
+        "scene.glb",
+        "scene.rrd",
+        "run.json",
+        "static/georegistration.json",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    assert!(temporaries(&out).is_empty(), "{:?}", temporaries(&out));
+
+    // tracks.csv: the contract's header, one row per road user per frame it was tracked in.
+    let mut r = csv::Reader::from_path(out.join("tracks.csv")).unwrap();
+    assert_eq!(
+        r.headers().unwrap().iter().collect::<Vec<_>>(),
+        export::tracks::TRACKS_COLUMNS.to_vec()
+    );
+    let rows: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len() as u64, s.track_rows);
+    let ids: std::collections::BTreeSet<&str> = rows.iter().map(|r| &r[3]).collect();
+    assert_eq!(ids.len(), s.road_users);
+    assert!(rows.iter().all(|r| &r[2] == "cam1" || &r[2] == "cam2"));
+    let summary_rows = csv::Reader::from_path(out.join("tracks_summary.csv"))
+        .unwrap()
+        .records()
+        .count();
+    assert_eq!(summary_rows, s.road_users);
+
+    // scene.glb: the validator, then trimesh: a node per road user, camera, the cloud, the root.
+    let g = s.glb.as_ref().unwrap();
+    assert_eq!(g.nodes, g.road_users + 2 + 1 + 1);
+    validate_gltf(&out.join("scene.glb"));
+    let st = roadtwin::static_stage::pipeline::run(&bundle, &Default::default()).unwrap();
+    let o = st.frame.enu.origin;
+    check(
+        "glb",
+        &[&out.join("scene.glb")],
+        &json!({"nodes": g.nodes, "points": st.cloud_enu.len().min(500_000), "duration_s": g.duration_s,
+                "crs": st.frame.crs, "origin_lat_lon": [o.lat_deg, o.lon_deg], "node_names": ["cam1", "cam2", "cloud"]}),
+    );
+
+    // scenario.xosc: the XSD; an entity per road user seen for at least half a second.
+    if let Some(xsd) = xsd() {
+        let long = csv::Reader::from_path(out.join("tracks_summary.csv"))
+            .unwrap()
+            .records()
+            .map(Result::unwrap)
+            .filter(|r| r[3].parse::<f64>().unwrap() - r[2].parse::<f64>().unwrap() >= 0.5)
+            .count();
+        check(
+            "xosc",
+            &[&out.join("scenario.xosc"), &xsd],
+            &json!({"entities": long}),
+        );
+    }
+
+    // scene.rrd: verify, the static scene, the cameras where the calibration puts them.
+    let cameras: Vec<serde_json::Value> = bundle
+        .config
+        .cameras
+        .iter()
+        .map(|c| {
+            let cal = roadtwin::formats::calib_toml::read(
+                &roadtwin::calibration::pipeline::calibration_path(&out, &bundle.config.name, &c.name),
+            )
+            .unwrap();
+            let t = export::enu_from_camera(&cal, &st.frame).unwrap().translation.vector;
+            let i = &cal.camera.intrinsics;
+            json!({"name": c.name, "resolution": [(i.width_px as f64 * 0.25).round(), (i.height_px as f64 * 0.25).round()],
+                   "position": [t.x, t.y, t.z]})
+        })
+        .collect();
+    let gcp_labels: Vec<String> = st
+        .registration
+        .gcps
+        .iter()
+        .map(|g| {
+            format!(
+                "{}: {:.1} cm{}",
+                g.name,
+                100.0 * g.residual_m,
+                if g.inlier { "" } else { " (outlier)" }
+            )
+        })
+        .collect();
+    let found = check(
+        "rrd",
+        &[&out.join("scene.rrd")],
+        &json!({"cloud_points": st.cloud_enu.len().min(500_000), "gcp_labels": gcp_labels,
+                "cameras": cameras, "frames": [], "trajectories": s.road_users}),
+    );
+    if let Some(f) = found {
+        assert_eq!(f["box_frames"].as_u64(), Some(frames as u64));
+    }
+
+    // A failed run (a camera's video gone) leaves the previous outputs as they were.
+    let before = std::fs::read(out.join("tracks.csv")).unwrap();
+    let rrd_before = std::fs::read(out.join("scene.rrd")).unwrap();
+    let video = bundle_dir.join("cam2.avi");
+    let saved = dir.path().join("cam2.avi");
+    std::fs::rename(&video, &saved).unwrap();
+    let err = run(&bundle, &out, &out, &opts, &mut |_, _| {}).unwrap_err();
+    assert!(err.to_string().contains("cam2"), "{err}");
+    assert_eq!(std::fs::read(out.join("tracks.csv")).unwrap(), before);
+    assert_eq!(std::fs::read(out.join("scene.rrd")).unwrap(), rrd_before);
+    assert!(temporaries(&out).is_empty(), "{:?}", temporaries(&out));
+
+    // A video that ends early: a warning and a shorter scene, not a failure.
+    let bytes = std::fs::read(&saved).unwrap();
+    std::fs::write(&video, &bytes[..bytes.len() / 2]).unwrap();
+    let s2 = run(&bundle, &out, &out, &opts, &mut |_, _| {}).unwrap();
+    let cam2 = &s2.cameras[1];
+    assert!(
+        cam2.frames < frames && cam2.frames > 0,
+        "{} frames",
+        cam2.frames
+    );
+    assert!(
+        cam2.warnings.iter().any(|w| w.contains("ended after")),
+        "{:?}",
+        cam2.warnings
+    );
+    assert_eq!(s2.cameras[0].frames, frames);
+}

@@ -563,9 +563,12 @@ pub fn box_from_hull(
     };
     // `start`: a box to refine (the first fit's, warm) instead of constructing from the
     // templates.
+    // `axis`: construct along this axis (both ways for a shape with a front) and never search
+    // (the first fit searched already).
     let fit_at = |z0: f64,
                   model: &BoxModel,
-                  start: Option<&GroundBox>|
+                  start: Option<&GroundBox>,
+                  axis: Option<f64>|
      -> Result<(BoxFit, f64, bool), BoxError> {
         let p = image_from_ground(cal, z0);
         let outline_of =
@@ -575,10 +578,11 @@ pub fn box_from_hull(
             let outline = outline_of(&fit.ground_box);
             return Ok((fit, outline, false));
         }
+        let heading = axis.unwrap_or(heading);
         let mut fit = construct_box(&p, model, &sil, heading, cam_xy)?;
         let mut outline = outline_of(&fit.ground_box);
         // The traffic direction is an axis: a shape with a front is tried both ways along it.
-        if heading_rad.is_none() && !model.shape.is_symmetric() {
+        if (heading_rad.is_none() || axis.is_some()) && !model.shape.is_symmetric() {
             if let Ok(f) = construct_box(&p, model, &sil, heading + std::f64::consts::PI, cam_xy) {
                 let o = outline_of(&f.ground_box);
                 if o < outline {
@@ -588,7 +592,10 @@ pub fn box_from_hull(
         }
         // Searched when the outline is off, or the size is implausible for the class (a car
         // fitted 1.3 m long at a wrong heading can still outline its silhouette closely).
-        if heading_rad.is_some() || (outline <= search_limit && fit.prior_rms <= 1.5) {
+        if heading_rad.is_some()
+            || axis.is_some()
+            || (outline <= search_limit && fit.prior_rms <= 1.5)
+        {
             return Ok((fit, outline, false));
         }
         let any = construct_box_any_heading(&p, model, &sil, cam_xy)?;
@@ -632,7 +639,7 @@ pub fn box_from_hull(
     // class, its class from the size of a plain cuboid; the second fits the class's model there.
     let first_model = model_of(given_class);
     let (first, first_outline, first_searched) =
-        fit_at(z_given.unwrap_or(z_first), first_model, None)?;
+        fit_at(z_given.unwrap_or(z_first), first_model, None, None)?;
     let c = first.ground_box.center;
     // A given height (or the height field's under the lowest point) stands; else the plane's
     // under the fitted centre.
@@ -659,11 +666,16 @@ pub fn box_from_hull(
         if z_given.is_some() || (z0 - z_first).abs() < 0.01 {
             (first, first_outline, first_searched)
         } else {
-            let (f, o, _) = fit_at(z0, model, Some(&first.ground_box))?;
+            let (f, o, _) = fit_at(z0, model, Some(&first.ground_box), None)?;
             (f, o, first_searched)
         }
+    } else if first_searched {
+        // The plain cuboid's searched heading is the class model's axis: searching again would
+        // find the same direction (at twice the cost).
+        let (f, o, _) = fit_at(z0, model, None, Some(first.ground_box.heading_rad))?;
+        (f, o, true)
     } else {
-        fit_at(z0, model, None)?
+        fit_at(z0, model, None, None)?
     };
     let gb = fit.ground_box;
     let rect = rectify(&gb, opts.scales[class.index()]);

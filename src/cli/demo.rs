@@ -1,4 +1,5 @@
-//! `roadtwin demo`: simulates the default scene and runs every stage that exists on it.
+//! `roadtwin demo`: simulates the default scene and runs every stage on it, ending with
+//! `roadtwin run`'s twin (scene.rrd, scene.glb, tracks.csv, scenario.xosc).
 
 use roadtwin::scene::{validate::validate, SceneBundle};
 use roadtwin::sim::SimConfig;
@@ -38,31 +39,31 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     cfg.validate()?;
     let bundle_dir = args.out.join("bundle");
-    println!("[1/5] simulate: the default scene with exact ground truth");
+    println!("[1/6] simulate: the default scene with exact ground truth");
     let summary = super::simulate::simulate_into(&cfg, &bundle_dir)?;
     super::simulate::print_summary(&summary, &bundle_dir);
-    println!("[2/5] validate: {}", bundle_dir.display());
+    println!("[2/6] validate: {}", bundle_dir.display());
     let bundle = SceneBundle::open(&bundle_dir)?;
     let report = validate(&bundle);
     print!("{}", report.to_text());
     if report.errors() > 0 {
         return Ok(ExitCode::from(1));
     }
-    println!("[3/5] georegister: the static stage");
+    println!("[3/6] georegister: the static stage");
     let opts = roadtwin::static_stage::pipeline::StaticOptions::default();
     let result = roadtwin::static_stage::pipeline::run(&bundle, &opts)?;
     print!(
         "{}",
         roadtwin::static_stage::pipeline::write(&result, &bundle, &args.out, &opts)?
     );
-    println!("[4/5] calibrate: ground homography, camera model, vanishing points (GCPs and video)");
+    println!("[4/6] calibrate: ground homography, camera model, vanishing points (GCPs and video)");
     let cal = roadtwin::calibration::pipeline::run(&bundle, None, &Default::default())?;
     print!(
         "{}",
         roadtwin::calibration::pipeline::write(&cal, &bundle.config.name, &args.out)?
     );
     println!(
-        "[5/5] masks: road users in every frame by the background model (calibrated area prior)"
+        "[5/6] masks: road users in every frame by the background model (calibrated area prior)"
     );
     let masks = roadtwin::masks::pipeline::run_bundle(
         &bundle,
@@ -81,6 +82,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for m in &masks {
         println!("  {}", m.summary_line());
     }
+    println!("[6/6] run: static stage, masks, boxes, tracking and the twin's outputs");
+    let twin = super::run::run_scene(
+        &bundle,
+        &args.out,
+        &args.out,
+        &roadtwin::twin::TwinOptions::default(),
+        true,
+    )?;
+    print!("{}", twin.to_text());
     println!();
     println!("Done. Open the results:");
     println!(
@@ -110,6 +120,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "  ground truth: {}/gt/uav_tracks.csv and truth.json",
         bundle_dir.display()
     );
-    println!("The replay files (scene.rrd, scene.glb), tracks and accuracy table come with the later pipeline stages.");
+    super::run::print_outputs(&args.out, false);
     Ok(ExitCode::SUCCESS)
 }

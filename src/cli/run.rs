@@ -21,6 +21,9 @@ pub struct Args {
     /// Folder under which calib/<scene>/ is read (or written when missing) [default: the output folder].
     #[arg(long)]
     pub root: Option<PathBuf>,
+    /// Only this camera (repeatable; default every camera of the scene).
+    #[arg(long)]
+    pub camera: Vec<String>,
     #[command(flatten)]
     pub source: super::masks::SourceArgs,
     /// Do not start the background model from the camera's reference image.
@@ -53,8 +56,27 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let bundle = SceneBundle::open(&args.scene)
+    let mut bundle = SceneBundle::open(&args.scene)
         .with_context(|| format!("opening scene {}", args.scene.display()))?;
+    if !args.camera.is_empty() {
+        let names: Vec<String> = bundle
+            .config
+            .cameras
+            .iter()
+            .map(|c| c.name.clone())
+            .collect();
+        for n in &args.camera {
+            anyhow::ensure!(
+                names.contains(n),
+                "no camera named '{n}' in the scene (cameras: {})",
+                names.join(", ")
+            );
+        }
+        bundle
+            .config
+            .cameras
+            .retain(|c| args.camera.contains(&c.name));
+    }
     let out = args
         .out
         .clone()

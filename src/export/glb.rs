@@ -439,3 +439,69 @@ pub fn write(
     f.commit()?;
     Ok(summary)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::domain::TrackId;
+    use crate::tracking::kinematics::TrackPoint;
+    use nalgebra::Vector2;
+
+    #[test]
+    fn rotation_keys_never_take_the_long_way_round() {
+        // A heading that wraps from +pi to -pi while turning steadily left.
+        let frame = crate::static_stage::crs::WorldFrame::local(Some([48.0, 16.0, 0.0])).unwrap();
+        let names = vec!["cam".to_string()];
+        let scene = SceneInfo {
+            name: "t",
+            frame: &frame,
+            camera_names: &names,
+            start_s: 0.0,
+            end_s: 2.0,
+        };
+        let points = (0..=20)
+            .map(|k| {
+                let h = 2.8 + 0.05 * k as f64;
+                TrackPoint {
+                    time_s: k as f64 / 10.0,
+                    camera: 0,
+                    frame: k,
+                    center_xy: Vector2::new(k as f64, 0.0),
+                    z: 0.0,
+                    heading_rad: (h + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                        - std::f64::consts::PI,
+                    speed_mps: 1.0,
+                    accel_mps2: 0.0,
+                    yaw_rate_rad_s: 0.5,
+                    interpolated: false,
+                    instance: None,
+                }
+            })
+            .collect();
+        let t = Trajectory {
+            id: TrackId(1),
+            class: RoadUserClass::Car,
+            size_m: [4.0, 2.0, 1.5],
+            cameras: vec![0],
+            points,
+        };
+        let k = keys(&t, &scene, 0.1).unwrap();
+        assert_eq!(k.len(), 21);
+        for w in k.windows(2) {
+            let dot: f32 = (0..4).map(|i| w[0].2[i] * w[1].2[i]).sum();
+            // 0.05 rad apart: cos(0.025) ~ 0.9997, never negative.
+            assert!(dot > 0.999, "{dot}");
+            assert!(w[1].0 > w[0].0);
+        }
+        // The y-up rotation of the first key turns glTF +x (east) to the heading.
+        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            k[0].2[3] as f64,
+            k[0].2[0] as f64,
+            k[0].2[1] as f64,
+            k[0].2[2] as f64,
+        ));
+        let x = q * Vector3::x();
+        // glTF (x, y, z) = (east, up, -north).
+        assert!((x.x - 2.8f64.cos()).abs() < 1e-6 && (-x.z - 2.8f64.sin()).abs() < 1e-6);
+    }
+}

@@ -73,7 +73,7 @@ pub struct FrameLog {
     pub camera: usize,
     pub frame: u32,
     pub time_s: f64,
-    /// The frame as JPEG at the options' `image_scale` ([`preview_jpeg`]).
+    /// The frame as JPEG at the options' `image_scale` ([`crate::formats::video::reduced_jpeg`]).
     pub image_jpeg: Option<Vec<u8>>,
     /// Mask outlines in full-size pixels, with the track id each went to.
     pub outlines_px: Vec<(Vec<[f32; 2]>, Option<u32>)>,
@@ -328,9 +328,13 @@ impl RrdWriter {
         if let Some(img) = reference_rgb {
             if img.width() == i.width_px && img.height() == i.height_px {
                 let bgr: Vec<u8> = img.pixels().flat_map(|p| [p[2], p[1], p[0]]).collect();
-                if let Some(jpeg) =
-                    preview_jpeg(&bgr, img.width(), img.height(), s, self.opts.jpeg_quality)
-                {
+                if let Ok(Some(jpeg)) = crate::formats::video::reduced_jpeg(
+                    &bgr,
+                    img.width(),
+                    img.height(),
+                    s,
+                    self.opts.jpeg_quality,
+                ) {
                     self.rec
                         .log_static(
                             format!("{entity}/reference"),
@@ -484,9 +488,9 @@ impl RrdWriter {
     }
 
     /// Flushes every sink and renames the saved recording into place.
-    pub fn finish(self) -> Result<Option<PathBuf>, ExportError> {
+    pub fn finish(mut self) -> Result<Option<PathBuf>, ExportError> {
         self.rec.flush_blocking().map_err(rerr)?;
-        let file = self.file.clone();
+        let file = self.file.take();
         drop(self);
         if let Some((tmp, target)) = file {
             std::fs::rename(&tmp, &target).map_err(|e| ExportError::Write {
@@ -500,8 +504,13 @@ impl RrdWriter {
 }
 
 impl Drop for RrdWriter {
+    /// Closes the sinks; a recording that was not finished is removed (the previous
+    /// `scene.rrd`, if any, stays).
     fn drop(&mut self) {
         self.rec.disconnect();
+        if let Some((tmp, _)) = self.file.take() {
+            let _ = std::fs::remove_file(tmp);
+        }
     }
 }
 
@@ -572,46 +581,6 @@ fn log_camera_view(rec: &RecordingStream, cam: &Cam, f: &FrameLog) -> Result<(),
     )
     .map_err(rerr)?;
     Ok(())
-}
-
-/// A BGR frame reduced by `scale` (area averaging over whole-pixel blocks, so 0.25 averages
-/// 4 x 4 blocks) and encoded as JPEG; `None` when the scale leaves no pixel.
-pub fn preview_jpeg(bgr: &[u8], w: u32, h: u32, scale: f64, quality: u8) -> Option<Vec<u8>> {
-    if scale <= 0.0 || bgr.len() < (w * h * 3) as usize {
-        return None;
-    }
-    let k = (1.0 / scale).round().max(1.0) as u32;
-    let (ow, oh) = (w / k, h / k);
-    if ow == 0 || oh == 0 {
-        return None;
-    }
-    let mut rgb = vec![0u8; (ow * oh * 3) as usize];
-    let mut acc = vec![0u32; (ow * 3) as usize];
-    let n = k * k;
-    for oy in 0..oh {
-        acc.iter_mut().for_each(|a| *a = 0);
-        for y in oy * k..oy * k + k {
-            let row = &bgr[(y * w * 3) as usize..((y + 1) * w * 3) as usize];
-            for ox in 0..ow {
-                let a = &mut acc[(ox * 3) as usize..(ox * 3 + 3) as usize];
-                for x in ox * k..ox * k + k {
-                    let p = &row[(x * 3) as usize..(x * 3 + 3) as usize];
-                    a[0] += p[2] as u32;
-                    a[1] += p[1] as u32;
-                    a[2] += p[0] as u32;
-                }
-            }
-        }
-        let out = &mut rgb[(oy * ow * 3) as usize..((oy + 1) * ow * 3) as usize];
-        for (o, a) in out.iter_mut().zip(&acc) {
-            *o = ((a + n / 2) / n) as u8;
-        }
-    }
-    let mut bytes = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality)
-        .encode(&rgb, ow, oh, image::ExtendedColorType::Rgb8)
-        .ok()?;
-    Some(bytes)
 }
 
 /// The outline of a mask in full-size pixel coordinates: the left ends of its rows top to

@@ -198,9 +198,73 @@ impl VideoSource {
     }
 }
 
+/// A BGR frame reduced by `scale` (OpenCV's area interpolation) and encoded as JPEG at
+/// `quality`; `None` when the scale leaves no pixel.
+pub fn reduced_jpeg(
+    bgr: &[u8],
+    w: u32,
+    h: u32,
+    scale: f64,
+    quality: u8,
+) -> Result<Option<Vec<u8>>, FormatError> {
+    let e = |m: String| FormatError::File {
+        path: PathBuf::from("<frame>"),
+        message: m,
+    };
+    let (ow, oh) = (
+        (w as f64 * scale).round() as i32,
+        (h as f64 * scale).round() as i32,
+    );
+    if ow <= 0 || oh <= 0 || bgr.len() != (w * h * 3) as usize {
+        return Ok(None);
+    }
+    let m = Mat::new_rows_cols_with_data(h as i32, (w * 3) as i32, bgr)
+        .map_err(|x| e(x.to_string()))?;
+    let m = m.reshape(3, h as i32).map_err(|x| e(x.to_string()))?;
+    let mut small = Mat::default();
+    opencv::imgproc::resize(
+        &m,
+        &mut small,
+        opencv::core::Size::new(ow, oh),
+        0.0,
+        0.0,
+        opencv::imgproc::INTER_AREA,
+    )
+    .map_err(|x| e(x.to_string()))?;
+    let bytes = small.data_bytes().map_err(|x| e(x.to_string()))?;
+    let mut out = Vec::new();
+    jpeg_encoder::Encoder::new(&mut out, quality)
+        .encode(bytes, ow as u16, oh as u16, jpeg_encoder::ColorType::Bgr)
+        .map_err(|x| e(x.to_string()))?;
+    Ok(Some(out))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reduced_jpeg_averages_blocks() {
+        // Left half blue, right half red (BGR), 64 x 32, reduced to 16 x 8.
+        let (w, h) = (64u32, 32u32);
+        let bgr: Vec<u8> = (0..w * h)
+            .flat_map(|i| {
+                if i % w < w / 2 {
+                    [200, 0, 0]
+                } else {
+                    [0, 0, 200]
+                }
+            })
+            .collect();
+        let jpeg = reduced_jpeg(&bgr, w, h, 0.25, 95).unwrap().unwrap();
+        let img = image::load_from_memory(&jpeg).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), (16, 8));
+        let left = img.get_pixel(2, 4);
+        let right = img.get_pixel(13, 4);
+        assert!(left[2] > 180 && left[0] < 30, "{left:?}");
+        assert!(right[0] > 180 && right[2] < 30, "{right:?}");
+        assert_eq!(reduced_jpeg(&bgr, w, h, 0.0, 95).unwrap(), None);
+    }
 
     #[test]
     fn writes_and_reads_back_frames() -> Result<(), FormatError> {

@@ -120,6 +120,22 @@ pub struct DynamicStage<'a> {
     ground: GroundHeight<'a>,
     box_options: BoxOptions,
     pub tracker: Tracker,
+    /// How the box stage was used.
+    pub stats: BoxStats,
+}
+
+/// Counts of the box stage's work in a [`DynamicStage`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct BoxStats {
+    /// Instances fitted.
+    pub fits: u64,
+    /// ... of them with a track's heading.
+    pub hinted: u64,
+    /// ... fitted again without it (the hint did not explain the silhouette).
+    pub refits: u64,
+    /// Boxes whose heading was searched (the outline or the size was off at the traffic or
+    /// the track's direction).
+    pub searched: u64,
 }
 
 impl<'a> DynamicStage<'a> {
@@ -134,6 +150,7 @@ impl<'a> DynamicStage<'a> {
             ground,
             box_options,
             tracker: Tracker::new(tracker_options),
+            stats: BoxStats::default(),
         }
     }
 
@@ -171,11 +188,15 @@ impl<'a> DynamicStage<'a> {
         for i in 0..instances.len() {
             let heading = heading_hint(cal, &instances[i], &tracks);
             let mut b = box_of(instances, i, cal, heading, self.ground, &self.box_options);
+            self.stats.fits += 1;
+            self.stats.hinted += heading.is_some() as u64;
             // A hint that does not explain the silhouette (a wrong neighbour's track, a road
             // user turning on the spot) gives way to the box stage's own heading.
             if heading.is_some() && b.as_ref().map_or(true, is_poor) {
                 b = box_of(instances, i, cal, None, self.ground, &self.box_options);
+                self.stats.refits += 1;
             }
+            self.stats.searched += b.as_ref().is_ok_and(|b| b.heading_searched) as u64;
             match b {
                 Ok(b) => {
                     dets.push(detection_of(&b, cal, i, &self.tracker.options));

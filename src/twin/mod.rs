@@ -133,6 +133,7 @@ pub struct TwinSummary {
     pub outputs: Vec<PathBuf>,
     pub glb: Option<GlbFigures>,
     pub cached_calibrations: Vec<String>,
+    pub box_stats: crate::tracking::pipeline::BoxStats,
 }
 
 #[derive(Clone, Debug, Default, serde::Serialize)]
@@ -291,9 +292,11 @@ fn camera_thread(job: CamJob, tx: mpsc::SyncSender<CamMsg>) {
         };
         let masks_s = t1.elapsed().as_secs_f64();
         let t2 = Instant::now();
-        let jpeg = job
-            .preview
-            .and_then(|(s, q)| export::rrd::preview_jpeg(bgr, w, h, s, q));
+        let jpeg = job.preview.and_then(|(s, q)| {
+            crate::formats::video::reduced_jpeg(bgr, w, h, s, q)
+                .ok()
+                .flatten()
+        });
         let preview_s = t2.elapsed().as_secs_f64();
         if tx
             .send(CamMsg::Frame {
@@ -597,6 +600,7 @@ pub fn run(
     for h in handles {
         let _ = h.join();
     }
+    summary.box_stats = stage.stats;
     for tr in stage.finish(opts.smoothing) {
         tracks.write(&tr, &scene)?;
         trajectories.push(tr);
