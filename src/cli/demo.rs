@@ -91,6 +91,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         true,
     )?;
     print!("{}", twin.to_text());
+    let frames: Vec<u32> = twin.cameras.iter().map(|c| c.frames).collect();
+    let acc = roadtwin::eval::twin::evaluate_bundle(
+        &bundle,
+        &args.out,
+        &args.out,
+        &frames,
+        &roadtwin::tracking::TrackerOptions::default(),
+    )?;
+    roadtwin::formats::atomic::write_bytes(
+        &args.out.join("accuracy.json"),
+        serde_json::to_string_pretty(&acc).expect("json").as_bytes(),
+    )?;
+    println!();
+    print!("{}", acc.to_text());
     println!();
     println!("Done. Open the results:");
     println!(
@@ -121,5 +135,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         bundle_dir.display()
     );
     super::run::print_outputs(&args.out, false);
+    println!(
+        "  accuracy.json      the accuracy table above (tracks.csv against the simulator's truth)"
+    );
     Ok(ExitCode::SUCCESS)
 }

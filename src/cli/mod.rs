@@ -3,6 +3,7 @@
 
 mod calibrate;
 mod demo;
+mod eval;
 mod fit_scales;
 mod georegister;
 mod masks;
@@ -65,6 +66,11 @@ enum Verb {
         after_help = "Example:\n  roadtwin run out/demo/bundle --out out/demo\n  (static stage, calibration (read from <root>/calib/<scene>/ when there), masks, boxes, tracking; progress per camera)"
     )]
     Run(run::Args),
+    /// A run's tracks.csv against the scene's ground truth: tracking, localization and size errors (the paper's Tables 4 and 5), speeds.
+    #[command(
+        after_help = "Example:\n  roadtwin eval out/demo/bundle --out out/demo\n  (writes out/demo/eval/report.md and report.json)"
+    )]
+    Eval(eval::Args),
     /// Simulate the default scene into out/demo/ and run every stage on it.
     #[command(after_help = "Example:\n  roadtwin demo --out out/demo")]
     Demo(demo::Args),
@@ -86,6 +92,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Verb::Masks(a) => masks::run(a),
         Verb::FitScales(a) => fit_scales::run(a),
         Verb::Run(a) => run::run(a),
+        Verb::Eval(a) => eval::run(a),
         Verb::Demo(a) => demo::run(a),
     }
 }

@@ -2,6 +2,7 @@
 //! (`mot`) and paired-sample statistics for speeds (Chen et al. 2023's RMSE, MAE, Pearson r).
 
 pub mod mot;
+pub mod twin;
 
 /// Paired-sample agreement of estimates with the truth.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]

@@ -16,6 +16,7 @@ pub mod ply;
 pub mod points_csv;
 pub mod rle;
 pub mod scene_toml;
+pub mod tracks_csv;
 pub mod video;
 
 use std::path::{Path, PathBuf};
