@@ -4,6 +4,7 @@
 # frames): for each scene length (seconds, default 20 and 120) it simulates the bundle, runs the
 # pipeline under /usr/bin/time and prints frames per second per camera, milliseconds per frame
 # per stage and peak memory. Peak memory should not grow with the length (frames are streamed).
+# Then the first camera alone on the same machine (--camera cam1, calibrations reused).
 # Needs about 18 MB of disk per second of scene per camera (Motion-JPEG); each bundle is removed
 # after its run.
 # Usage: tools/bench_run.sh [SECONDS ...]
@@ -39,6 +40,13 @@ for c in r["cameras"]:
     print(f"  {c['camera']}: ms per frame: decode {1e3 * t['decode_s'] / n:.1f}, masks {1e3 * t['masks_s'] / n:.1f}, "
           f"preview {1e3 * t['preview_s'] / n:.1f} (camera thread); boxes+tracking {1e3 * t['boxes_tracking_s'] / n:.1f}, "
           f"outputs {1e3 * t['outputs_s'] / n:.1f} (main thread)")
+PY
+  "$bin" run "$work/b$d" --out "$work/o$d" --camera cam1 --quiet >/dev/null
+  "$py" - "$work/o$d/run.json" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))
+c = r["cameras"][0]
+print(f"  {c['camera']} alone: {c['frames'] / r['dynamic_wall_s']:.1f} frames/s over the dynamic stage ({r['dynamic_wall_s']:.1f} s)")
 PY
   rm -rf "$work/b$d" "$work/o$d"
 done

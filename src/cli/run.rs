@@ -167,9 +167,9 @@ pub fn print_outputs(out: &Path, no_rrd: bool) {
             "  scene.rrd          Rerun recording: `pip install rerun-sdk==0.36.3 && rerun {d}/scene.rrd` (3D view, camera views, map view)"
         );
     }
-    println!("  scene.glb          glTF 2.0 with the animated road users: any glTF viewer (e.g. https://gltf-viewer.donmccurdy.com, Blender's glTF importer)");
+    println!("  scene.glb          glTF 2.0 binary with the cloud and the animated road users (checked with the Khronos glTF Validator and trimesh; open it in a glTF 2.0 viewer)");
     println!("  tracks.csv         one row per road user per camera frame (scene CRS, WGS 84); tracks_summary.csv one per road user");
     println!("  tracks.geojson     WGS 84 LineStrings for GIS (QGIS: drag and drop)");
-    println!("  scenario.xosc      OpenSCENARIO 1.2 replay (esmini: `esmini --window 60 60 800 400 --osc {d}/scenario.xosc`)");
+    println!("  scenario.xosc      OpenSCENARIO 1.2 replay, valid against ASAM's XSD (e.g. esmini: `esmini --window 60 60 800 400 --osc {d}/scenario.xosc`; not run here)");
     println!("  static/            the georegistered cloud and the ground model; run.json, this run's figures");
 }
