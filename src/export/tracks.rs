@@ -13,34 +13,8 @@ use crate::tracking::kinematics::Trajectory;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// `tracks.csv`'s columns, in order.
-pub const TRACKS_COLUMNS: [&str; 25] = [
-    "time_s",
-    "frame",
-    "camera",
-    "id",
-    "class",
-    "x",
-    "y",
-    "z",
-    "heading_rad",
-    "length_m",
-    "width_m",
-    "height_m",
-    "speed_mps",
-    "accel_mps2",
-    "x1",
-    "y1",
-    "x2",
-    "y2",
-    "x3",
-    "y3",
-    "x4",
-    "y4",
-    "lat_deg",
-    "lon_deg",
-    "interpolated",
-];
+/// `tracks.csv`'s columns, in order (defined with the reader).
+pub use crate::formats::tracks_csv::COLUMNS as TRACKS_COLUMNS;
 
 /// `tracks_summary.csv`'s columns, in order.
 pub const SUMMARY_COLUMNS: [&str; 13] = [

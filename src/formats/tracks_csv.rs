@@ -24,7 +24,9 @@ pub struct TrackRow {
     pub interpolated: bool,
 }
 
-const NEEDED: [&str; 22] = [
+/// `tracks.csv`'s columns, in the order roadtwin writes them (a contract: outside tools read
+/// them by these names).
+pub const COLUMNS: [&str; 25] = [
     "time_s",
     "frame",
     "camera",
@@ -38,6 +40,7 @@ const NEEDED: [&str; 22] = [
     "width_m",
     "height_m",
     "speed_mps",
+    "accel_mps2",
     "x1",
     "y1",
     "x2",
@@ -46,7 +49,14 @@ const NEEDED: [&str; 22] = [
     "y3",
     "x4",
     "y4",
+    "lat_deg",
+    "lon_deg",
     "interpolated",
+];
+
+/// The columns the reader needs (`accel_mps2`, `lat_deg` and `lon_deg` may be absent).
+const NEEDED: [usize; 22] = [
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 14, 15, 16, 17, 18, 19, 20, 21, 24,
 ];
 
 /// Reads every row.
@@ -65,7 +75,8 @@ pub fn read(path: &Path) -> Result<Vec<TrackRow>, FormatError> {
         .map(|h| h.trim().to_string())
         .collect();
     let mut col = [0usize; 22];
-    for (k, name) in NEEDED.iter().enumerate() {
+    for (k, &c) in NEEDED.iter().enumerate() {
+        let name = COLUMNS[c];
         col[k] = header
             .iter()
             .position(|h| h == name)
@@ -92,7 +103,7 @@ pub fn read(path: &Path) -> Result<Vec<TrackRow>, FormatError> {
                 .ok_or_else(|| FormatError::Line {
                     path: path.to_path_buf(),
                     line,
-                    message: format!("{} = '{s}' is not a finite number", NEEDED[i]),
+                    message: format!("{} = '{s}' is not a finite number", COLUMNS[NEEDED[i]]),
                 })
         };
         let int = |i: usize| -> Result<u64, FormatError> {
@@ -100,7 +111,7 @@ pub fn read(path: &Path) -> Result<Vec<TrackRow>, FormatError> {
             s.parse::<u64>().map_err(|_| FormatError::Line {
                 path: path.to_path_buf(),
                 line,
-                message: format!("{} = '{s}' is not a whole number", NEEDED[i]),
+                message: format!("{} = '{s}' is not a whole number", COLUMNS[NEEDED[i]]),
             })
         };
         let class = RoadUserClass::from_name(field(4)).ok_or_else(|| FormatError::Line {
