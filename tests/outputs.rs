@@ -483,6 +483,7 @@ fn run_writes_a_twin_its_consumers_read() {
     };
     let s = run(&bundle, &out, &out, &opts, &mut |_, _| {}).unwrap();
     print!("{}", s.to_text());
+    assert!(!s.static_cached);
     let frames = sim.cameras[0].frame_count;
     assert!(s
         .cameras
@@ -526,6 +527,46 @@ fn run_writes_a_twin_its_consumers_read() {
     validate_gltf(&out.join("scene.glb"));
     let st = roadtwin::static_stage::pipeline::run(&bundle, &Default::default()).unwrap();
     let o = st.frame.enu.origin;
+    // The static stage's cache gives the computed result back exactly.
+    let cached = roadtwin::static_stage::cache::load(&bundle, &out, &Default::default()).unwrap();
+    // (Two computations of the registration agree to the last few bits, not all of them.)
+    let (a, b) = (&cached.registration, &st.registration);
+    assert!((a.world_from_cloud.scale - b.world_from_cloud.scale).abs() < 1e-12);
+    assert!(
+        a.world_from_cloud
+            .rotation
+            .angle_to(&b.world_from_cloud.rotation)
+            < 1e-12
+    );
+    assert!((a.world_from_cloud.translation - b.world_from_cloud.translation).norm() < 1e-6);
+    assert_eq!(a.gcps.len(), b.gcps.len());
+    for (x, y) in a.gcps.iter().zip(&b.gcps) {
+        assert_eq!((&x.name, x.inlier), (&y.name, y.inlier));
+        assert!((x.residual_m - y.residual_m).abs() < 1e-9);
+    }
+    assert_eq!(cached.cloud_enu.len(), st.cloud_enu.len());
+    assert!(cached
+        .cloud_enu
+        .positions
+        .iter()
+        .zip(&st.cloud_enu.positions)
+        .all(|(p, q)| (0..3).all(|k| (p[k] - q[k]).abs() < 1e-6)));
+    assert_eq!(cached.cloud_enu.labels, st.cloud_enu.labels);
+    assert!((0..3)
+        .all(|k| (cached.frame.enu_origin_in_crs[k] - st.frame.enu_origin_in_crs[k]).abs() < 1e-6));
+    assert!((cached.ground.plane.normal - st.ground.plane.normal).norm() < 1e-9);
+    let same = |a: f64, b: f64| (a - b).abs() < 1e-6 || (a.is_nan() && b.is_nan());
+    assert!(cached
+        .ground
+        .field
+        .heights
+        .iter()
+        .zip(&st.ground.field.heights)
+        .all(|(a, b)| same(*a, *b)));
+    assert_eq!(
+        cached.ground.field.heights.len(),
+        st.ground.field.heights.len()
+    );
     check(
         "glb",
         &[&out.join("scene.glb")],
@@ -603,6 +644,10 @@ fn run_writes_a_twin_its_consumers_read() {
     let bytes = std::fs::read(&saved).unwrap();
     std::fs::write(&video, &bytes[..bytes.len() / 2]).unwrap();
     let s2 = run(&bundle, &out, &out, &opts, &mut |_, _| {}).unwrap();
+    assert!(
+        s2.static_cached,
+        "the static stage ran again on unchanged inputs"
+    );
     let cam2 = &s2.cameras[1];
     assert!(
         cam2.frames < frames && cam2.frames > 0,
@@ -615,4 +660,10 @@ fn run_writes_a_twin_its_consumers_read() {
         cam2.warnings
     );
     assert_eq!(s2.cameras[0].frames, frames);
+    // A changed input (the GCP list rewritten) computes the static stage again.
+    let gcp = bundle.resolve(&bundle.config.static_.gcp);
+    let text = std::fs::read(&gcp).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    std::fs::write(&gcp, &text).unwrap();
+    assert!(roadtwin::static_stage::cache::load(&bundle, &out, &Default::default()).is_none());
 }

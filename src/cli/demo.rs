@@ -56,6 +56,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "{}",
         roadtwin::static_stage::pipeline::write(&result, &bundle, &args.out, &opts)?
     );
+    roadtwin::static_stage::cache::store(&result, &bundle, &args.out, &opts)?;
     println!("[4/6] calibrate: ground homography, camera model, vanishing points (GCPs and video)");
     let cal = roadtwin::calibration::pipeline::run(&bundle, None, &Default::default())?;
     print!(

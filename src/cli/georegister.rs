@@ -56,6 +56,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("georegistering {}", bundle.dir.display()))?;
     let summary = write(&result, &bundle, &out, &opts)
         .with_context(|| format!("writing {}", out.join("static").display()))?;
+    // `roadtwin run` with the same options reuses it.
+    roadtwin::static_stage::cache::store(&result, &bundle, &out, &opts)?;
     print!("{summary}");
     Ok(ExitCode::SUCCESS)
 }

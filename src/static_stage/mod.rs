@@ -5,6 +5,7 @@
 //! at every boundary (UTM northings lose centimetres in f32), so that every output can also give
 //! latitude and longitude.
 
+pub mod cache;
 pub mod check;
 pub mod crs;
 pub mod ground;

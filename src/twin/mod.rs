@@ -1,5 +1,6 @@
-//! `roadtwin run`: the whole pipeline on a scene bundle, streamed. The static stage once
-//! (the georegistered cloud and the ground model the boxes are lifted onto), each camera's
+//! `roadtwin run`: the whole pipeline on a scene bundle, streamed. The static stage once per
+//! site (the georegistered cloud and the ground model the boxes are lifted onto; kept in
+//! `<out>/static/` and reused while its inputs do not change, see `static_stage::cache`), each camera's
 //! calibration (read from `<root>/calib/<scene>/` when it is there and newer than the bundle,
 //! computed and written otherwise), then every camera's video decoded and cut into instance
 //! masks on its own thread, the frames merged on the scene clock, boxes, tracking, and the
@@ -125,6 +126,8 @@ pub struct TwinSummary {
     pub road_users: usize,
     pub track_rows: u64,
     pub static_s: f64,
+    /// The static stage's result came from `<out>/static/cache.json` (inputs unchanged).
+    pub static_cached: bool,
     pub calibration_s: f64,
     /// Wall time of the dynamic stage (first frame to last), s.
     pub dynamic_wall_s: f64,
@@ -159,11 +162,12 @@ impl TwinSummary {
         use std::fmt::Write;
         let _ = writeln!(
             s,
-            "{}: {} road users, {} rows in tracks.csv; static stage {:.1} s, calibration {:.1} s, dynamic stage {:.1} s ({:.1} frames/s per camera), final outputs {:.1} s",
+            "{}: {} road users, {} rows in tracks.csv; static stage {:.1} s{}, calibration {:.1} s, dynamic stage {:.1} s ({:.1} frames/s per camera), final outputs {:.1} s",
             self.scene,
             self.road_users,
             self.track_rows,
             self.static_s,
+            if self.static_cached { " (cached)" } else { "" },
             self.calibration_s,
             self.dynamic_wall_s,
             self.fps_per_camera(),
@@ -368,8 +372,8 @@ pub fn run(
     };
     // The static stage.
     let t0 = Instant::now();
-    let st = crate::static_stage::pipeline::run(bundle, &opts.static_stage)?;
-    crate::static_stage::pipeline::write(&st, bundle, out, &opts.static_stage)?;
+    let (st, cached) = crate::static_stage::cache::run_cached(bundle, out, &opts.static_stage)?;
+    summary.static_cached = cached;
     summary.static_s = t0.elapsed().as_secs_f64();
 
     // Calibrations.
