@@ -521,6 +521,20 @@ fn run_writes_a_twin_its_consumers_read() {
         .count();
     assert_eq!(summary_rows, s.road_users);
 
+    // The evaluation of tracks.csv against the truth: MOTA and IDF1 as py-motmetrics has them.
+    let acc = roadtwin::eval::twin::evaluate_bundle(
+        &bundle,
+        &out,
+        &out,
+        &s.cameras.iter().map(|c| c.frames).collect::<Vec<_>>(),
+        &Default::default(),
+    )
+    .unwrap();
+    print!("{}", acc.to_text());
+    assert_eq!(acc.camera_frames, 2 * frames as usize);
+    assert!(acc.mot.matches > 0);
+    common::cross_check_with_motmetrics(&acc.frames, &acc.mot, acc.max_distance_m);
+
     // scene.glb: the validator, then trimesh: a node per road user, camera, the cloud, the root.
     let g = s.glb.as_ref().unwrap();
     assert_eq!(g.nodes, g.road_users + 2 + 1 + 1);

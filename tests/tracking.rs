@@ -22,7 +22,7 @@ mod common;
 use roadtwin::boxes::truth::Truth;
 use roadtwin::boxes::{BoxOptions, GroundHeight};
 use roadtwin::domain::TrackId;
-use roadtwin::eval::mot::{evaluate_with_matches, remove_ignored, MotFrame, MotObject, MotSummary};
+use roadtwin::eval::mot::{evaluate_with_matches, MotFrame, MotObject, MotSummary};
 use roadtwin::eval::{agreement, Agreement};
 use roadtwin::formats::coco;
 use roadtwin::masks::files::CocoSource;
@@ -269,7 +269,7 @@ fn tracking_on_simulated_scenes() {
     let (pooled, _) = evaluate_with_matches(&all_frames, MAX_DISTANCE_M);
     let sp = agreement(&totals.3);
     print_mot("all", &pooled, &sp, (totals.0, totals.1));
-    cross_check_with_motmetrics(&all_frames, &pooled);
+    common::cross_check_with_motmetrics(&all_frames, &pooled, MAX_DISTANCE_M);
     // Issue 7's targets are MOTA and IDF1 >= 95 %, <= 1 switch per 100 road users, one
     // identity across cameras for every road user, speed RMSE <= 0.5 km/h and r >= 0.99; they
     // are not met yet (see the README's tracking figures: boxes of partly hidden road users are
@@ -291,65 +291,4 @@ fn tracking_on_simulated_scenes() {
     );
     assert!(sp.rmse <= 4.0, "speed RMSE {} km/h", sp.rmse);
     assert!(sp.pearson_r >= 0.97, "speed r {}", sp.pearson_r);
-}
-
-/// The same frames through py-motmetrics: MOTA and IDF1 within 0.1 point.
-fn cross_check_with_motmetrics(frames: &[MotFrame], ours: &MotSummary) {
-    let Some(python) = std::env::var_os("ROADTWIN_PYTHON") else {
-        eprintln!("skipping the py-motmetrics cross-check: ROADTWIN_PYTHON is not set (tools/setup.sh --test)");
-        return;
-    };
-    let kept = remove_ignored(frames, MAX_DISTANCE_M);
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("mot.csv");
-    let mut w = csv::Writer::from_path(&path).unwrap();
-    w.write_record(["frame", "kind", "id", "x", "y"]).unwrap();
-    for (k, f) in kept.iter().enumerate() {
-        for (kind, objs) in [("gt", &f.gt), ("hyp", &f.hyp)] {
-            for o in objs {
-                w.write_record([
-                    k.to_string(),
-                    kind.to_string(),
-                    o.id.to_string(),
-                    format!("{:.6}", o.xy[0]),
-                    format!("{:.6}", o.xy[1]),
-                ])
-                .unwrap();
-            }
-        }
-    }
-    w.flush().unwrap();
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/motmetrics_check.py");
-    let out = std::process::Command::new(python)
-        .arg(&script)
-        .arg(&path)
-        .arg(MAX_DISTANCE_M.to_string())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "py-motmetrics failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let (mota, idf1) = (v["mota"].as_f64().unwrap(), v["idf1"].as_f64().unwrap());
-    println!(
-        "py-motmetrics: MOTA {:.3} % IDF1 {:.3} % switches {} (ours {:.3} % {:.3} % {})",
-        mota * 100.0,
-        idf1 * 100.0,
-        v["num_switches"],
-        ours.mota * 100.0,
-        ours.idf1 * 100.0,
-        ours.id_switches
-    );
-    assert!(
-        (mota - ours.mota).abs() * 100.0 <= 0.1,
-        "MOTA {mota} vs {}",
-        ours.mota
-    );
-    assert!(
-        (idf1 - ours.idf1).abs() * 100.0 <= 0.1,
-        "IDF1 {idf1} vs {}",
-        ours.idf1
-    );
 }

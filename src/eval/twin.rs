@@ -70,6 +70,9 @@ pub struct Accuracy {
     pub left_out: LeftOut,
     pub camera_frames: usize,
     pub max_distance_m: f64,
+    /// The frames the tracking metrics were computed on (for cross-checks with other tools).
+    #[serde(skip)]
+    pub frames: Vec<MotFrame>,
 }
 
 /// The paper's Table 4 (mean, max, std, cm) and Table 5 (length, width, height, %; no heights
@@ -427,6 +430,7 @@ pub fn evaluate(
         left_out,
         camera_frames: frames.len(),
         max_distance_m,
+        frames: mot_frames,
     }
 }
 

@@ -114,3 +114,71 @@ impl Drop for Simulated {
         let _ = std::fs::remove_dir_all(&self.dir);
     }
 }
+
+/// MOTA and IDF1 of `frames` by py-motmetrics 1.4.0 (tools/motmetrics_check.py, ignored
+/// objects removed first as ours are) within 0.1 point of `ours`; skipped where
+/// ROADTWIN_PYTHON is not set.
+#[allow(dead_code)]
+pub fn cross_check_with_motmetrics(
+    frames: &[roadtwin::eval::mot::MotFrame],
+    ours: &roadtwin::eval::mot::MotSummary,
+    max_distance_m: f64,
+) {
+    let Some(python) = std::env::var_os("ROADTWIN_PYTHON") else {
+        eprintln!("skipping the py-motmetrics cross-check: ROADTWIN_PYTHON is not set (tools/setup.sh --test)");
+        return;
+    };
+    let kept = roadtwin::eval::mot::remove_ignored(frames, max_distance_m);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mot.csv");
+    let mut w = csv::Writer::from_path(&path).unwrap();
+    w.write_record(["frame", "kind", "id", "x", "y"]).unwrap();
+    for (k, f) in kept.iter().enumerate() {
+        for (kind, objs) in [("gt", &f.gt), ("hyp", &f.hyp)] {
+            for o in objs {
+                w.write_record([
+                    k.to_string(),
+                    kind.to_string(),
+                    o.id.to_string(),
+                    format!("{:.6}", o.xy[0]),
+                    format!("{:.6}", o.xy[1]),
+                ])
+                .unwrap();
+            }
+        }
+    }
+    w.flush().unwrap();
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/motmetrics_check.py");
+    let out = std::process::Command::new(python)
+        .arg(&script)
+        .arg(&path)
+        .arg(max_distance_m.to_string())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "py-motmetrics failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (mota, idf1) = (v["mota"].as_f64().unwrap(), v["idf1"].as_f64().unwrap());
+    println!(
+        "py-motmetrics: MOTA {:.3} % IDF1 {:.3} % switches {} (ours {:.3} % {:.3} % {})",
+        mota * 100.0,
+        idf1 * 100.0,
+        v["num_switches"],
+        ours.mota * 100.0,
+        ours.idf1 * 100.0,
+        ours.id_switches
+    );
+    assert!(
+        (mota - ours.mota).abs() * 100.0 <= 0.1,
+        "MOTA {mota} vs {}",
+        ours.mota
+    );
+    assert!(
+        (idf1 - ours.idf1).abs() * 100.0 <= 0.1,
+        "IDF1 {idf1} vs {}",
+        ours.idf1
+    );
+}
