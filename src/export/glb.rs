@@ -24,7 +24,7 @@ use std::path::Path;
 /// Settings of [`write`].
 #[derive(Clone, Copy, Debug)]
 pub struct GlbOptions {
-    /// At most this many cloud points (a fixed-seed uniform subset when the cloud is larger).
+    /// At most this many cloud points ([`super::budget_subset`] when the cloud is larger).
     pub point_budget: usize,
     /// At most one animation key per this interval, s.
     pub key_interval_s: f64,
@@ -176,7 +176,7 @@ pub fn to_bytes(
     let mut root_children = Vec::new();
     if let Some(cloud) = cloud_enu.filter(|c| !c.is_empty()) {
         let n = cloud.len();
-        let keep = subset(n, opts.point_budget);
+        let keep = super::budget_subset(n, opts.point_budget);
         let mut pos = Vec::with_capacity(keep.len() * 3);
         let mut col = Vec::with_capacity(keep.len() * 4);
         for &i in &keep {
@@ -361,19 +361,6 @@ pub fn to_bytes(
     }
     summary.bytes = out.len();
     Ok((out, summary))
-}
-
-/// A fixed-seed uniform subset of `0..n` of at most `budget` indices, in order.
-fn subset(n: usize, budget: usize) -> Vec<usize> {
-    if n <= budget {
-        return (0..n).collect();
-    }
-    // Every k-th point from a seeded start, with k real-valued: uniform over the file's
-    // order (SfM and LiDAR files are not spatially sorted, so this is close to random).
-    let step = n as f64 / budget as f64;
-    (0..budget)
-        .map(|k| ((k as f64 + 0.5) * step) as usize)
-        .collect()
 }
 
 /// An animation key: time, translation, rotation (x y z w).

@@ -64,6 +64,20 @@ pub fn footprint_ccw_from_front_left(
     ]
 }
 
+/// At most `budget` of the indices `0..n`, in order, one from the middle of each of `budget`
+/// equal strides (all of them when `n <= budget`): deterministic and even over the file's order
+/// (SfM and LiDAR files are not spatially sorted, so this is close to a random sample). The
+/// cloud of `scene.glb` and of `scene.rrd` is this subset.
+pub fn budget_subset(n: usize, budget: usize) -> Vec<usize> {
+    if n <= budget {
+        return (0..n).collect();
+    }
+    let step = n as f64 / budget as f64;
+    (0..budget)
+        .map(|k| ((k as f64 + 0.5) * step) as usize)
+        .collect()
+}
+
 /// A trajectory's footprint centres in the local ENU frame (the frame of the cloud, the glTF
 /// scene and the Rerun recording), one per point.
 pub fn enu_points(t: &Trajectory, frame: &WorldFrame) -> Result<Vec<Vector3<f64>>, CrsError> {

@@ -220,7 +220,7 @@ impl RrdWriter {
         Ok(w)
     }
 
-    /// The static cloud (a fixed subset within the point budget) and the GCPs (world
+    /// The static cloud ([`super::budget_subset`] within the point budget) and the GCPs (world
     /// positions in the scene CRS, with their residuals in the labels).
     pub fn log_static_scene(
         &mut self,
@@ -230,11 +230,7 @@ impl RrdWriter {
     ) -> Result<(), ExportError> {
         if let Some(c) = cloud_enu.filter(|c| !c.is_empty()) {
             let n = c.len();
-            let step = (n as f64 / self.opts.point_budget.max(1) as f64).max(1.0);
-            let idx: Vec<usize> = (0..)
-                .map(|k| (k as f64 * step) as usize)
-                .take_while(|&i| i < n)
-                .collect();
+            let idx = super::budget_subset(n, self.opts.point_budget.max(1));
             let pos: Vec<[f32; 3]> = idx
                 .iter()
                 .map(|&i| c.positions[i].map(|v| v as f32))

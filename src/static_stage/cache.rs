@@ -25,16 +25,6 @@ struct FileStamp {
 }
 
 #[derive(Serialize, Deserialize)]
-struct Gcp {
-    name: String,
-    point_in_world: [f64; 3],
-    predicted_in_world: [f64; 3],
-    residual_m: f64,
-    inlier: bool,
-    leave_one_out_m: Option<f64>,
-}
-
-#[derive(Serialize, Deserialize)]
 struct Cached {
     fingerprint: String,
     crs: String,
@@ -43,7 +33,7 @@ struct Cached {
     rotation_wxyz: [f64; 4],
     translation: [f64; 3],
     verified_only: bool,
-    gcps: Vec<Gcp>,
+    gcps: Vec<GcpResidual>,
     plane_normal: [f64; 3],
     plane_d: f64,
     plane_rms_m: f64,
@@ -53,8 +43,8 @@ struct Cached {
     field_rms_m: f64,
     ground_points: usize,
     labels_from_file: bool,
-    check_points: Option<(Vec<(String, f64)>, f64)>,
-    sfm_cameras: Vec<(String, [f64; 3], [f64; 3])>,
+    check_points: Option<(Vec<CheckPointError>, f64)>,
+    sfm_cameras: Vec<SfmCamera>,
 }
 
 fn stamp(path: &Path) -> Vec<FileStamp> {
@@ -142,19 +132,7 @@ pub fn store(
         rotation_wxyz: [q.w, q.i, q.j, q.k],
         translation: t.translation.into(),
         verified_only: r.registration.verified_only,
-        gcps: r
-            .registration
-            .gcps
-            .iter()
-            .map(|g| Gcp {
-                name: g.name.clone(),
-                point_in_world: g.point_in_world,
-                predicted_in_world: g.predicted_in_world,
-                residual_m: g.residual_m,
-                inlier: g.inlier,
-                leave_one_out_m: g.leave_one_out_m,
-            })
-            .collect(),
+        gcps: r.registration.gcps.clone(),
         plane_normal: r.ground.plane.normal.into(),
         plane_d: r.ground.plane.d,
         plane_rms_m: r.ground.plane_rms_m,
@@ -167,19 +145,8 @@ pub fn store(
         field_rms_m: r.ground.field_rms_m,
         ground_points: r.ground.ground_points,
         labels_from_file: r.labels_from_file,
-        check_points: r.check_points.as_ref().map(|(v, m)| {
-            (
-                v.iter()
-                    .map(|e| (e.name.clone(), e.mean_relative_error))
-                    .collect(),
-                *m,
-            )
-        }),
-        sfm_cameras: r
-            .sfm_cameras
-            .iter()
-            .map(|s| (s.name.clone(), s.center_enu, s.axis_enu))
-            .collect(),
+        check_points: r.check_points.clone(),
+        sfm_cameras: r.sfm_cameras.clone(),
     };
     crate::formats::atomic::write_bytes(
         &cache_path(out),
@@ -219,18 +186,7 @@ pub fn load(b: &SceneBundle, out: &Path, opts: &StaticOptions) -> Option<StaticR
                 translation: Vector3::from(c.translation),
             },
             verified_only: c.verified_only,
-            gcps: c
-                .gcps
-                .into_iter()
-                .map(|g| GcpResidual {
-                    name: g.name,
-                    point_in_world: g.point_in_world,
-                    predicted_in_world: g.predicted_in_world,
-                    residual_m: g.residual_m,
-                    inlier: g.inlier,
-                    leave_one_out_m: g.leave_one_out_m,
-                })
-                .collect(),
+            gcps: c.gcps,
         },
         frame,
         cloud_enu,
@@ -256,26 +212,8 @@ pub fn load(b: &SceneBundle, out: &Path, opts: &StaticOptions) -> Option<StaticR
             field_rms_m: c.field_rms_m,
             ground_points: c.ground_points,
         },
-        check_points: c.check_points.map(|(v, m)| {
-            (
-                v.into_iter()
-                    .map(|(name, e)| CheckPointError {
-                        name,
-                        mean_relative_error: e,
-                    })
-                    .collect(),
-                m,
-            )
-        }),
-        sfm_cameras: c
-            .sfm_cameras
-            .into_iter()
-            .map(|(name, center_enu, axis_enu)| SfmCamera {
-                name,
-                center_enu,
-                axis_enu,
-            })
-            .collect(),
+        check_points: c.check_points,
+        sfm_cameras: c.sfm_cameras,
     })
 }
 

@@ -12,7 +12,7 @@
 use nalgebra::Point3;
 
 /// One checking point's figure.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CheckPointError {
     pub name: String,
     /// Average relative distance error to the other checking points (0.01 = 1%).

@@ -86,7 +86,7 @@ impl StaticResult {
 }
 
 /// A camera of the SfM reconstruction, registered: its centre and optical axis in ENU.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SfmCamera {
     pub name: String,
     pub center_enu: [f64; 3],

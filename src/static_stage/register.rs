@@ -45,7 +45,7 @@ impl Default for RegisterOptions {
 }
 
 /// One GCP's part in the fit.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GcpResidual {
     pub name: String,
     pub point_in_world: [f64; 3],

@@ -264,7 +264,7 @@ fn camera_thread(job: CamJob, tx: mpsc::SyncSender<CamMsg>) {
         let bgr = match video.next_bgr() {
             Ok(Some(b)) => b,
             Ok(None) => {
-                if expected > 0 && (f as u64) < expected && job.max_frames.is_none_or(|m| f < m) {
+                if expected > 0 && (f as u64) < expected {
                     let _ = tx.send(CamMsg::Warning(format!(
                         "{}: the video ended after {f} of the {expected} frames its container states",
                         job.video.display()
