@@ -274,7 +274,8 @@ pub fn evaluate_bundle(
         let cal = crate::formats::calib_toml::read(
             &crate::calibration::pipeline::calibration_path(root, &cfg.name, &cam.name),
         )?;
-        let fps = cam.fps.unwrap_or(30.0);
+        // The run's frame times came from the same rate.
+        let fps = bundle.camera_fps(cam);
         all.extend(frames_from_masks(
             c,
             &anns,

@@ -198,6 +198,18 @@ impl VideoSource {
     }
 }
 
+/// The frame rate assumed when neither scene.toml nor the container states one.
+pub const DEFAULT_FPS: f64 = 30.0;
+
+/// The container's frame rate, or [`DEFAULT_FPS`] when it states none.
+pub fn stated_or_default_fps(info: &VideoInfo) -> f64 {
+    if info.fps > 0.0 {
+        info.fps
+    } else {
+        DEFAULT_FPS
+    }
+}
+
 /// A BGR frame reduced by `scale` (OpenCV's area interpolation) and encoded as JPEG at
 /// `quality`; `None` when the scale leaves no pixel.
 pub fn reduced_jpeg(

@@ -331,7 +331,7 @@ pub fn run_bundle(
         let (w, h) = (info.width_px, info.height_px);
         let fps = cam
             .fps
-            .unwrap_or(if info.fps > 0.0 { info.fps } else { 30.0 });
+            .unwrap_or_else(|| crate::formats::video::stated_or_default_fps(&info));
         let cal_path = opts.calibration.clone().or_else(|| {
             let p = crate::calibration::pipeline::calibration_path(root, &cfg.name, &cam.name);
             p.exists().then_some(p)

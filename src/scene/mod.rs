@@ -42,6 +42,16 @@ impl SceneBundle {
         })
     }
 
+    /// A camera's frame rate as the dynamic stage uses it (its frames' times): `fps` from
+    /// scene.toml, else what the video's container states, else 30.
+    pub fn camera_fps(&self, cam: &scene_toml::CameraSection) -> f64 {
+        cam.fps.unwrap_or_else(|| {
+            crate::formats::video::VideoSource::open(&self.resolve(&cam.video))
+                .map(|v| crate::formats::video::stated_or_default_fps(&v.info))
+                .unwrap_or(crate::formats::video::DEFAULT_FPS)
+        })
+    }
+
     /// A path from `scene.toml`, resolved against the bundle's folder.
     pub fn resolve(&self, rel: &str) -> PathBuf {
         let p = Path::new(rel);

@@ -401,19 +401,7 @@ pub fn run(
     summary.calibration_s = t0.elapsed().as_secs_f64();
 
     let camera_names: Vec<String> = cfg.cameras.iter().map(|c| c.name.clone()).collect();
-    let fps: Vec<f64> = cfg
-        .cameras
-        .iter()
-        .map(|c| {
-            c.fps.unwrap_or_else(|| {
-                VideoSource::open(&bundle.resolve(&c.video))
-                    .map(|v| v.info.fps)
-                    .ok()
-                    .filter(|f| *f > 0.0)
-                    .unwrap_or(30.0)
-            })
-        })
-        .collect();
+    let fps: Vec<f64> = cfg.cameras.iter().map(|c| bundle.camera_fps(c)).collect();
     let start_s = cfg
         .cameras
         .iter()
