@@ -387,6 +387,7 @@ fn keys(t: &Trajectory, scene: &SceneInfo, interval_s: f64) -> Result<Vec<Key>, 
         let h = enu_heading(
             scene.frame,
             [p.center_xy.x, p.center_xy.y, p.z],
+            e,
             p.heading_rad,
         )?;
         // A turn by h about glTF's +y takes +x (east) towards -z (north).

@@ -92,13 +92,15 @@ pub fn enu_points(t: &Trajectory, frame: &WorldFrame) -> Result<Vec<Vector3<f64>
 
 /// The heading in the ENU frame of a heading in the CRS at a CRS point: the CRS's grid north
 /// and ENU north differ by the meridian convergence (and ENU's axes turn with the origin).
+/// `at_enu` is `at_crs` already in ENU (every caller has it: one conversion per call, not two).
 pub fn enu_heading(
     frame: &WorldFrame,
     at_crs: [f64; 3],
+    at_enu: &Vector3<f64>,
     heading_rad: f64,
 ) -> Result<f64, CrsError> {
     let d = 1.0;
-    let a = frame.enu_from_crs(at_crs)?;
+    let a = at_enu;
     let b = frame.enu_from_crs([
         at_crs[0] + d * heading_rad.cos(),
         at_crs[1] + d * heading_rad.sin(),

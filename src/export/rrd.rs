@@ -370,7 +370,7 @@ impl RrdWriter {
         let mut live = std::collections::HashSet::new();
         for r in &f.road_users {
             let e = scene.frame.enu_from_crs(r.center_crs)?;
-            let h = super::enu_heading(scene.frame, r.center_crs, r.heading_rad)?;
+            let h = super::enu_heading(scene.frame, r.center_crs, &e, r.heading_rad)?;
             let [l, w, ht] = r.size_m;
             centers.push([e.x as f32, e.y as f32, (e.z + ht / 2.0) as f32]);
             halves.push([(l / 2.0) as f32, (w / 2.0) as f32, (ht / 2.0) as f32]);
@@ -383,7 +383,7 @@ impl RrdWriter {
             // Velocity: rotate the CRS vector into ENU with the same convergence.
             let v = r.velocity_mps;
             let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
-            let dir = super::enu_heading(scene.frame, r.center_crs, v[1].atan2(v[0]))?;
+            let dir = super::enu_heading(scene.frame, r.center_crs, &e, v[1].atan2(v[0]))?;
             origins.push([e.x as f32, e.y as f32, (e.z + ht) as f32]);
             vectors.push([
                 (speed * dir.cos()) as f32,

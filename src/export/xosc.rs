@@ -154,6 +154,7 @@ fn vertices(
         let h = enu_heading(
             scene.frame,
             [p.center_xy.x, p.center_xy.y, p.z],
+            e,
             p.heading_rad,
         )?;
         out.push([time, e.x, e.y, e.z, h]);
