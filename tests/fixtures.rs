@@ -208,3 +208,138 @@ fn malformed_las_is_an_error() {
         assert!(e.contains("cut.las") && e.contains("106"), "{e}");
     }
 }
+
+/// The geo-trax drone table (Songdo) as UAV ground truth: every row read, lat/lon through
+/// EPSG:5186 onto the table's own Local_X/Y, headings from the motion, and a twin made from the
+/// truth itself scoring perfectly on it.
+#[test]
+fn a_geotrax_drone_table_is_uav_ground_truth() {
+    use roadtwin::boxes::truth::Truth;
+    use roadtwin::eval::twin::{evaluate, FrameTruth, LeftOut};
+    let Some(p) = fixture("drone_trajectories/geo_trax/U_video_cut.csv") else {
+        return;
+    };
+    let rows = roadtwin::formats::geotrax::read(&p).unwrap();
+    assert_eq!(rows.len(), 19_787);
+    let ids: std::collections::BTreeSet<u64> = rows.iter().map(|r| r.id).collect();
+    assert_eq!(ids.len(), 144);
+    assert!(rows
+        .iter()
+        .all(|r| r.class != roadtwin::domain::RoadUserClass::Pedestrian));
+    let frame =
+        roadtwin::static_stage::crs::WorldFrame::epsg("EPSG:5186", [170_200.0, 532_250.0, 0.0])
+            .unwrap();
+    let mut worst = 0.0f64;
+    let xy: Vec<[f64; 2]> = rows
+        .iter()
+        .map(|r| {
+            let p = frame
+                .crs_from_geodetic(&roadtwin::geometry::geodesy::Geodetic {
+                    lat_deg: r.lat_deg,
+                    lon_deg: r.lon_deg,
+                    h_m: 0.0,
+                })
+                .unwrap();
+            let l = r.local_xy.unwrap();
+            worst = worst.max((p[0] - l[0]).hypot(p[1] - l[1]));
+            [p[0], p[1]]
+        })
+        .collect();
+    assert!(worst < 0.015, "lat/lon vs Local_X/Y: {worst} m");
+    let t0 = rows.iter().map(|r| r.timestamp_s).fold(f64::MAX, f64::min);
+    let u = roadtwin::eval::uav::footprints(&rows, &xy, t0);
+    assert_eq!(u.samples.len(), rows.len());
+    let truth = Truth::new(&u.samples);
+    // Speeds from the footprints' path against the table's own Vehicle_Speed (km/h), over the
+    // middle second of each moving vehicle.
+    let mut diffs = Vec::new();
+    for r in rows
+        .iter()
+        .filter(|r| r.speed_kmh.is_some_and(|v| v > 10.0))
+    {
+        let t = r.timestamp_s - t0;
+        if let Some(l) =
+            truth.path_length_m(roadtwin::domain::TrackId(r.id as u32), t - 0.5, t + 0.5)
+        {
+            diffs.push((3.6 * l - r.speed_kmh.unwrap()).abs());
+        }
+    }
+    diffs.sort_by(f64::total_cmp);
+    let median = diffs[diffs.len() / 2];
+    println!(
+        "geo-trax: {} rows, {} vehicles ({} never move, {} without a size), lat/lon within {:.3} m of Local_X/Y, speeds from the path vs Vehicle_Speed: median |diff| {median:.2} km/h over {}",
+        rows.len(),
+        ids.len(),
+        u.heading_unknown.len(),
+        u.size_unknown.len(),
+        worst,
+        diffs.len()
+    );
+    assert!(median < 2.0, "median speed difference {median} km/h");
+
+    // A twin made from the truth: every error zero, MOTA and IDF1 100 %.
+    let tracks: Vec<roadtwin::formats::tracks_csv::TrackRow> = u
+        .samples
+        .iter()
+        .map(|s| {
+            let c = s.center_xy();
+            let (l, w) = roadtwin::boxes::truth::size(s);
+            roadtwin::formats::tracks_csv::TrackRow {
+                time_s: s.time_s,
+                frame: (s.time_s * 30.0).round() as u32,
+                camera: "uav".into(),
+                id: 1000 + s.id.0 as u64,
+                class: s.class,
+                xyz: [c[0], c[1], 0.0],
+                heading_rad: roadtwin::boxes::truth::heading(s),
+                size_m: [l, w, f64::NAN],
+                speed_mps: 0.0,
+                corners_xy: s.corners_xy,
+                interpolated: false,
+            }
+        })
+        .collect();
+    let mut times: Vec<f64> = u.samples.iter().map(|s| s.time_s).collect();
+    times.sort_by(f64::total_cmp);
+    times.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
+    let frames: Vec<FrameTruth> = times
+        .iter()
+        .enumerate()
+        .map(|(k, &t)| FrameTruth {
+            camera: 0,
+            frame: k as u32,
+            time_s: t,
+            shown: truth
+                .ids()
+                .filter(|id| truth.at(*id, t).is_some())
+                .map(|id| (id, true))
+                .collect(),
+        })
+        .collect();
+    let a = evaluate(
+        &tracks,
+        &truth,
+        &frames,
+        LeftOut::default(),
+        2.0,
+        &[[170_200.0, 532_250.0]],
+        &[u.heading_unknown.clone(), u.size_unknown.clone()].concat(),
+    );
+    // (Truth interpolated over a vehicle's missing frames counts too.)
+    assert!(a.mot.objects >= rows.len());
+    assert_eq!(a.mot.matches, a.mot.objects);
+    assert_eq!((a.mot.mota, a.mot.idf1), (1.0, 1.0));
+    assert!((a.hota.hota - 1.0).abs() < 1e-12);
+    assert!(
+        a.localization.iter().all(|l| l.max_cm < 1e-6),
+        "{:?}",
+        a.localization
+    );
+    assert!(
+        a.dimensions
+            .iter()
+            .all(|d| d.length_pct < 1e-6 && d.width_pct < 1e-6),
+        "{:?}",
+        a.dimensions
+    );
+}

@@ -521,19 +521,220 @@ fn run_writes_a_twin_its_consumers_read() {
         .count();
     assert_eq!(summary_rows, s.road_users);
 
-    // The evaluation of tracks.csv against the truth: MOTA and IDF1 as py-motmetrics has them.
-    let acc = roadtwin::eval::twin::evaluate_bundle(
+    // The evaluation of tracks.csv against the truth: MOTA and IDF1 as py-motmetrics has them,
+    // HOTA as TrackEval has it; the report and its plots.
+    let run_frames: Vec<u32> = s.cameras.iter().map(|c| c.frames).collect();
+    let ev = roadtwin::eval::twin::evaluate_bundle(
         &bundle,
         &out,
         &out,
-        &s.cameras.iter().map(|c| c.frames).collect::<Vec<_>>(),
+        &run_frames,
         &Default::default(),
     )
     .unwrap();
+    let acc = &ev.accuracy;
     print!("{}", acc.to_text());
     assert_eq!(acc.camera_frames, 2 * frames as usize);
     assert!(acc.mot.matches > 0);
-    common::cross_check_with_motmetrics(&acc.frames, &acc.mot, acc.max_distance_m);
+    assert!(
+        acc.check_points.is_some(),
+        "Table 3 from georegistration.json"
+    );
+    assert_eq!(
+        acc.error_by_distance.iter().map(|b| b.n).sum::<usize>(),
+        acc.matches.len()
+    );
+    common::cross_check_with_motmetrics(&acc.frames, &acc.mot, &acc.hota, acc.max_distance_m);
+    let files = roadtwin::eval::report::write(
+        &out.join("eval"),
+        "test",
+        &ev,
+        &roadtwin::eval::report::cloud_on_ground(&out, 5000),
+    )
+    .unwrap();
+    for f in &files {
+        if f.extension().is_some_and(|e| e == "png") {
+            let img = image::open(f).unwrap().to_rgb8();
+            // Drawn on: more than the white background.
+            let inked = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+            assert!(inked > 10_000, "{} has {inked} drawn pixels", f.display());
+        }
+    }
+    let md = std::fs::read_to_string(out.join("eval/report.md")).unwrap();
+    assert!(md.contains("HOTA") && md.contains("## Definitions") && md.contains("birds_eye.png"));
+
+    // The same truth as a drone table (geo-trax layout: lat/lon, vehicles only, its own clock
+    // 0.1 s behind the cameras'): the offset is found, visibility comes from projecting the
+    // truth's boxes, and the vehicles' figures stay close to the masks' evaluation.
+    let uav = dir.path().join("uav.csv");
+    let frame = roadtwin::static_stage::crs::WorldFrame::epsg(
+        &bundle.config.crs,
+        [ev.cameras_xy[0][0], ev.cameras_xy[0][1], 0.0],
+    )
+    .unwrap();
+    let samples =
+        roadtwin::formats::gt_tracks::read(&bundle_dir.join("gt/uav_tracks.csv")).unwrap();
+    let epoch = roadtwin::formats::geotrax::parse_timestamp_s("2026-06-01 08:00:00.000").unwrap();
+    let table: Vec<roadtwin::formats::geotrax::GeoTraxRow> = samples
+        .iter()
+        .map(|x| {
+            let c = x.center_xy();
+            let g = frame.geodetic_from_crs([c[0], c[1], x.z]).unwrap();
+            let (l, w) = roadtwin::boxes::truth::size(x);
+            roadtwin::formats::geotrax::GeoTraxRow {
+                id: x.id.0 as u64,
+                timestamp_s: epoch + x.time_s + 0.1,
+                frame: None,
+                lat_deg: g.lat_deg,
+                lon_deg: g.lon_deg,
+                local_xy: Some(c),
+                length_m: Some(l),
+                width_m: Some(w),
+                class: x.class,
+                speed_kmh: None,
+            }
+        })
+        .collect();
+    let dropped = roadtwin::formats::geotrax::write(&uav, &table).unwrap();
+    println!(
+        "geo-trax table: {} rows, {dropped} pedestrian and bicyclist rows left out",
+        table.len() - dropped
+    );
+    let uav_opts = roadtwin::eval::twin::EvalOptions {
+        gt: Some(uav.clone()),
+        clock_origin: Some("2026-06-01 08:00:00.000".into()),
+        time_offset: roadtwin::eval::twin::TimeOffset::Estimate { window_s: 0.5 },
+        ..Default::default()
+    };
+    // A twin made from the truth, at every camera frame: judged against the drone table, the
+    // offset comes out, every road user is tracked, and the errors are those of the table's
+    // missing headings (taken from the motion) only.
+    let truth = roadtwin::boxes::truth::Truth::new(&samples);
+    let perfect = dir.path().join("perfect");
+    // Per-frame speed: the path over the frame's own interval.
+    let speed = |id, t: f64| {
+        truth
+            .path_length_m(id, t - 1.0 / 60.0, t + 1.0 / 60.0)
+            .map_or(0.0, |l| l * 30.0)
+    };
+    {
+        std::fs::create_dir_all(&perfect).unwrap();
+        let mut w = csv::Writer::from_path(perfect.join("tracks.csv")).unwrap();
+        w.write_record(export::tracks::TRACKS_COLUMNS).unwrap();
+        for (c, cam) in bundle.config.cameras.iter().enumerate() {
+            for f in 0..run_frames[c] {
+                let t = cam.start_s + f as f64 / bundle.camera_fps(cam);
+                for id in truth.ids() {
+                    let Some(x) = truth.at(id, t) else { continue };
+                    let cc = x.center_xy();
+                    let (l, wd) = roadtwin::boxes::truth::size(&x);
+                    let k = x.corners_xy;
+                    let v = [
+                        format!("{t}"),
+                        f.to_string(),
+                        cam.name.clone(),
+                        (id.0 + 500).to_string(),
+                        x.class.name().to_string(),
+                        cc[0].to_string(),
+                        cc[1].to_string(),
+                        x.z.to_string(),
+                        roadtwin::boxes::truth::heading(&x).to_string(),
+                        l.to_string(),
+                        wd.to_string(),
+                        x.height_m.to_string(),
+                        speed(id, t).to_string(),
+                        "0".into(),
+                        k[0][0].to_string(),
+                        k[0][1].to_string(),
+                        k[1][0].to_string(),
+                        k[1][1].to_string(),
+                        k[2][0].to_string(),
+                        k[2][1].to_string(),
+                        k[3][0].to_string(),
+                        k[3][1].to_string(),
+                        "0".into(),
+                        "0".into(),
+                        "0".into(),
+                    ];
+                    w.write_record(&v).unwrap();
+                }
+            }
+        }
+        w.flush().unwrap();
+    }
+    let p = roadtwin::eval::twin::evaluate_bundle(&bundle, &out, &perfect, &run_frames, &uav_opts)
+        .unwrap()
+        .accuracy;
+    print!("{}", p.to_text());
+    assert!(
+        (p.truth.time_offset_s + 0.1).abs() < 0.01,
+        "offset {} s, applied -0.1 s",
+        p.truth.time_offset_s
+    );
+    assert!(p.truth.visibility.contains("projected"));
+    // (The table rounds sizes to the centimetre: 0.1 % of a car.)
+    assert!(p.mot.objects > 100);
+    // (The estimate is off by a fraction of a millisecond: a track's first row can fall just
+    // before its road user's first sample.)
+    assert!(p.mot.mota > 0.99 && p.mot.idf1 > 0.99, "{:?}", p.mot);
+    assert!(p.speed_kmh.rmse < 0.2, "{:?}", p.speed_kmh);
+    assert!(
+        p.localization.iter().all(|l| l.mean_cm < 5.0),
+        "{:?}",
+        p.localization
+    );
+    assert!(
+        p.dimensions
+            .iter()
+            .all(|d| d.length_pct < 0.2 && d.width_pct < 0.2),
+        "{:?}",
+        p.dimensions
+    );
+    // The run's own tracks against the drone table.
+    let by_uav = roadtwin::eval::twin::evaluate_bundle(&bundle, &out, &out, &run_frames, &uav_opts)
+        .unwrap()
+        .accuracy;
+    print!("{}", by_uav.to_text());
+    assert!(by_uav.mot.objects > 0 && by_uav.mot.matches > 0);
+
+    // Who counts as an object: the truth's boxes projected against the exact masks, per camera
+    // frame and road user.
+    let (mut agree, mut total) = (0usize, 0usize);
+    for (c, cam) in bundle.config.cameras.iter().enumerate() {
+        let cal = roadtwin::formats::calib_toml::read(
+            &roadtwin::calibration::pipeline::calibration_path(
+                &out,
+                &bundle.config.name,
+                &cam.name,
+            ),
+        )
+        .unwrap();
+        let anns =
+            roadtwin::formats::coco::read(&bundle.resolve(cam.masks.as_ref().unwrap())).unwrap();
+        let clock = (cam.start_s, bundle.camera_fps(cam), run_frames[c]);
+        let rule = roadtwin::eval::twin::ObjectRule::default();
+        let tracker = roadtwin::tracking::TrackerOptions::default();
+        let mut lo = Default::default();
+        let by_masks = roadtwin::eval::twin::frames_from_masks(
+            c, &anns, &cal, &truth, clock, &tracker, &rule, &mut lo,
+        );
+        let by_boxes = roadtwin::eval::uav::frames_from_projection(
+            c, &cal, &truth, clock, &tracker, &rule, &mut lo,
+        );
+        for (a, b) in by_masks.iter().zip(&by_boxes) {
+            for (id, ok) in &a.shown {
+                let theirs = b.shown.iter().find(|x| x.0 == *id).is_some_and(|x| x.1);
+                total += 1;
+                agree += usize::from(*ok == theirs);
+            }
+        }
+    }
+    let share = agree as f64 / total as f64;
+    println!(
+        "objects by projected boxes agree with the exact masks in {:.1} % of {total} decisions",
+        100.0 * share
+    );
+    assert!(share > 0.85, "{share}");
 
     // scene.glb: the validator, then trimesh: a node per road user, camera, the cloud, the root.
     let g = s.glb.as_ref().unwrap();

@@ -269,7 +269,18 @@ fn tracking_on_simulated_scenes() {
     let (pooled, _) = evaluate_with_matches(&all_frames, MAX_DISTANCE_M);
     let sp = agreement(&totals.3);
     print_mot("all", &pooled, &sp, (totals.0, totals.1));
-    common::cross_check_with_motmetrics(&all_frames, &pooled, MAX_DISTANCE_M);
+    let hota = roadtwin::eval::hota::hota(
+        &roadtwin::eval::mot::remove_ignored(&all_frames, MAX_DISTANCE_M),
+        MAX_DISTANCE_M,
+    );
+    println!(
+        "HOTA {:.1} % (DetA {:.1} %, AssA {:.1} %, LocA {:.1} %)",
+        100.0 * hota.hota,
+        100.0 * hota.deta,
+        100.0 * hota.assa,
+        100.0 * hota.loca
+    );
+    common::cross_check_with_motmetrics(&all_frames, &pooled, &hota, MAX_DISTANCE_M);
     // Issue 7's targets are MOTA and IDF1 >= 95 %, <= 1 switch per 100 road users, one
     // identity across cameras for every road user, speed RMSE <= 0.5 km/h and r >= 0.99; they
     // are not met yet (see the README's tracking figures: boxes of partly hidden road users are

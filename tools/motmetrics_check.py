@@ -1,9 +1,12 @@
 #!/usr/bin/env python3
-"""MOTA and IDF1 of ground-plane tracks by py-motmetrics, to cross-check roadtwin's own.
+"""MOTA and IDF1 of ground-plane tracks by py-motmetrics, and HOTA by TrackEval, to cross-check
+roadtwin's own.
 
 Input: a CSV `frame,kind,id,x,y` (kind `gt` or `hyp`; ignored objects already removed) and the
 matching distance in metres. Prints one JSON object: mota, motp, idf1, num_switches, num_misses,
-num_false_positives, num_objects, num_matches."""
+num_false_positives, num_objects, num_matches, and (where trackeval is installed) hota, deta,
+assa, loca: TrackEval's HOTA with the similarity max(0, 1 - d / distance), each the mean over
+its 19 thresholds."""
 import csv
 import json
 import sys
@@ -32,7 +35,33 @@ def main():
     names = ["mota", "motp", "idf1", "num_switches", "num_misses", "num_false_positives",
              "num_objects", "num_matches"]
     s = mm.metrics.create().compute(acc, metrics=names, name="all")
-    print(json.dumps({n: float(s[n].iloc[0]) for n in names}))
+    out = {n: float(s[n].iloc[0]) for n in names}
+    out.update(trackeval_hota(frames, max_d))
+    print(json.dumps(out))
+
+
+def trackeval_hota(frames, max_d):
+    try:
+        from trackeval.metrics import HOTA
+    except ImportError:
+        return {}
+    n = max(frames) + 1 if frames else 0
+    gt_map, hyp_map = {}, {}
+    data = {"gt_ids": [], "tracker_ids": [], "similarity_scores": [],
+            "num_gt_dets": 0, "num_tracker_dets": 0, "num_timesteps": n}
+    for k in range(n):
+        fr = frames.get(k, {"gt": [], "hyp": []})
+        g = np.array([[x, y] for _, x, y in fr["gt"]]).reshape(-1, 2)
+        h = np.array([[x, y] for _, x, y in fr["hyp"]]).reshape(-1, 2)
+        d = np.sqrt(((g[:, None, :] - h[None, :, :]) ** 2).sum(-1))
+        data["similarity_scores"].append(np.maximum(0.0, 1.0 - d / max_d))
+        data["gt_ids"].append(np.array([gt_map.setdefault(i, len(gt_map)) for i, _, _ in fr["gt"]], dtype=int))
+        data["tracker_ids"].append(np.array([hyp_map.setdefault(i, len(hyp_map)) for i, _, _ in fr["hyp"]], dtype=int))
+        data["num_gt_dets"] += len(fr["gt"])
+        data["num_tracker_dets"] += len(fr["hyp"])
+    data["num_gt_ids"], data["num_tracker_ids"] = len(gt_map), len(hyp_map)
+    r = HOTA().eval_sequence(data)
+    return {k.lower(): float(np.mean(r[k])) for k in ("HOTA", "DetA", "AssA", "LocA")}
 
 
 if __name__ == "__main__":

@@ -93,19 +93,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     )?;
     print!("{}", twin.to_text());
     let frames: Vec<u32> = twin.cameras.iter().map(|c| c.frames).collect();
-    let acc = roadtwin::eval::twin::evaluate_bundle(
+    println!();
+    let ev = super::eval::evaluate_and_report(
         &bundle,
         &args.out,
         &args.out,
         &frames,
-        &roadtwin::tracking::TrackerOptions::default(),
+        &roadtwin::eval::twin::EvalOptions::default(),
     )?;
     roadtwin::formats::atomic::write_bytes(
         &args.out.join("accuracy.json"),
-        serde_json::to_string_pretty(&acc).expect("json").as_bytes(),
+        serde_json::to_string_pretty(&ev.accuracy)
+            .expect("json")
+            .as_bytes(),
     )?;
-    println!();
-    print!("{}", acc.to_text());
     println!();
     println!("Done. Open the results:");
     println!(

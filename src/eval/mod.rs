@@ -1,8 +1,12 @@
 //! Evaluation of the twin against ground truth (the simulator's, or a UAV's): tracking metrics
-//! (`mot`) and paired-sample statistics for speeds (Chen et al. 2023's RMSE, MAE, Pearson r).
+//! (`mot`, `hota`) and paired-sample statistics for speeds (Chen et al. 2023's RMSE, MAE, Pearson r).
 
+pub mod hota;
 pub mod mot;
+pub mod plots;
+pub mod report;
 pub mod twin;
+pub mod uav;
 
 /// Paired-sample agreement of estimates with the truth.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]

@@ -116,7 +116,14 @@ pub fn evaluate_with_matches(
     frames: &[MotFrame],
     max_distance_m: f64,
 ) -> (MotSummary, Vec<Vec<(u64, u64)>>) {
-    let frames = remove_ignored(frames, max_distance_m);
+    evaluate_kept(&remove_ignored(frames, max_distance_m), max_distance_m)
+}
+
+/// [`evaluate_with_matches`] of frames whose ignored objects [`remove_ignored`] has removed.
+pub fn evaluate_kept(
+    frames: &[MotFrame],
+    max_distance_m: f64,
+) -> (MotSummary, Vec<Vec<(u64, u64)>>) {
     let mut per_frame = Vec::with_capacity(frames.len());
     let mut s = MotSummary {
         frames: frames.len(),
@@ -129,7 +136,7 @@ pub fn evaluate_with_matches(
     let mut gt_frames: HashMap<u64, (usize, usize)> = HashMap::new();
     let mut hyp_frames: HashMap<u64, usize> = HashMap::new();
     let mut shared: HashMap<(u64, u64), usize> = HashMap::new();
-    for f in &frames {
+    for f in frames {
         s.objects += f.gt.len();
         s.hypotheses += f.hyp.len();
         let m = cost_matrix(&f.gt, &f.hyp, max_distance_m);

@@ -11,7 +11,8 @@
 //! every other road user present at that time is an "ignore" object (MOTChallenge's rule: a
 //! track on it is neither a hit nor a false positive). The table says how many were left out.
 
-use super::mot::{evaluate_with_matches, MotFrame, MotObject, MotSummary};
+use super::hota::{hota, Hota};
+use super::mot::{evaluate_kept, remove_ignored, MotFrame, MotObject, MotSummary};
 use super::{agreement, Agreement};
 use crate::boxes::truth::{size, vertex_error_m, Truth};
 use crate::domain::{RoadUserClass, TrackId};
@@ -59,20 +60,112 @@ pub struct Dimensions {
     pub height_pct: f64,
 }
 
+/// Detection per class (the paper's Fig. 18): each camera frame's objects against the tracks
+/// there, after the tracking metrics' matching. `confusion[truth][estimate]` counts matches by
+/// class ([`RoadUserClass::ALL`] order); `missed[truth]` the objects no track matched,
+/// `false_positives[estimate]` the tracks that matched nothing.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Detection {
+    pub confusion: [[usize; 6]; 6],
+    pub missed: [usize; 6],
+    pub false_positives: [usize; 6],
+    /// Class-agnostic: matches / tracks and matches / objects.
+    pub precision: f64,
+    pub recall: f64,
+    /// Per class (NaN where the class has no estimates / no objects): a match counts for class
+    /// c only when both sides say c.
+    pub precision_by_class: [f64; 6],
+    pub recall_by_class: [f64; 6],
+}
+
+/// Localization error of the matches whose truth lies `from_m..to_m` from the camera of the
+/// frame (ground distance to the camera's centre).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct DistanceBin {
+    pub from_m: f64,
+    pub to_m: f64,
+    pub n: usize,
+    pub mean_cm: f64,
+    pub std_cm: f64,
+    pub max_cm: f64,
+}
+
+/// One match of an object and a track in a camera frame (for the plots).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MatchRecord {
+    pub time_s: f64,
+    pub camera: usize,
+    pub class: RoadUserClass,
+    pub truth_id: u64,
+    pub track_id: u64,
+    pub error_cm: f64,
+    pub distance_m: f64,
+}
+
+/// Where the truth came from and how it was aligned with the twin.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct TruthInfo {
+    pub file: String,
+    /// `roadtwin` (the bundle's ground-truth CSV) or `geo-trax`.
+    pub format: String,
+    /// How the objects were told from the "ignore" road users.
+    pub visibility: String,
+    /// Added to the truth's times to put them on the scene clock, s.
+    pub time_offset_s: f64,
+    /// When estimated: the window searched (+-, s) and the mean capped distance of the truth to
+    /// the nearest track at no offset and at the estimate (m).
+    pub offset_search: Option<OffsetSearch>,
+    /// Road users whose heading the truth does not give (never moved in a table without
+    /// headings): tracked, but left out of Tables 4 and 5.
+    pub heading_unknown: usize,
+    /// Road users whose size the truth leaves empty: the same.
+    pub size_unknown: usize,
+    /// Camera frames outside the truth's time span, not judged.
+    pub frames_outside: usize,
+}
+
+/// The time-offset estimate's figures.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct OffsetSearch {
+    pub window_s: f64,
+    pub cost_at_zero_m: f64,
+    pub cost_at_estimate_m: f64,
+}
+
+/// The static stage's checking points (the paper's Table 3), from `static/georegistration.json`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct CheckPoints {
+    pub overall_percent: f64,
+    pub points: Vec<(String, f64)>,
+}
+
+/// The paper's overall checking-point relative dimension error (Table 3), %.
+pub const PAPER_TABLE3_OVERALL_PERCENT: f64 = 0.25;
+
 /// Everything [`evaluate`] measures.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Accuracy {
     pub mot: MotSummary,
+    pub hota: Hota,
+    pub detection: Detection,
     pub localization: Vec<Localization>,
     pub dimensions: Vec<Dimensions>,
     /// 1-second speeds, km/h.
     pub speed_kmh: Agreement,
+    /// Localization error against distance from the camera, 10 m bins.
+    pub error_by_distance: Vec<DistanceBin>,
     pub left_out: LeftOut,
     pub camera_frames: usize,
     pub max_distance_m: f64,
+    /// Each matched road user's most-matched track: `(truth id, track id, frames matched)`.
+    pub best_tracks: Vec<(u64, u64, usize)>,
+    pub truth: TruthInfo,
+    pub check_points: Option<CheckPoints>,
     /// The frames the tracking metrics were computed on (for cross-checks with other tools).
     #[serde(skip)]
     pub frames: Vec<MotFrame>,
+    #[serde(skip)]
+    pub matches: Vec<MatchRecord>,
 }
 
 /// The paper's Table 4 (mean, max, std, cm) and Table 5 (length, width, height, %; no heights
@@ -112,7 +205,7 @@ impl Tracks {
         Tracks { by_id }
     }
 
-    fn at(&self, t: f64) -> Vec<(u64, [[f64; 2]; 4])> {
+    fn at(&self, t: f64) -> Vec<(u64, RoadUserClass, [[f64; 2]; 4])> {
         let mut out = Vec::new();
         for (id, rows) in &self.by_id {
             let k = rows.partition_point(|r| r.time_s < t - 1e-9);
@@ -120,7 +213,7 @@ impl Tracks {
                 continue;
             }
             if (rows[k].time_s - t).abs() < 1e-9 {
-                out.push((*id, rows[k].corners_xy));
+                out.push((*id, rows[k].class, rows[k].corners_xy));
                 continue;
             }
             if k == 0 {
@@ -133,7 +226,7 @@ impl Tracks {
                     a.corners_xy[i][j] + (b.corners_xy[i][j] - a.corners_xy[i][j]) * f
                 })
             });
-            out.push((*id, c));
+            out.push((*id, a.class, c));
         }
         out
     }
@@ -243,61 +336,398 @@ pub enum EvalError {
     Missing(String),
 }
 
-/// `<out>/tracks.csv` of a run against the bundle's ground truth, with each camera's exact
-/// masks (the simulator's; they say who is visible) and its calibration under
-/// `<root>/calib/<scene>/`. `frames[c]`: how many frames of camera `c` the run processed.
+/// How the truth's clock is put on the scene's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TimeOffset {
+    /// Seconds added to the truth's times.
+    Fixed(f64),
+    /// Estimated within +-`window_s` ([`estimate_time_offset`]).
+    Estimate { window_s: f64 },
+}
+
+/// What [`evaluate_bundle`] evaluates against, and how.
+#[derive(Clone, Debug)]
+pub struct EvalOptions {
+    /// A ground-truth file instead of the bundle's: the bundle's CSV layout or a geo-trax
+    /// table (told apart by the header).
+    pub gt: Option<std::path::PathBuf>,
+    /// For a geo-trax table: the drone's timestamp at scene time 0 (`YYYY-MM-DD HH:MM:SS.fff`)
+    /// [default: the table's first timestamp].
+    pub clock_origin: Option<String>,
+    pub time_offset: TimeOffset,
+    /// Object-track matching distance, m.
+    pub max_distance_m: f64,
+    pub tracker: crate::tracking::TrackerOptions,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions {
+            gt: None,
+            clock_origin: None,
+            time_offset: TimeOffset::Fixed(0.0),
+            max_distance_m: 2.0,
+            tracker: crate::tracking::TrackerOptions::default(),
+        }
+    }
+}
+
+/// [`evaluate_bundle`]'s result, with what the plots draw.
+pub struct Evaluation {
+    pub accuracy: Accuracy,
+    /// The truth on the scene clock (offset applied).
+    pub truth: Truth,
+    pub rows: Vec<TrackRow>,
+    pub cameras_xy: Vec<[f64; 2]>,
+}
+
+/// A truth file's footprints, on the scene clock before any offset.
+struct LoadedTruth {
+    samples: Vec<crate::domain::FootprintSample>,
+    format: String,
+    /// Road users without a heading.
+    heading_unknown: Vec<TrackId>,
+    /// Road users without a size.
+    size_unknown: Vec<TrackId>,
+    /// The classes the file can hold (a geo-trax table has vehicles only).
+    classes: Vec<RoadUserClass>,
+}
+
+fn read_truth(
+    path: &std::path::Path,
+    bundle: &crate::scene::SceneBundle,
+    anchor_xy: [f64; 2],
+    clock_origin: Option<&str>,
+) -> Result<LoadedTruth, EvalError> {
+    let text = crate::formats::read_text(path)?;
+    let first = text.lines().next().unwrap_or("");
+    if !crate::formats::geotrax::is_geotrax_header(first) {
+        return Ok(LoadedTruth {
+            samples: crate::formats::gt_tracks::parse(&text, path)?,
+            format: "roadtwin ground-truth CSV".into(),
+            heading_unknown: Vec::new(),
+            size_unknown: Vec::new(),
+            classes: RoadUserClass::ALL.to_vec(),
+        });
+    }
+    let rows = crate::formats::geotrax::parse(&text, path)?;
+    let cfg = &bundle.config;
+    let frame = if cfg.crs == "local" {
+        crate::static_stage::crs::WorldFrame::local(cfg.origin)
+    } else {
+        crate::static_stage::crs::WorldFrame::epsg(&cfg.crs, [anchor_xy[0], anchor_xy[1], 0.0])
+    }
+    .map_err(|e| EvalError::Missing(format!("the scene's CRS: {e}")))?;
+    let mut xy = Vec::with_capacity(rows.len());
+    for r in &rows {
+        let p = frame
+            .crs_from_geodetic(&crate::geometry::geodesy::Geodetic {
+                lat_deg: r.lat_deg,
+                lon_deg: r.lon_deg,
+                h_m: 0.0,
+            })
+            .map_err(|e| EvalError::Missing(format!("{}: {e}", path.display())))?;
+        xy.push([p[0], p[1]]);
+    }
+    let origin_s = match clock_origin {
+        Some(o) => crate::formats::geotrax::parse_timestamp_s(o).ok_or_else(|| {
+            EvalError::Missing(format!(
+                "clock origin '{o}' is not YYYY-MM-DD HH:MM:SS[.fff]"
+            ))
+        })?,
+        None => rows
+            .iter()
+            .map(|r| r.timestamp_s)
+            .fold(f64::INFINITY, f64::min),
+    };
+    let u = super::uav::footprints(&rows, &xy, origin_s);
+    Ok(LoadedTruth {
+        samples: u.samples,
+        format: format!(
+            "geo-trax table, clock origin {}",
+            crate::formats::geotrax::format_timestamp(origin_s)
+        ),
+        heading_unknown: u.heading_unknown,
+        size_unknown: u.size_unknown,
+        classes: vec![
+            RoadUserClass::Car,
+            RoadUserClass::Bus,
+            RoadUserClass::Truck,
+            RoadUserClass::Motorcyclist,
+        ],
+    })
+}
+
+/// The offset (s, added to the truth's times) that brings the truth closest to the tracks:
+/// over a grid of 10 ms within +-`window_s`, the mean distance of each road user present to
+/// the nearest track at up to 300 of the scene's frame `times`, each distance capped at
+/// `cap_m` (a road user no track follows adds the same at every offset), refined by a parabola
+/// through the best grid point and its neighbours. Moving road users decide it: a clock `dt`
+/// off moves a road user at speed `v` by `v dt` along its path.
+pub fn estimate_time_offset(
+    rows: &[TrackRow],
+    truth: &Truth,
+    times: &[f64],
+    window_s: f64,
+    cap_m: f64,
+) -> (f64, OffsetSearch) {
+    let tracks = Tracks::new(rows);
+    let step = (times.len() / 300).max(1);
+    let at: Vec<(f64, Vec<[f64; 2]>)> = times
+        .iter()
+        .step_by(step)
+        .map(|&t| (t, tracks.at(t).iter().map(|h| center(&h.2)).collect()))
+        .collect();
+    let ids: Vec<TrackId> = truth.ids().collect();
+    let cost = |dt: f64| {
+        let (mut sum, mut n) = (0.0, 0usize);
+        for (t, hyps) in &at {
+            for id in &ids {
+                let Some(s) = truth.at(*id, t - dt) else {
+                    continue;
+                };
+                let c = s.center_xy();
+                let d = hyps
+                    .iter()
+                    .map(|h| (h[0] - c[0]).hypot(h[1] - c[1]))
+                    .fold(cap_m, f64::min);
+                sum += d;
+                n += 1;
+            }
+        }
+        if n > 0 {
+            sum / n as f64
+        } else {
+            cap_m
+        }
+    };
+    let k = (window_s / 0.01).round() as i64;
+    let grid: Vec<(f64, f64)> = (-k..=k)
+        .map(|i| {
+            let dt = i as f64 * 0.01;
+            (dt, cost(dt))
+        })
+        .collect();
+    let best = (0..grid.len())
+        .min_by(|a, b| grid[*a].1.total_cmp(&grid[*b].1))
+        .unwrap_or(0);
+    let mut dt = grid.get(best).map_or(0.0, |g| g.0);
+    if best > 0 && best + 1 < grid.len() {
+        let (a, b, c) = (grid[best - 1].1, grid[best].1, grid[best + 1].1);
+        let den = a - 2.0 * b + c;
+        if den > 1e-12 {
+            dt += 0.01 * 0.5 * (a - c) / den;
+        }
+    }
+    (
+        dt,
+        OffsetSearch {
+            window_s,
+            cost_at_zero_m: cost(0.0),
+            cost_at_estimate_m: cost(dt),
+        },
+    )
+}
+
+/// `<out>/tracks.csv` of a run against ground truth: the bundle's (`[ground_truth] tracks`) or
+/// `opts.gt`, with each camera's calibration under `<root>/calib/<scene>/`. Who counts as an
+/// object comes from each camera's exact masks (the simulator's: they carry the truth's
+/// identities and visible fractions) when the truth is the bundle's own and every camera has
+/// them, else from projecting the truth's boxes ([`super::uav::frames_from_projection`]).
+/// `frames[c]`: how many frames of camera `c` the run processed. The static stage's checking
+/// points come from `<out>/static/georegistration.json` when it has them.
 pub fn evaluate_bundle(
     bundle: &crate::scene::SceneBundle,
     root: &std::path::Path,
     out: &std::path::Path,
     frames: &[u32],
-    tracker: &crate::tracking::TrackerOptions,
-) -> Result<Accuracy, EvalError> {
+    opts: &EvalOptions,
+) -> Result<Evaluation, EvalError> {
     let cfg = &bundle.config;
-    let gt = cfg
-        .ground_truth
-        .as_ref()
-        .and_then(|g| g.tracks.as_ref())
-        .ok_or_else(|| EvalError::Missing("the scene has no [ground_truth] tracks".into()))?;
-    let truth = Truth::new(&crate::formats::gt_tracks::read(&bundle.resolve(gt))?);
-    let rows = crate::formats::tracks_csv::read(&out.join("tracks.csv"))?;
-    let mut all = Vec::new();
-    let mut left_out = LeftOut::default();
-    for (c, cam) in cfg.cameras.iter().enumerate() {
-        let masks = cam.masks.as_ref().ok_or_else(|| {
-            EvalError::Missing(format!(
-                "camera {} has no masks file with the truth's visibility",
-                cam.name
-            ))
-        })?;
-        let anns = crate::formats::coco::read(&bundle.resolve(masks))?;
+    let tracks_path = out.join("tracks.csv");
+    let rows_all = crate::formats::tracks_csv::read(&tracks_path)?;
+    let mut cals = Vec::new();
+    let mut cameras_xy = Vec::new();
+    for cam in &cfg.cameras {
         let cal = crate::formats::calib_toml::read(
             &crate::calibration::pipeline::calibration_path(root, &cfg.name, &cam.name),
         )?;
+        let centre = cal.camera.center_in_world().coords + cal.world_offset;
+        cameras_xy.push([centre.x, centre.y]);
+        cals.push(cal);
+    }
+    let bundle_gt = cfg
+        .ground_truth
+        .as_ref()
+        .and_then(|g| g.tracks.as_ref())
+        .map(|g| bundle.resolve(g));
+    let gt_path = match (&opts.gt, &bundle_gt) {
+        (Some(p), _) => p.clone(),
+        (None, Some(p)) => p.clone(),
+        (None, None) => {
+            return Err(EvalError::Missing(
+                "the scene has no [ground_truth] tracks: give one with --gt FILE".into(),
+            ))
+        }
+    };
+    let LoadedTruth {
+        mut samples,
+        format,
+        heading_unknown,
+        size_unknown,
+        classes,
+    } = read_truth(
+        &gt_path,
+        bundle,
+        cameras_xy.first().copied().unwrap_or([0.0, 0.0]),
+        opts.clock_origin.as_deref(),
+    )?;
+    // Tracks of classes the truth cannot hold (pedestrians against a vehicles-only table) are
+    // not judged.
+    let rows: Vec<TrackRow> = rows_all
+        .into_iter()
+        .filter(|r| classes.contains(&r.class))
+        .collect();
+    let times: Vec<f64> = {
+        let mut t: Vec<f64> = cfg
+            .cameras
+            .iter()
+            .enumerate()
+            .flat_map(|(c, cam)| {
+                let fps = bundle.camera_fps(cam);
+                (0..frames.get(c).copied().unwrap_or(0)).map(move |f| cam.start_s + f as f64 / fps)
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        t
+    };
+    let (offset, search) = match opts.time_offset {
+        TimeOffset::Fixed(dt) => (dt, None),
+        TimeOffset::Estimate { window_s } => {
+            let (dt, s) = estimate_time_offset(
+                &rows,
+                &Truth::new(&samples),
+                &times,
+                window_s,
+                opts.max_distance_m,
+            );
+            (dt, Some(s))
+        }
+    };
+    for s in &mut samples {
+        s.time_s += offset;
+    }
+    let truth = Truth::new(&samples);
+    let same_as_bundle = bundle_gt
+        .as_ref()
+        .is_some_and(|b| std::fs::canonicalize(b).ok() == std::fs::canonicalize(&gt_path).ok());
+    let use_masks = same_as_bundle && cfg.cameras.iter().all(|c| c.masks.is_some());
+    let mut all = Vec::new();
+    let mut left_out = LeftOut::default();
+    for (c, (cam, cal)) in cfg.cameras.iter().zip(&cals).enumerate() {
         // The run's frame times came from the same rate.
         let fps = bundle.camera_fps(cam);
-        all.extend(frames_from_masks(
-            c,
-            &anns,
-            &cal,
-            &truth,
-            (cam.start_s, fps, frames.get(c).copied().unwrap_or(0)),
-            tracker,
-            &ObjectRule::default(),
-            &mut left_out,
-        ));
+        let clock = (cam.start_s, fps, frames.get(c).copied().unwrap_or(0));
+        if use_masks {
+            let masks = cam.masks.as_ref().expect("checked");
+            let anns = crate::formats::coco::read(&bundle.resolve(masks))?;
+            all.extend(frames_from_masks(
+                c,
+                &anns,
+                cal,
+                &truth,
+                clock,
+                &opts.tracker,
+                &ObjectRule::default(),
+                &mut left_out,
+            ));
+        } else {
+            all.extend(super::uav::frames_from_projection(
+                c,
+                cal,
+                &truth,
+                clock,
+                &opts.tracker,
+                &ObjectRule::default(),
+                &mut left_out,
+            ));
+        }
     }
     all.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
-    Ok(evaluate(&rows, &truth, &all, left_out, 2.0))
+    // Camera frames outside the truth's time span (a drone clip shorter than the video, or
+    // starting later) are not judged.
+    let (t_min, t_max) = samples
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| {
+            (a.min(s.time_s), b.max(s.time_s))
+        });
+    let before = all.len();
+    all.retain(|f| f.time_s >= t_min - 1e-6 && f.time_s <= t_max + 1e-6);
+    let frames_outside = before - all.len();
+    let mut acc = evaluate(
+        &rows,
+        &truth,
+        &all,
+        left_out,
+        opts.max_distance_m,
+        &cameras_xy,
+        &[heading_unknown.as_slice(), size_unknown.as_slice()].concat(),
+    );
+    acc.truth = TruthInfo {
+        file: gt_path.display().to_string(),
+        format,
+        visibility: if use_masks {
+            "the simulator's exact masks".into()
+        } else {
+            "the truth's boxes projected into each camera".into()
+        },
+        time_offset_s: offset,
+        offset_search: search,
+        heading_unknown: heading_unknown.len(),
+        size_unknown: size_unknown.len(),
+        frames_outside,
+    };
+    acc.check_points = read_check_points(&out.join("static/georegistration.json"));
+    Ok(Evaluation {
+        accuracy: acc,
+        truth,
+        rows,
+        cameras_xy,
+    })
 }
 
-/// Evaluates `rows` (a `tracks.csv`) against `truth` over `frames`.
+/// The checking points of a `georegistration.json`, where it has them.
+fn read_check_points(path: &std::path::Path) -> Option<CheckPoints> {
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(path).ok()?).ok()?;
+    let c = v.get("check_points")?;
+    Some(CheckPoints {
+        overall_percent: c.get("overall_relative_error_percent")?.as_f64()?,
+        points: c
+            .get("points")?
+            .as_array()?
+            .iter()
+            .filter_map(|p| {
+                Some((
+                    p.get("name")?.as_str()?.to_string(),
+                    p.get("relative_error_percent")?.as_f64()?,
+                ))
+            })
+            .collect(),
+    })
+}
+
+/// Evaluates `rows` (a `tracks.csv`) against `truth` over `frames`; `cameras_xy[c]`: camera
+/// `c`'s centre on the ground (scene CRS), for the error against distance; `no_corners`: road
+/// users whose truth has no heading (tracked, but out of the localization and dimension
+/// errors).
 pub fn evaluate(
     rows: &[TrackRow],
     truth: &Truth,
     frames: &[FrameTruth],
     left_out: LeftOut,
     max_distance_m: f64,
+    cameras_xy: &[[f64; 2]],
+    no_corners: &[TrackId],
 ) -> Accuracy {
     let tracks = Tracks::new(rows);
     let mut mot_frames = Vec::with_capacity(frames.len());
@@ -320,7 +750,7 @@ pub fn evaluate(
             gt,
             hyp: hyps
                 .iter()
-                .map(|(id, c)| MotObject {
+                .map(|(id, _, c)| MotObject {
                     id: *id,
                     xy: center(c),
                     ignore: false,
@@ -329,37 +759,71 @@ pub fn evaluate(
         });
         hyps_at.push(hyps);
     }
-    let (mot, matches) = evaluate_with_matches(&mot_frames, max_distance_m);
-    // Localization per match; per road user, its tracks by frames matched.
+    let kept = remove_ignored(&mot_frames, max_distance_m);
+    let (mot, matches) = evaluate_kept(&kept, max_distance_m);
+    let hota = hota(&kept, max_distance_m);
+    // Localization and detection per match; per road user, its tracks by frames matched.
     let mut loc: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
     let mut pairs: HashMap<u64, HashMap<u64, usize>> = HashMap::new();
-    for ((f, m), hyps) in frames.iter().zip(&matches).zip(&hyps_at) {
+    let mut det = Detection::default();
+    let mut records = Vec::new();
+    for (((f, m), hyps), k) in frames.iter().zip(&matches).zip(&hyps_at).zip(&kept) {
+        let class_of_hyp = |h: u64| {
+            hyps.iter()
+                .find(|x| x.0 == h)
+                .map_or(RoadUserClass::Car, |x| x.1)
+        };
+        for g in &k.gt {
+            if !m.iter().any(|p| p.0 == g.id) {
+                if let Some(s) = truth.at(TrackId(g.id as u32), f.time_s) {
+                    det.missed[s.class.index()] += 1;
+                }
+            }
+        }
+        for h in &k.hyp {
+            if !m.iter().any(|p| p.1 == h.id) {
+                det.false_positives[class_of_hyp(h.id).index()] += 1;
+            }
+        }
         for (g, h) in m {
-            let (Some(s), Some((_, c))) = (
+            let (Some(s), Some((_, hc, c))) = (
                 truth.at(TrackId(*g as u32), f.time_s),
-                hyps.iter().find(|(id, _)| id == h),
+                hyps.iter().find(|(id, _, _)| id == h),
             ) else {
                 continue;
             };
+            det.confusion[s.class.index()][hc.index()] += 1;
+            if no_corners.contains(&s.id) {
+                continue;
+            }
             let ours: [[f64; 3]; 4] = std::array::from_fn(|i| [c[i][0], c[i][1], 0.0]);
-            loc.entry(s.class.index())
-                .or_default()
-                .push(vertex_error_m(&ours, &s) * 100.0);
+            let error_cm = vertex_error_m(&ours, &s) * 100.0;
+            let sc = s.center_xy();
+            let cam = cameras_xy.get(f.camera).copied().unwrap_or(sc);
+            records.push(MatchRecord {
+                time_s: f.time_s,
+                camera: f.camera,
+                class: s.class,
+                truth_id: *g,
+                track_id: *h,
+                error_cm,
+                distance_m: ((sc[0] - cam[0]).powi(2) + (sc[1] - cam[1]).powi(2)).sqrt(),
+            });
+            loc.entry(s.class.index()).or_default().push(error_cm);
             *pairs.entry(*g).or_default().entry(*h).or_default() += 1;
         }
     }
+    det.finish(mot.matches, mot.hypotheses, mot.objects);
     let localization = loc
         .into_iter()
         .map(|(k, v)| {
-            let n = v.len() as f64;
-            let mean = v.iter().sum::<f64>() / n;
-            let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+            let (mean_cm, std_cm, max_cm) = stats(&v);
             Localization {
                 class: RoadUserClass::ALL[k],
                 n: v.len(),
-                mean_cm: mean,
-                max_cm: v.iter().cloned().fold(0.0, f64::max),
-                std_cm: std,
+                mean_cm,
+                max_cm,
+                std_cm,
             }
         })
         .collect();
@@ -368,13 +832,19 @@ pub fn evaluate(
     let mut speeds = Vec::new();
     let mut gts: Vec<&u64> = pairs.keys().collect();
     gts.sort();
+    let mut best_tracks = Vec::new();
     for g in gts {
-        let Some((h, _)) = pairs[g]
+        let Some((h, n)) = pairs[g]
             .iter()
             .max_by_key(|(h, n)| (**n, std::cmp::Reverse(**h)))
         else {
             continue;
         };
+        best_tracks.push((*g, *h, *n));
+        let id = TrackId(*g as u32);
+        if no_corners.contains(&id) {
+            continue;
+        }
         let Some(rows) = tracks.by_id.get(h) else {
             continue;
         };
@@ -425,23 +895,111 @@ pub fn evaluate(
         .collect();
     Accuracy {
         mot,
+        hota,
+        detection: det,
         localization,
         dimensions,
         speed_kmh: agreement(&speeds),
+        error_by_distance: distance_bins(&records, 10.0),
         left_out,
         camera_frames: frames.len(),
         max_distance_m,
+        best_tracks,
+        truth: TruthInfo::default(),
+        check_points: None,
         frames: mot_frames,
+        matches: records,
+    }
+}
+
+/// Mean, standard deviation and maximum of `v`.
+fn stats(v: &[f64]) -> (f64, f64, f64) {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+    (mean, std, v.iter().cloned().fold(0.0, f64::max))
+}
+
+fn distance_bins(records: &[MatchRecord], width_m: f64) -> Vec<DistanceBin> {
+    let mut bins: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+    for r in records {
+        bins.entry((r.distance_m / width_m).floor() as usize)
+            .or_default()
+            .push(r.error_cm);
+    }
+    bins.into_iter()
+        .map(|(k, v)| {
+            let (mean_cm, std_cm, max_cm) = stats(&v);
+            DistanceBin {
+                from_m: k as f64 * width_m,
+                to_m: (k + 1) as f64 * width_m,
+                n: v.len(),
+                mean_cm,
+                std_cm,
+                max_cm,
+            }
+        })
+        .collect()
+}
+
+impl Detection {
+    fn finish(&mut self, matches: usize, hypotheses: usize, objects: usize) {
+        let ratio = |a: usize, b: usize| if b > 0 { a as f64 / b as f64 } else { f64::NAN };
+        self.precision = ratio(matches, hypotheses);
+        self.recall = ratio(matches, objects);
+        for c in 0..6 {
+            let tp = self.confusion[c][c];
+            let truths: usize = self.confusion[c].iter().sum::<usize>() + self.missed[c];
+            let estimates: usize =
+                (0..6).map(|t| self.confusion[t][c]).sum::<usize>() + self.false_positives[c];
+            self.recall_by_class[c] = ratio(tp, truths);
+            self.precision_by_class[c] = ratio(tp, estimates);
+        }
     }
 }
 
 impl Accuracy {
-    /// The headline table: tracking, then the paper's Tables 4 and 5 beside its figures.
+    /// The headline table: tracking, detection, speeds, then the paper's Tables 4 and 5 beside
+    /// its figures, the error against distance and the checking points (Table 3).
     pub fn to_text(&self) -> String {
         use std::fmt::Write;
         let mut s = String::new();
         let m = &self.mot;
         let lo = &self.left_out;
+        let t = &self.truth;
+        if !t.file.is_empty() {
+            let _ = writeln!(
+                s,
+                "Truth: {} ({}); objects by {}; truth times shifted by {:+.3} s{}{}{}.",
+                t.file,
+                t.format,
+                t.visibility,
+                t.time_offset_s,
+                match &t.offset_search {
+                    Some(o) => format!(
+                        " (estimated within +-{} s: mean distance to the nearest track {:.2} m at 0, {:.2} m at the estimate)",
+                        o.window_s, o.cost_at_zero_m, o.cost_at_estimate_m
+                    ),
+                    None => String::new(),
+                },
+                if t.heading_unknown + t.size_unknown > 0 {
+                    format!(
+                        "; left out of Tables 4 and 5: {} road users that never move (the truth has no heading), {} without a size in the truth",
+                        t.heading_unknown, t.size_unknown
+                    )
+                } else {
+                    String::new()
+                },
+                if t.frames_outside > 0 {
+                    format!(
+                        "; {} camera frames outside the truth's time span not judged",
+                        t.frames_outside
+                    )
+                } else {
+                    String::new()
+                }
+            );
+        }
         let _ = writeln!(
             s,
             "Accuracy against the ground truth over {} camera frames (objects: road users mostly visible, not truncated, within the tracker's range; left out: {} hidden, {} truncated, {} small, {} out of range, {} not in that camera's view; matched within {} m):",
@@ -449,8 +1007,28 @@ impl Accuracy {
         );
         let _ = writeln!(
             s,
-            "  tracking: MOTA {:.1} %, IDF1 {:.1} %, {} identity switches over {} road users, {} mostly tracked / {} mostly lost, MOTP {:.2} m",
-            100.0 * m.mota, 100.0 * m.idf1, m.id_switches, m.gt_ids, m.mostly_tracked, m.mostly_lost, m.motp_m
+            "  tracking: MOTA {:.1} %, IDF1 {:.1} %, HOTA {:.1} % (DetA {:.1} %, AssA {:.1} %, LocA {:.1} %), {} identity switches over {} road users, {} mostly tracked / {} mostly lost, MOTP {:.2} m",
+            100.0 * m.mota,
+            100.0 * m.idf1,
+            100.0 * self.hota.hota,
+            100.0 * self.hota.deta,
+            100.0 * self.hota.assa,
+            100.0 * self.hota.loca,
+            m.id_switches,
+            m.gt_ids,
+            m.mostly_tracked,
+            m.mostly_lost,
+            m.motp_m
+        );
+        let d = &self.detection;
+        let _ = writeln!(
+            s,
+            "  detection: precision {:.1} %, recall {:.1} % ({} matches, {} false positives, {} misses)",
+            100.0 * d.precision,
+            100.0 * d.recall,
+            m.matches,
+            m.false_positives,
+            m.misses
         );
         let sp = &self.speed_kmh;
         let _ = writeln!(
@@ -458,6 +1036,45 @@ impl Accuracy {
             "  speed (1-second samples, Chen et al.): RMSE {:.2} km/h, MAE {:.2} km/h, r {:.3} over {} samples",
             sp.rmse, sp.mae, sp.pearson_r, sp.n
         );
+        let _ = writeln!(
+            s,
+            "  detection by class (Fig. 18): rows the truth, columns the twin's class"
+        );
+        let _ = write!(s, "  {:<14}", "");
+        for c in RoadUserClass::ALL {
+            let _ = write!(s, " {:>12}", c.name());
+        }
+        let _ = writeln!(s, " {:>8} {:>9} {:>7}", "missed", "precision", "recall");
+        let pct = |x: f64| {
+            if x.is_nan() {
+                "-".to_string()
+            } else {
+                format!("{:.1}", 100.0 * x)
+            }
+        };
+        for (r, c) in RoadUserClass::ALL.iter().enumerate() {
+            if d.confusion[r].iter().sum::<usize>() + d.missed[r] == 0
+                && (0..6).map(|t| d.confusion[t][r]).sum::<usize>() + d.false_positives[r] == 0
+            {
+                continue;
+            }
+            let _ = write!(s, "  {:<14}", c.name());
+            for k in 0..6 {
+                let _ = write!(s, " {:>12}", d.confusion[r][k]);
+            }
+            let _ = writeln!(
+                s,
+                " {:>8} {:>9} {:>7}",
+                d.missed[r],
+                pct(d.precision_by_class[r]),
+                pct(d.recall_by_class[r])
+            );
+        }
+        let _ = write!(s, "  {:<14}", "false positive");
+        for k in 0..6 {
+            let _ = write!(s, " {:>12}", d.false_positives[k]);
+        }
+        let _ = writeln!(s);
         let _ = writeln!(
             s,
             "  localization error, cm (Table 4)          this twin               Lu & Dai 2023"
@@ -498,17 +1115,56 @@ impl Accuracy {
             } else {
                 format!("{:.1}", p[2])
             };
+            // A UAV table has no heights.
+            let our_h = if d.height_pct.is_nan() {
+                "-".to_string()
+            } else {
+                format!("{:.1}", d.height_pct)
+            };
             let _ = writeln!(
                 s,
-                "  {:<14} {:>7} {:>7.1} {:>7.1} {:>7.1}   {:>7.1} {:>7.1} {:>7}",
+                "  {:<14} {:>7} {:>7.1} {:>7.1} {:>7}   {:>7.1} {:>7.1} {:>7}",
                 d.class.name(),
                 d.n,
                 d.length_pct,
                 d.width_pct,
-                d.height_pct,
+                our_h,
                 p[0],
                 p[1],
                 ph
+            );
+        }
+        let _ = writeln!(
+            s,
+            "  localization error against ground distance from the camera, cm"
+        );
+        let _ = writeln!(
+            s,
+            "  {:<14} {:>7} {:>7} {:>7} {:>7}",
+            "distance, m", "n", "mean", "std", "max"
+        );
+        for b in &self.error_by_distance {
+            let _ = writeln!(
+                s,
+                "  {:<14} {:>7} {:>7.1} {:>7.1} {:>7.1}",
+                format!("{:.0}-{:.0}", b.from_m, b.to_m),
+                b.n,
+                b.mean_cm,
+                b.std_cm,
+                b.max_cm
+            );
+        }
+        if let Some(cp) = &self.check_points {
+            let _ = writeln!(
+                s,
+                "  checking points, relative dimension error (Table 3): {:.3} % overall (Lu & Dai 2023: {:.2} %); {}",
+                cp.overall_percent,
+                PAPER_TABLE3_OVERALL_PERCENT,
+                cp.points
+                    .iter()
+                    .map(|(n, e)| format!("{n} {e:.3} %"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
         }
         s
@@ -568,7 +1224,15 @@ mod tests {
     #[test]
     fn a_perfect_twin_scores_perfectly_and_an_offset_one_by_its_offset() {
         let (truth, rows, frames) = truth_and_rows([0.0, 0.0]);
-        let a = evaluate(&rows, &truth, &frames, LeftOut::default(), 2.0);
+        let a = evaluate(
+            &rows,
+            &truth,
+            &frames,
+            LeftOut::default(),
+            2.0,
+            &[[0.0, 5.0]],
+            &[],
+        );
         assert_eq!(a.mot.mota, 1.0);
         assert_eq!(a.mot.idf1, 1.0);
         assert_eq!(a.localization.len(), 1);
@@ -576,10 +1240,26 @@ mod tests {
         assert!(a.dimensions[0].length_pct < 1e-9 && a.dimensions[0].height_pct < 1e-9);
         assert!(a.speed_kmh.rmse < 1e-9, "{:?}", a.speed_kmh);
         assert_eq!(a.speed_kmh.n, 3);
+        assert!((a.hota.hota - 1.0).abs() < 1e-12, "{:?}", a.hota);
+        assert_eq!((a.detection.precision, a.detection.recall), (1.0, 1.0));
+        assert_eq!(a.detection.confusion[0][0], 31);
+        assert_eq!(a.detection.recall_by_class[0], 1.0);
+        // The car passes the camera at (0, 5): 0-30 m away, three 10 m bins of zero error.
+        assert_eq!(a.error_by_distance.len(), 4);
+        assert_eq!(a.error_by_distance.iter().map(|b| b.n).sum::<usize>(), 31);
+        assert!(a.error_by_distance.iter().all(|b| b.max_cm < 1e-9));
 
         // Moved by (0.3, 0.4) m: every vertex 50 cm off.
         let (truth, rows, frames) = truth_and_rows([0.3, 0.4]);
-        let a = evaluate(&rows, &truth, &frames, LeftOut::default(), 2.0);
+        let a = evaluate(
+            &rows,
+            &truth,
+            &frames,
+            LeftOut::default(),
+            2.0,
+            &[[0.0, 5.0]],
+            &[],
+        );
         assert_eq!(a.mot.mota, 1.0);
         let l = &a.localization[0];
         assert!(
@@ -587,6 +1267,32 @@ mod tests {
             "{l:?}"
         );
         assert!(l.std_cm < 1e-6);
+        assert!(a
+            .error_by_distance
+            .iter()
+            .all(|b| (b.mean_cm - 50.0).abs() < 1e-6));
         assert!((a.mot.motp_m - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_known_clock_offset_is_recovered() {
+        // The truth's clock runs 0.23 s early: the track at scene time t is where the truth
+        // says the car is at t - 0.23 (2.3 m behind at 10 m/s), so +0.23 s must be added to
+        // the truth's times.
+        let (truth, mut rows, _) = truth_and_rows([0.0, 0.0]);
+        for r in &mut rows {
+            let dx = -10.0 * 0.23;
+            r.xyz[0] += dx;
+            for c in &mut r.corners_xy {
+                c[0] += dx;
+            }
+        }
+        let times: Vec<f64> = rows.iter().map(|r| r.time_s).collect();
+        let (dt, search) = estimate_time_offset(&rows, &truth, &times, 1.0, 2.0);
+        assert!((dt - 0.23).abs() < 2e-3, "{dt}");
+        assert!(
+            search.cost_at_estimate_m < 0.01 && search.cost_at_zero_m >= 2.0,
+            "{search:?}"
+        );
     }
 }

@@ -9,6 +9,7 @@ pub mod calib_toml;
 pub mod coco;
 pub mod colmap;
 pub mod gcp_list;
+pub mod geotrax;
 pub mod gt_tracks;
 pub mod intrinsics;
 pub mod las;

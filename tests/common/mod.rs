@@ -122,6 +122,7 @@ impl Drop for Simulated {
 pub fn cross_check_with_motmetrics(
     frames: &[roadtwin::eval::mot::MotFrame],
     ours: &roadtwin::eval::mot::MotSummary,
+    ours_hota: &roadtwin::eval::hota::Hota,
     max_distance_m: f64,
 ) {
     let Some(python) = std::env::var_os("ROADTWIN_PYTHON") else {
@@ -181,4 +182,29 @@ pub fn cross_check_with_motmetrics(
         "IDF1 {idf1} vs {}",
         ours.idf1
     );
+    // TrackEval's HOTA (tools/setup.sh --test installs it; CI always has it).
+    let Some(hota) = v["hota"].as_f64() else {
+        panic!(
+            "trackeval is not installed in ROADTWIN_PYTHON's environment (tools/setup.sh --test)"
+        );
+    };
+    println!(
+        "TrackEval: HOTA {:.3} % DetA {:.3} % AssA {:.3} % (ours {:.3} % {:.3} % {:.3} %)",
+        hota * 100.0,
+        v["deta"].as_f64().unwrap() * 100.0,
+        v["assa"].as_f64().unwrap() * 100.0,
+        ours_hota.hota * 100.0,
+        ours_hota.deta * 100.0,
+        ours_hota.assa * 100.0
+    );
+    for (name, theirs, ours) in [
+        ("HOTA", hota, ours_hota.hota),
+        ("DetA", v["deta"].as_f64().unwrap(), ours_hota.deta),
+        ("AssA", v["assa"].as_f64().unwrap(), ours_hota.assa),
+    ] {
+        assert!(
+            (theirs - ours).abs() * 100.0 <= 0.1,
+            "{name} {theirs} vs {ours}"
+        );
+    }
 }
