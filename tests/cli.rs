@@ -29,6 +29,8 @@ fn every_verb_has_an_example() {
         "calibrate-vps",
         "masks",
         "fit-scales",
+        "run",
+        "eval",
         "demo",
     ] {
         let o = roadtwin(&[verb, "--help"]);

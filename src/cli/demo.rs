@@ -140,5 +140,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     println!(
         "  accuracy.json      the accuracy table above (tracks.csv against the simulator's truth)"
     );
+    println!(
+        "  eval/              report.md (the table, the plots, each metric's definition), report.json, error_histograms.png, error_vs_distance.png, speeds.png, birds_eye.png (any image viewer)"
+    );
     Ok(ExitCode::SUCCESS)
 }

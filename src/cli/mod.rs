@@ -68,7 +68,7 @@ enum Verb {
     Run(run::Args),
     /// A run's tracks.csv against the scene's ground truth: tracking, localization and size errors (the paper's Tables 4 and 5), speeds.
     #[command(
-        after_help = "Example:\n  roadtwin eval out/demo/bundle --out out/demo\n  (writes out/demo/eval/report.md and report.json)"
+        after_help = "Examples:\n  roadtwin eval out/demo/bundle --out out/demo\n  roadtwin eval site/ --gt drone/U_video_cut.csv --clock-origin \"2022-10-07 17:52:13.500\" --time-offset auto\n  (writes <out>/eval/report.md, report.json and the plots: error_histograms.png, error_vs_distance.png, speeds.png, birds_eye.png)"
     )]
     Eval(eval::Args),
     /// Simulate the default scene into out/demo/ and run every stage on it.

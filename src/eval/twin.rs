@@ -128,8 +128,13 @@ pub struct TruthInfo {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct OffsetSearch {
     pub window_s: f64,
+    /// The offset with the least cost.
+    pub best_s: f64,
     pub cost_at_zero_m: f64,
     pub cost_at_estimate_m: f64,
+    /// Whether `best_s` was applied: only when it brings the truth at least 1 cm and 2 %
+    /// closer to the tracks than no offset does (a flat cost says the tracks cannot tell).
+    pub applied: bool,
 }
 
 /// The static stage's checking points (the paper's Table 3), from `static/georegistration.json`.
@@ -463,7 +468,9 @@ fn read_truth(
 /// the nearest track at up to 300 of the scene's frame `times`, each distance capped at
 /// `cap_m` (a road user no track follows adds the same at every offset), refined by a parabola
 /// through the best grid point and its neighbours. Moving road users decide it: a clock `dt`
-/// off moves a road user at speed `v` by `v dt` along its path.
+/// off moves a road user at speed `v` by `v dt` along its path. Where the best offset improves
+/// the cost by less than 1 cm or 2 %, the tracks cannot tell and 0 is returned (the search's
+/// figures still say what was found).
 pub fn estimate_time_offset(
     rows: &[TrackRow],
     truth: &Truth,
@@ -519,12 +526,16 @@ pub fn estimate_time_offset(
             dt += 0.01 * 0.5 * (a - c) / den;
         }
     }
+    let (c0, c1) = (cost(0.0), cost(dt));
+    let applied = c0 - c1 >= 0.01 && c0 - c1 >= 0.02 * c0;
     (
-        dt,
+        if applied { dt } else { 0.0 },
         OffsetSearch {
             window_s,
-            cost_at_zero_m: cost(0.0),
-            cost_at_estimate_m: cost(dt),
+            best_s: dt,
+            cost_at_zero_m: c0,
+            cost_at_estimate_m: c1,
+            applied,
         },
     )
 }
@@ -664,6 +675,20 @@ pub fn evaluate_bundle(
     let before = all.len();
     all.retain(|f| f.time_s >= t_min - 1e-6 && f.time_s <= t_max + 1e-6);
     let frames_outside = before - all.len();
+    let objects = all
+        .iter()
+        .map(|f| f.shown.iter().filter(|s| s.1).count())
+        .sum::<usize>();
+    if objects == 0 {
+        return Err(EvalError::Missing(format!(
+            "none of the {} road users of {} is ever an object in a camera frame of the run ({} frames judged, {} outside the truth's time span): is it this scene's truth, in its CRS ({}), on its clock?",
+            truth.ids().count(),
+            gt_path.display(),
+            all.len(),
+            frames_outside,
+            cfg.crs
+        )));
+    }
     let mut acc = evaluate(
         &rows,
         &truth,
@@ -976,9 +1001,13 @@ impl Accuracy {
                 t.visibility,
                 t.time_offset_s,
                 match &t.offset_search {
-                    Some(o) => format!(
+                    Some(o) if o.applied => format!(
                         " (estimated within +-{} s: mean distance to the nearest track {:.2} m at 0, {:.2} m at the estimate)",
                         o.window_s, o.cost_at_zero_m, o.cost_at_estimate_m
+                    ),
+                    Some(o) => format!(
+                        " (the estimate within +-{} s, {:+.3} s, was not applied: it brings the truth only from {:.3} m to {:.3} m of the nearest track, too little to tell)",
+                        o.window_s, o.best_s, o.cost_at_zero_m, o.cost_at_estimate_m
                     ),
                     None => String::new(),
                 },
