@@ -208,6 +208,7 @@ fn tiny_models_decode_to_the_designed_instances() {
         width: w,
         height: h,
         bgr: &grey,
+        half_bgr: None,
     };
     for with_masks in [true, false] {
         let mut model =
@@ -262,6 +263,7 @@ fn tiny_models_decode_to_the_designed_instances() {
             width: w,
             height: h,
             bgr: &with_car,
+            half_bgr: None,
         })
         .unwrap();
     assert_eq!(
@@ -319,6 +321,7 @@ fn compare_with_reference(
             width: w,
             height: h,
             bgr: &bgr,
+            half_bgr: None,
         })
         .unwrap();
     println!(

@@ -4,6 +4,7 @@
 //! that every error names the file, the line (or JSON path) and the offending value.
 
 pub mod atomic;
+pub mod avi;
 pub mod brno_json;
 pub mod calib_toml;
 pub mod coco;

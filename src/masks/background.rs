@@ -756,6 +756,14 @@ impl BackgroundModel {
 }
 
 impl MaskSource for BackgroundModel {
+    fn half_frames_suffice(&self) -> bool {
+        // The half-size decode rounds up; the model's half size rounds down: the same for even
+        // sizes only.
+        self.opts.scale == ProcessingScale::Half
+            && self.size.0.div_ceil(2) == self.proc.0
+            && self.size.1.div_ceil(2) == self.proc.1
+    }
+
     fn describe(&self) -> String {
         format!(
             "background model (MOG2, {:?} resolution, {})",
@@ -779,7 +787,25 @@ impl MaskSource for BackgroundModel {
                 ),
             });
         }
-        let small = self.to_processing(frame.bgr)?;
+        let small = match frame.half_bgr {
+            // Decoded at half size already: no full frame, no resize.
+            Some(half)
+                if self.opts.scale == ProcessingScale::Half
+                    && half.len() == (self.proc.0 * self.proc.1 * 3) as usize =>
+            {
+                let m = Mat::new_rows_cols_with_data(
+                    self.proc.1 as i32,
+                    (self.proc.0 * 3) as i32,
+                    half,
+                )
+                .map_err(cv_err)?;
+                m.reshape(3, self.proc.1 as i32)
+                    .map_err(cv_err)?
+                    .try_clone()
+                    .map_err(cv_err)?
+            }
+            _ => self.to_processing(frame.bgr)?,
+        };
         let blobs = if self.frames == 0 {
             // Nothing to compare with yet: the first frame starts the model.
             self.classify(&small, 1.0)?;

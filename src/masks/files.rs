@@ -268,6 +268,7 @@ mod tests {
             width: w,
             height: h,
             bgr: &[],
+            half_bgr: None,
         }
     }
 

@@ -248,7 +248,12 @@ pub struct FrameRef<'a> {
     pub index: FrameIdx,
     pub width: u32,
     pub height: u32,
+    /// The frame, packed BGR, `width` x `height`; empty when only `half_bgr` was decoded (for
+    /// a source whose [`MaskSource::half_frames_suffice`]).
     pub bgr: &'a [u8],
+    /// The frame at half size (`width.div_ceil(2)` x `height.div_ceil(2)`), when the decoder
+    /// produced it directly (Motion-JPEG decoded at 1/2 from the DCT).
+    pub half_bgr: Option<&'a [u8]>,
 }
 
 /// Anything that yields road-user instances frame by frame. Frames come in order, each once.
@@ -258,6 +263,11 @@ pub trait MaskSource {
     /// Whether the source looks at pixels (mask files do not: video decoding can be skipped).
     fn needs_pixels(&self) -> bool {
         true
+    }
+    /// Whether a half-size frame ([`FrameRef::half_bgr`]) is all the source needs (the
+    /// background model at half scale): the full frame then need not be decoded.
+    fn half_frames_suffice(&self) -> bool {
+        false
     }
     /// The instances of one frame.
     fn instances(&mut self, frame: &FrameRef) -> Result<Vec<Instance>, MaskError>;
@@ -648,6 +658,7 @@ mod tests {
             width: w,
             height: h,
             bgr: &bgr,
+            half_bgr: None,
         };
         let out = filter.apply(
             &frame,

@@ -109,6 +109,7 @@ pub fn run(
             width: w,
             height: h,
             bgr,
+            half_bgr: None,
         };
         let t0 = Instant::now();
         let instances = filter.apply(&frame, source.instances(&frame)?)?;

@@ -275,6 +275,7 @@ pub fn run(
             width: w,
             height: h,
             bgr: &[],
+            half_bgr: None,
         })?;
         let out = stage.frame(c, f, t, &instances);
         on_frame(&out);

@@ -230,11 +230,19 @@ fn camera_thread(job: CamJob, tx: mpsc::SyncSender<CamMsg>) {
     let fail = |m: String| {
         let _ = tx.send(CamMsg::Failed(m));
     };
-    let mut video = match VideoSource::open(&job.video) {
-        Ok(v) => v,
+    // Motion-JPEG AVI is decoded by libjpeg-turbo (at half size straight from the DCT when
+    // the mask source works at half size and the preview is no larger); anything else by
+    // OpenCV.
+    let mut video = match crate::formats::avi::MjpegAvi::open(&job.video) {
+        Ok(Some(m)) => Decoder::Mjpeg(m),
+        Ok(None) => match VideoSource::open(&job.video) {
+            Ok(v) => Decoder::Cv(v),
+            Err(e) => return fail(e.to_string()),
+        },
         Err(e) => return fail(e.to_string()),
     };
-    let (w, h) = (video.info.width_px, video.info.height_px);
+    let info = video.info().clone();
+    let (w, h) = (info.width_px, info.height_px);
     let i = &job.calibration.camera.intrinsics;
     if (w, h) != (i.width_px, i.height_px) {
         return fail(format!(
@@ -254,14 +262,21 @@ fn camera_thread(job: CamJob, tx: mpsc::SyncSender<CamMsg>) {
         Ok(s) => s,
         Err(e) => return fail(e.to_string()),
     };
-    let expected = video.info.frame_count;
+    let half = matches!(video, Decoder::Mjpeg(_))
+        && source.half_frames_suffice()
+        && job.preview.is_none_or(|(s, _)| s <= 0.5);
+    let expected = info.frame_count;
     let mut f = 0u32;
     loop {
         if job.max_frames.is_some_and(|m| f >= m) {
             break;
         }
         let t0 = Instant::now();
-        let bgr = match video.next_bgr() {
+        let decoded = match &mut video {
+            Decoder::Cv(v) => v.next_bgr().map(|o| o.map(|b| (b, w, h))),
+            Decoder::Mjpeg(m) => m.next_bgr(if half { 2 } else { 1 }),
+        };
+        let (pixels, pw, ph) = match decoded {
             Ok(Some(b)) => b,
             Ok(None) => {
                 if expected > 0 && (f as u64) < expected {
@@ -284,7 +299,8 @@ fn camera_thread(job: CamJob, tx: mpsc::SyncSender<CamMsg>) {
             index: crate::domain::FrameIdx(f),
             width: w,
             height: h,
-            bgr,
+            bgr: if half { &[] } else { pixels },
+            half_bgr: half.then_some(pixels),
         };
         let t1 = Instant::now();
         let instances = match source
@@ -297,7 +313,7 @@ fn camera_thread(job: CamJob, tx: mpsc::SyncSender<CamMsg>) {
         let masks_s = t1.elapsed().as_secs_f64();
         let t2 = Instant::now();
         let jpeg = job.preview.and_then(|(s, q)| {
-            crate::formats::video::reduced_jpeg(bgr, w, h, s, q)
+            crate::formats::video::reduced_jpeg(pixels, pw, ph, s * w as f64 / pw as f64, q)
                 .ok()
                 .flatten()
         });
@@ -316,6 +332,21 @@ fn camera_thread(job: CamJob, tx: mpsc::SyncSender<CamMsg>) {
             return; // the main thread stopped
         }
         f += 1;
+    }
+}
+
+/// A camera's video reader.
+enum Decoder {
+    Cv(VideoSource),
+    Mjpeg(crate::formats::avi::MjpegAvi),
+}
+
+impl Decoder {
+    fn info(&self) -> &crate::formats::video::VideoInfo {
+        match self {
+            Decoder::Cv(v) => &v.info,
+            Decoder::Mjpeg(m) => &m.info,
+        }
     }
 }
 
