@@ -251,6 +251,35 @@ pub struct ObjectRule {
     pub min_area_px: u64,
 }
 
+impl ObjectRule {
+    /// Whether a road user in a camera frame is an object: at least `min_visible` of it
+    /// visible, not truncated, at least `min_area_px`, its position noise (`sigma_m`) within
+    /// `max_sigma_m`; a road user left out is counted in `left_out` under its first failing
+    /// test.
+    pub fn judge(
+        &self,
+        (visible, truncated, area_px): (f64, bool, f64),
+        (sigma_m, max_sigma_m): (f64, f64),
+        left_out: &mut LeftOut,
+    ) -> bool {
+        if visible < self.min_visible {
+            left_out.hidden += 1;
+            false
+        } else if truncated {
+            left_out.truncated += 1;
+            false
+        } else if area_px < self.min_area_px as f64 {
+            left_out.small += 1;
+            false
+        } else if sigma_m > max_sigma_m {
+            left_out.out_of_range += 1;
+            false
+        } else {
+            true
+        }
+    }
+}
+
 impl Default for ObjectRule {
     fn default() -> Self {
         ObjectRule {
@@ -301,21 +330,15 @@ pub fn frames_from_masks(
                 tracker.pixel_sigma_px,
                 tracker.min_position_sigma_m,
             ));
-            let ok = if a.visible_fraction.unwrap_or(1.0) < rule.min_visible {
-                left_out.hidden += 1;
-                false
-            } else if a.truncated.unwrap_or(false) {
-                left_out.truncated += 1;
-                false
-            } else if area < rule.min_area_px {
-                left_out.small += 1;
-                false
-            } else if sigma > tracker.max_position_sigma_m {
-                left_out.out_of_range += 1;
-                false
-            } else {
-                true
-            };
+            let ok = rule.judge(
+                (
+                    a.visible_fraction.unwrap_or(1.0),
+                    a.truncated.unwrap_or(false),
+                    area as f64,
+                ),
+                (sigma, tracker.max_position_sigma_m),
+                left_out,
+            );
             shown.push((id, ok));
         }
         left_out.not_shown += truth

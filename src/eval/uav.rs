@@ -258,21 +258,11 @@ pub fn frames_from_projection(
             } else {
                 0.0
             };
-            let ok = if visible < rule.min_visible {
-                left_out.hidden += 1;
-                false
-            } else if a.cut {
-                left_out.truncated += 1;
-                false
-            } else if area_px < rule.min_area_px as f64 {
-                left_out.small += 1;
-                false
-            } else if a.sigma > tracker.max_position_sigma_m {
-                left_out.out_of_range += 1;
-                false
-            } else {
-                true
-            };
+            let ok = rule.judge(
+                (visible, a.cut, area_px),
+                (a.sigma, tracker.max_position_sigma_m),
+                left_out,
+            );
             shown.push((a.id, ok));
         }
         out.push(FrameTruth {
