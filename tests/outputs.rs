@@ -59,6 +59,37 @@ fn check(kind: &str, args: &[&Path], expect: &serde_json::Value) -> Option<serde
 }
 
 /// The Khronos validator's report (errors, warnings, infos, hints).
+/// What three.js's GLTFLoader builds from a .glb (tools/three_load.mjs), or `None` (with a note)
+/// where node or three is missing outside CI.
+fn load_with_three(path: &Path) -> Option<serde_json::Value> {
+    let ok = Command::new("node")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success())
+        && repo().join("tools/node_modules/three").is_dir();
+    if !ok {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "node or tools/node_modules/three is missing in CI"
+        );
+        eprintln!("skipping three.js's GLTFLoader: run tools/setup.sh");
+        return None;
+    }
+    let out = Command::new("node")
+        .arg(repo().join("tools/three_load.mjs"))
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    println!("three.js GLTFLoader: {r}");
+    Some(r)
+}
+
 fn validate_gltf(path: &Path) -> Option<serde_json::Value> {
     let node = match Command::new("node").arg("--version").output() {
         Ok(o) if o.status.success() => "node",
@@ -740,6 +771,22 @@ fn run_writes_a_twin_its_consumers_read() {
     let g = s.glb.as_ref().unwrap();
     assert_eq!(g.nodes, g.road_users + 2 + 1 + 1);
     validate_gltf(&out.join("scene.glb"));
+    // three.js's GLTFLoader (what three.js-based viewers use) builds the same scene.
+    if let Some(t) = load_with_three(&out.join("scene.glb")) {
+        assert_eq!(t["meshes"].as_u64(), Some(g.road_users as u64), "{t}");
+        assert_eq!(t["points"].as_u64(), Some(g.points as u64), "{t}");
+        assert_eq!(t["cameras"].as_u64(), Some(2), "{t}");
+        assert_eq!(t["animations"].as_array().map(Vec::len), Some(1), "{t}");
+        assert!(
+            t["animations"][0]["duration"].as_f64().unwrap() > 2.0,
+            "{t}"
+        );
+        assert!(t["extras"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|k| k == "georeference"));
+    }
     let st = roadtwin::static_stage::pipeline::run(&bundle, &Default::default()).unwrap();
     let o = st.frame.enu.origin;
     // The static stage's cache gives the computed result back exactly.
