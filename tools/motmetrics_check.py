@@ -41,8 +41,12 @@ def main():
 
 
 def trackeval_hota(frames, max_d):
+    # trackeval's package import reports its datasets' missing dependencies (pycocotools,
+    # OpenCV: not installed, not needed for HOTA) on stdout, which carries our JSON.
+    import contextlib
     try:
-        from trackeval.metrics import HOTA
+        with contextlib.redirect_stdout(sys.stderr):
+            from trackeval.metrics import HOTA
     except ImportError:
         return {}
     n = max(frames) + 1 if frames else 0
@@ -60,7 +64,8 @@ def trackeval_hota(frames, max_d):
         data["num_gt_dets"] += len(fr["gt"])
         data["num_tracker_dets"] += len(fr["hyp"])
     data["num_gt_ids"], data["num_tracker_ids"] = len(gt_map), len(hyp_map)
-    r = HOTA().eval_sequence(data)
+    with contextlib.redirect_stdout(sys.stderr):
+        r = HOTA().eval_sequence(data)
     return {k.lower(): float(np.mean(r[k])) for k in ("HOTA", "DetA", "AssA", "LocA")}
 
 
