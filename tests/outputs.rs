@@ -58,25 +58,24 @@ fn check(kind: &str, args: &[&Path], expect: &serde_json::Value) -> Option<serde
     Some(found)
 }
 
-/// The Khronos validator's report (errors, warnings, infos, hints).
-/// What three.js's GLTFLoader builds from a .glb (tools/three_load.mjs), or `None` (with a note)
-/// where node or three is missing outside CI.
-fn load_with_three(path: &Path) -> Option<serde_json::Value> {
-    let ok = Command::new("node")
+/// Runs `tools/<script> <path>` with node and parses its JSON output; `None` (with a note) where
+/// node or `tools/node_modules/<package>` is missing outside CI (in CI that fails).
+fn node_tool(script: &str, package: &str, path: &Path) -> Option<serde_json::Value> {
+    let node_ok = Command::new("node")
         .arg("--version")
         .output()
-        .is_ok_and(|o| o.status.success())
-        && repo().join("tools/node_modules/three").is_dir();
-    if !ok {
+        .is_ok_and(|o| o.status.success());
+    let package_ok = repo().join("tools/node_modules").join(package).is_dir();
+    if !(node_ok && package_ok) {
         assert!(
             std::env::var_os("CI").is_none(),
-            "node or tools/node_modules/three is missing in CI"
+            "node or tools/node_modules/{package} is missing: CI must run {script}"
         );
-        eprintln!("skipping three.js's GLTFLoader: run tools/setup.sh");
+        eprintln!("skipping {script}: node or tools/node_modules/{package} is missing (run tools/setup.sh)");
         return None;
     }
     let out = Command::new("node")
-        .arg(repo().join("tools/three_load.mjs"))
+        .arg(repo().join("tools").join(script))
         .arg(path)
         .output()
         .unwrap();
@@ -85,41 +84,19 @@ fn load_with_three(path: &Path) -> Option<serde_json::Value> {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    Some(serde_json::from_slice(&out.stdout).unwrap())
+}
+
+/// What three.js's GLTFLoader builds from a .glb (tools/three_load.mjs).
+fn load_with_three(path: &Path) -> Option<serde_json::Value> {
+    let r = node_tool("three_load.mjs", "three", path)?;
     println!("three.js GLTFLoader: {r}");
     Some(r)
 }
 
+/// The Khronos validator's report (errors, warnings, infos, hints).
 fn validate_gltf(path: &Path) -> Option<serde_json::Value> {
-    let node = match Command::new("node").arg("--version").output() {
-        Ok(o) if o.status.success() => "node",
-        _ if std::env::var_os("CI").is_some() => {
-            panic!("node is missing: CI must run the glTF validator")
-        }
-        _ => {
-            eprintln!("skipping the glTF validator: node is not installed");
-            return None;
-        }
-    };
-    if !repo().join("tools/node_modules/gltf-validator").is_dir() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "tools/node_modules/gltf-validator is missing in CI"
-        );
-        eprintln!("skipping the glTF validator: run tools/setup.sh");
-        return None;
-    }
-    let out = Command::new(node)
-        .arg(repo().join("tools/gltf_validate.js"))
-        .arg(path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = node_tool("gltf_validate.js", "gltf-validator", path)?;
     assert_eq!(
         (r["errors"].as_u64(), r["warnings"].as_u64()),
         (Some(0), Some(0)),

@@ -32,16 +32,10 @@ fn register_font() {
     });
 }
 
-/// The class colours of the recording and the glTF (same hues).
+/// The class colours of the recording and the glTF.
 fn class_color(c: RoadUserClass) -> RGBColor {
-    match c {
-        RoadUserClass::Car => RGBColor(31, 119, 180),
-        RoadUserClass::Bus => RGBColor(255, 127, 14),
-        RoadUserClass::Truck => RGBColor(214, 39, 40),
-        RoadUserClass::Pedestrian => RGBColor(44, 160, 44),
-        RoadUserClass::Bicyclist => RGBColor(148, 103, 189),
-        RoadUserClass::Motorcyclist => RGBColor(140, 86, 75),
-    }
+    let [r, g, b] = crate::export::rrd::class_rgb(c);
+    RGBColor(r, g, b)
 }
 
 fn save(path: &Path, buf: &[u8]) -> Result<(), PlotError> {
@@ -296,13 +290,13 @@ fn birds_eye(path: &Path, ev: &Evaluation, cloud_xy: &[[f64; 2]]) -> Result<Path
     let mut pts: Vec<[f64; 2]> = ev.rows.iter().map(|r| [r.xyz[0], r.xyz[1]]).collect();
     let matched: std::collections::HashSet<u64> =
         ev.accuracy.best_tracks.iter().map(|b| b.0).collect();
+    let (t0, t1) = ev.rows.iter().fold((f64::MAX, f64::MIN), |(a, b), r| {
+        (a.min(r.time_s), b.max(r.time_s))
+    });
     let truth_paths: Vec<Vec<(f64, f64)>> = matched
         .iter()
         .filter_map(|g| {
             let id = TrackId(*g as u32);
-            let (t0, t1) = ev.rows.iter().fold((f64::MAX, f64::MIN), |(a, b), r| {
-                (a.min(r.time_s), b.max(r.time_s))
-            });
             let mut v = Vec::new();
             let mut t = t0;
             while t <= t1 {

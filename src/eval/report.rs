@@ -108,14 +108,11 @@ pub fn cloud_on_ground(out: &Path, max_points: usize) -> Vec<[f64; 2]> {
     ) else {
         return Vec::new();
     };
-    let step = (cloud.positions.len() / max_points.max(1)).max(1);
-    cloud
-        .positions
-        .iter()
-        .step_by(step)
-        .filter_map(|p| {
+    crate::export::budget_subset(cloud.positions.len(), max_points)
+        .into_iter()
+        .filter_map(|i| {
             frame
-                .crs_from_enu(&nalgebra::Vector3::from(*p))
+                .crs_from_enu(&nalgebra::Vector3::from(cloud.positions[i]))
                 .ok()
                 .map(|c| [c[0], c[1]])
         })

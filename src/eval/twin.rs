@@ -106,7 +106,7 @@ pub struct MatchRecord {
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct TruthInfo {
     pub file: String,
-    /// `roadtwin` (the bundle's ground-truth CSV) or `geo-trax`.
+    /// `roadtwin ground-truth CSV` (the bundle's layout) or `geo-trax table, clock origin ...`.
     pub format: String,
     /// How the objects were told from the "ignore" road users.
     pub visibility: String,
@@ -477,12 +477,7 @@ fn read_truth(
         ),
         heading_unknown: u.heading_unknown,
         size_unknown: u.size_unknown,
-        classes: vec![
-            RoadUserClass::Car,
-            RoadUserClass::Bus,
-            RoadUserClass::Truck,
-            RoadUserClass::Motorcyclist,
-        ],
+        classes: crate::formats::geotrax::CLASSES.to_vec(),
     })
 }
 
@@ -549,7 +544,7 @@ pub fn estimate_time_offset(
             dt += 0.01 * 0.5 * (a - c) / den;
         }
     }
-    let (c0, c1) = (cost(0.0), cost(dt));
+    let (c0, c1) = (grid[k as usize].1, cost(dt));
     let applied = c0 - c1 >= 0.01 && c0 - c1 >= 0.02 * c0;
     (
         if applied { dt } else { 0.0 },
@@ -622,19 +617,24 @@ pub fn evaluate_bundle(
         .into_iter()
         .filter(|r| classes.contains(&r.class))
         .collect();
-    let times: Vec<f64> = {
-        let mut t: Vec<f64> = cfg
-            .cameras
-            .iter()
-            .enumerate()
-            .flat_map(|(c, cam)| {
-                let fps = bundle.camera_fps(cam);
-                (0..frames.get(c).copied().unwrap_or(0)).map(move |f| cam.start_s + f as f64 / fps)
-            })
-            .collect();
-        t.sort_by(f64::total_cmp);
-        t
-    };
+    // Each camera's clock as the run had it: first frame's time, rate, frames processed.
+    let clocks: Vec<(f64, f64, u32)> = cfg
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(c, cam)| {
+            (
+                cam.start_s,
+                bundle.camera_fps(cam),
+                frames.get(c).copied().unwrap_or(0),
+            )
+        })
+        .collect();
+    let mut times: Vec<f64> = clocks
+        .iter()
+        .flat_map(|&(t0, fps, n)| (0..n).map(move |f| t0 + f as f64 / fps))
+        .collect();
+    times.sort_by(f64::total_cmp);
     let (offset, search) = match opts.time_offset {
         TimeOffset::Fixed(dt) => (dt, None),
         TimeOffset::Estimate { window_s } => {
@@ -658,10 +658,7 @@ pub fn evaluate_bundle(
     let use_masks = same_as_bundle && cfg.cameras.iter().all(|c| c.masks.is_some());
     let mut all = Vec::new();
     let mut left_out = LeftOut::default();
-    for (c, (cam, cal)) in cfg.cameras.iter().zip(&cals).enumerate() {
-        // The run's frame times came from the same rate.
-        let fps = bundle.camera_fps(cam);
-        let clock = (cam.start_s, fps, frames.get(c).copied().unwrap_or(0));
+    for (c, ((cam, cal), &clock)) in cfg.cameras.iter().zip(&cals).zip(&clocks).enumerate() {
         if use_masks {
             let masks = cam.masks.as_ref().expect("checked");
             let anns = crate::formats::coco::read(&bundle.resolve(masks))?;
@@ -766,8 +763,8 @@ fn read_check_points(path: &std::path::Path) -> Option<CheckPoints> {
 
 /// Evaluates `rows` (a `tracks.csv`) against `truth` over `frames`; `cameras_xy[c]`: camera
 /// `c`'s centre on the ground (scene CRS), for the error against distance; `no_corners`: road
-/// users whose truth has no heading (tracked, but out of the localization and dimension
-/// errors).
+/// users whose truth has no heading or no size (tracked, but out of the localization and
+/// dimension errors).
 pub fn evaluate(
     rows: &[TrackRow],
     truth: &Truth,
@@ -960,6 +957,15 @@ pub fn evaluate(
     }
 }
 
+/// `x` to one decimal, or `-` for NaN (a figure that does not exist).
+fn or_dash(x: f64) -> String {
+    if x.is_nan() {
+        "-".to_string()
+    } else {
+        format!("{x:.1}")
+    }
+}
+
 /// Mean, standard deviation and maximum of `v`.
 fn stats(v: &[f64]) -> (f64, f64, f64) {
     let n = v.len() as f64;
@@ -1097,17 +1103,10 @@ impl Accuracy {
             let _ = write!(s, " {:>12}", c.name());
         }
         let _ = writeln!(s, " {:>8} {:>9} {:>7}", "missed", "precision", "recall");
-        let pct = |x: f64| {
-            if x.is_nan() {
-                "-".to_string()
-            } else {
-                format!("{:.1}", 100.0 * x)
-            }
-        };
+        let pct = |x: f64| or_dash(100.0 * x);
         for (r, c) in RoadUserClass::ALL.iter().enumerate() {
-            if d.confusion[r].iter().sum::<usize>() + d.missed[r] == 0
-                && (0..6).map(|t| d.confusion[t][r]).sum::<usize>() + d.false_positives[r] == 0
-            {
+            // A class with neither objects nor estimates.
+            if d.recall_by_class[r].is_nan() && d.precision_by_class[r].is_nan() {
                 continue;
             }
             let _ = write!(s, "  {:<14}", c.name());
@@ -1162,17 +1161,8 @@ impl Accuracy {
         );
         for d in &self.dimensions {
             let p = PAPER_TABLE5[d.class.index()];
-            let ph = if p[2].is_nan() {
-                "-".to_string()
-            } else {
-                format!("{:.1}", p[2])
-            };
-            // A UAV table has no heights.
-            let our_h = if d.height_pct.is_nan() {
-                "-".to_string()
-            } else {
-                format!("{:.1}", d.height_pct)
-            };
+            // The paper has no heights for two-wheelers, a UAV table none at all.
+            let (ph, our_h) = (or_dash(p[2]), or_dash(d.height_pct));
             let _ = writeln!(
                 s,
                 "  {:<14} {:>7} {:>7.1} {:>7.1} {:>7}   {:>7.1} {:>7.1} {:>7}",
@@ -1296,7 +1286,8 @@ mod tests {
         assert_eq!((a.detection.precision, a.detection.recall), (1.0, 1.0));
         assert_eq!(a.detection.confusion[0][0], 31);
         assert_eq!(a.detection.recall_by_class[0], 1.0);
-        // The car passes the camera at (0, 5): 0-30 m away, three 10 m bins of zero error.
+        // The car passes the camera at (0, 5), 0 to 30 m away: the bins 0-10, 10-20, 20-30 and
+        // 30-40 (the last sample, at 30 m), all of zero error.
         assert_eq!(a.error_by_distance.len(), 4);
         assert_eq!(a.error_by_distance.iter().map(|b| b.n).sum::<usize>(), 31);
         assert!(a.error_by_distance.iter().all(|b| b.max_cm < 1e-9));

@@ -101,25 +101,18 @@ pub fn footprints(rows: &[GeoTraxRow], xy: &[[f64; 2]], clock_origin_s: f64) -> 
         for (k, &i) in idx.iter().enumerate() {
             let r = &rows[i];
             let h = heading[k].unwrap_or(0.0);
-            let (c, s) = (h.cos(), h.sin());
-            let typical =
-                crate::boxes::default_prior(r.class).map_or([4.5, 1.8, 1.5], |p| p.mean_m);
-            let (hl, hw) = (
-                r.length_m.unwrap_or(typical[0]) / 2.0,
-                r.width_m.unwrap_or(typical[1]) / 2.0,
+            let typical = typical_size_m(r.class);
+            let c = crate::export::footprint_ccw_from_front_left(
+                nalgebra::Vector2::from(xy[i]),
+                h,
+                r.length_m.unwrap_or(typical[0]),
+                r.width_m.unwrap_or(typical[1]),
             );
-            let p = xy[i];
-            let corner = |l: f64, w: f64| [p[0] + l * c - w * s, p[1] + l * s + w * c];
             out.samples.push(FootprintSample {
                 time_s: r.timestamp_s - clock_origin_s,
                 id: tid,
                 class: r.class,
-                corners_xy: [
-                    corner(hl, hw),
-                    corner(-hl, hw),
-                    corner(-hl, -hw),
-                    corner(hl, -hw),
-                ],
+                corners_xy: c.map(|p| [p.x, p.y]),
                 z: f64::NAN,
                 height_m: f64::NAN,
             });
@@ -128,9 +121,10 @@ pub fn footprints(rows: &[GeoTraxRow], xy: &[[f64; 2]], clock_origin_s: f64) -> 
     out
 }
 
-/// A class's typical height where the truth has none, m.
-pub fn typical_height_m(class: RoadUserClass) -> f64 {
-    crate::boxes::default_prior(class).map_or(1.5, |p| p.mean_m[2])
+/// A class's typical length, width and height (the box stage's size prior) where the truth has
+/// none, m.
+pub fn typical_size_m(class: RoadUserClass) -> [f64; 3] {
+    crate::boxes::default_prior(class).map_or([4.5, 1.8, 1.5], |p| p.mean_m)
 }
 
 /// Raster cell of the visible-fraction estimate, px.
@@ -183,7 +177,7 @@ pub fn frames_from_projection(
             let height = if s.height_m.is_finite() {
                 s.height_m
             } else {
-                typical_height_m(s.class)
+                typical_size_m(s.class)[2]
             };
             let mut pts = Vec::with_capacity(8);
             let mut cut = false;

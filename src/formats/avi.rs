@@ -36,8 +36,9 @@ pub struct MjpegAvi {
     jpeg: Vec<u8>,
     out: Vec<u8>,
     decompressor: Decompressor,
-    /// Frames that decoded with a libjpeg warning (kept, as every decoder keeps them).
-    pub warnings: usize,
+    /// Whether a frame decoded with a libjpeg warning yet (logged once; such frames are kept,
+    /// as every decoder keeps them).
+    warned: bool,
     pub info: VideoInfo,
 }
 
@@ -268,7 +269,7 @@ impl MjpegAvi {
             out: Vec::new(),
             decompressor: Decompressor::new()
                 .ok_or_else(|| err(path, "libjpeg-turbo cannot make a decompressor"))?,
-            warnings: 0,
+            warned: false,
         }))
     }
 
@@ -309,10 +310,10 @@ impl MjpegAvi {
         match self.decompressor.decode(&self.jpeg, &mut self.out, w, h) {
             Ok(Decoded::Clean) => {}
             Ok(Decoded::Warning(m)) => {
-                if self.warnings == 0 {
+                if !self.warned {
                     tracing::debug!("{}: frame {index}: {m} (decoded)", self.path.display());
+                    self.warned = true;
                 }
-                self.warnings += 1;
             }
             Err(e) => return Err(err(&self.path, format!("frame {index}: {e}"))),
         }

@@ -53,25 +53,21 @@ pub fn is_geotrax_header(line: &str) -> bool {
     NEEDED.iter().all(|n| cols.contains(n))
 }
 
+/// geo-trax's classes, by code: 0 car, 1 bus, 2 truck, 3 motorcycle (vehicles only).
+pub const CLASSES: [RoadUserClass; 4] = [
+    RoadUserClass::Car,
+    RoadUserClass::Bus,
+    RoadUserClass::Truck,
+    RoadUserClass::Motorcyclist,
+];
+
 /// geo-trax's class codes.
 pub fn class_from_code(code: u32) -> Option<RoadUserClass> {
-    match code {
-        0 => Some(RoadUserClass::Car),
-        1 => Some(RoadUserClass::Bus),
-        2 => Some(RoadUserClass::Truck),
-        3 => Some(RoadUserClass::Motorcyclist),
-        _ => None,
-    }
+    CLASSES.get(code as usize).copied()
 }
 
 fn code_from_class(c: RoadUserClass) -> Option<u32> {
-    match c {
-        RoadUserClass::Car => Some(0),
-        RoadUserClass::Bus => Some(1),
-        RoadUserClass::Truck => Some(2),
-        RoadUserClass::Motorcyclist => Some(3),
-        _ => None,
-    }
+    CLASSES.iter().position(|k| *k == c).map(|i| i as u32)
 }
 
 /// Days from 1970-01-01 to a proleptic Gregorian date (Howard Hinnant's `days_from_civil`).
