@@ -445,12 +445,22 @@ impl BackgroundModel {
         let mut bin = Mat::default();
         imgproc::threshold(fg, &mut bin, 200.0, 255.0, imgproc::THRESH_BINARY).map_err(cv_err)?;
         if self.opts.fill_enclosed_shadows {
-            let mut comps = Mat::default();
-            imgproc::connected_components(&bin, &mut comps, 8, cv::CV_32S).map_err(cv_err)?;
+            let (mut comps, mut stats, mut centroids) =
+                (Mat::default(), Mat::default(), Mat::default());
+            imgproc::connected_components_with_stats(
+                &bin,
+                &mut comps,
+                &mut stats,
+                &mut centroids,
+                8,
+                cv::CV_32S,
+            )
+            .map_err(cv_err)?;
+            let boxes = component_boxes(&stats)?;
             let labels: &[u8] = fg.data_typed().map_err(cv_err)?;
             let c: &[i32] = comps.data_typed().map_err(cv_err)?;
             let out: &mut [u8] = bin.data_typed_mut().map_err(cv_err)?;
-            sandwich_shadows(labels, c, out, self.proc.0 as usize, self.proc.1 as usize);
+            sandwich_shadows(labels, c, &boxes, out, self.proc.0 as usize);
         }
         let morph = |src: &Mat, op: i32, kernel: &Mat| -> Result<Mat, MaskError> {
             let mut out = Mat::default();
@@ -522,22 +532,29 @@ impl BackgroundModel {
         .map_err(cv_err)?;
         let (pw, ph) = self.proc;
         let lab: &[i32] = labels.data_typed().map_err(cv_err)?;
-        let mut pixels: Vec<Vec<u32>> = vec![Vec::new(); n.max(1) as usize];
-        for (i, &l) in lab.iter().enumerate() {
-            if l > 0 {
-                pixels[l as usize].push(i as u32);
-            }
-        }
+        let boxes = component_boxes(&stats)?;
+        debug_assert_eq!(boxes.len() + 1, n.max(1) as usize);
         let f = self.opts.scale.factor() as f64;
         let s2 = f * f;
         let mut out = Vec::new();
         let mut st = FrameStats::default();
-        for px in pixels.into_iter().skip(1) {
-            if px.is_empty() {
+        for (k, bbox) in boxes.into_iter().enumerate() {
+            if bbox.x1 < bbox.x0 {
                 continue;
             }
+            // The component's pixels in raster order, from within its box only.
+            let l = k as i32 + 1;
+            let mut px = Vec::new();
+            for y in bbox.y0..=bbox.y1 {
+                let row = y * pw;
+                for x in bbox.x0..=bbox.x1 {
+                    if lab[(row + x) as usize] == l {
+                        px.push(row + x);
+                    }
+                }
+            }
             st.blobs += 1;
-            let blob = Blob::new(px, pw);
+            let blob = Blob::with_box(px, pw, bbox);
             if blob.is_line() {
                 st.rejected_small += 1;
                 continue;
@@ -704,10 +721,9 @@ impl BackgroundModel {
         let (x0, y0) = (b.x0 as i64 - 1, b.y0 as i64 - 1);
         let (bw, bh) = ((b.x1 - b.x0 + 3) as usize, (b.y1 - b.y0 + 3) as usize);
         let mut m = vec![0f32; bw * bh];
-        for &p in &blob.pixels {
-            let (x, y) = ((p % pw) as i64, (p / pw) as i64);
-            m[(y - y0) as usize * bw + (x - x0) as usize] = 1.0;
-        }
+        for_each_xy(&blob.pixels, pw, |x, y| {
+            m[(y as i64 - y0) as usize * bw + (x as i64 - x0) as usize] = 1.0;
+        });
         if f == 1 {
             let (w, h) = (b.x1 - b.x0 + 1, b.y1 - b.y0 + 1);
             let bits = (0..h as usize)
@@ -863,62 +879,95 @@ impl MaskSource for BackgroundModel {
 /// the road lies beside the road user or between two of them (in a queue), so it stays a shadow.
 ///
 /// `labels` is MOG2's output (0 background, 127 shadow, 255 foreground), `components` the
-/// 8-connected component of each foreground pixel (0 elsewhere), `bin` the foreground (0 / 255),
-/// all `width x height` row-major; `bin` is updated in place.
+/// 8-connected component of each foreground pixel (0 elsewhere), `boxes[c - 1]` the bounding box
+/// of component `c` (what OpenCV's component statistics give), `bin` the foreground (0 / 255),
+/// all row-major `width` pixels wide; `bin` is updated in place.
+///
+/// Two pixels of component `c` and the run between them lie inside `c`'s box, so each
+/// component's rows and columns are scanned within its box only (a pixel of another component
+/// ends a run as background does): the work is the boxes' area, not the frame's.
 pub fn sandwich_shadows(
     labels: &[u8],
     components: &[i32],
+    boxes: &[PixelBox],
     bin: &mut [u8],
     width: usize,
-    height: usize,
 ) {
     const SHADOW: u8 = 127;
-    let mut fill = vec![false; width * height];
-    // Rows: the last foreground pixel of the row, if only shadow followed it.
-    for y in 0..height {
-        let mut last: Option<(usize, i32)> = None;
-        for x in 0..width {
-            let i = y * width + x;
-            let c = components[i];
-            if c > 0 {
-                if let Some((s, cs)) = last {
-                    if cs == c {
-                        fill[y * width + s + 1..i]
-                            .iter_mut()
-                            .for_each(|f| *f = true);
+    let mut last_row: Vec<usize> = Vec::new();
+    for (k, b) in boxes.iter().enumerate() {
+        let c = k as i32 + 1;
+        if b.x1 < b.x0 || b.y1 < b.y0 {
+            continue;
+        }
+        let (x0, x1, y0, y1) = (b.x0 as usize, b.x1 as usize, b.y0 as usize, b.y1 as usize);
+        // Rows: the last pixel of `c` in the row, if only shadow followed it.
+        for y in y0..=y1 {
+            let row = y * width;
+            let mut last: Option<usize> = None;
+            for x in x0..=x1 {
+                let i = row + x;
+                let ci = components[i];
+                if ci == c {
+                    if let Some(s) = last {
+                        bin[row + s + 1..i].fill(255);
                     }
+                    last = Some(x);
+                } else if ci > 0 || labels[i] != SHADOW {
+                    last = None;
                 }
-                last = Some((x, c));
-            } else if labels[i] != SHADOW {
-                last = None;
+            }
+        }
+        // Columns, scanned row by row (cache-friendly): per column, the last row of `c`.
+        last_row.clear();
+        last_row.resize(x1 - x0 + 1, usize::MAX);
+        for y in y0..=y1 {
+            let row = y * width;
+            for (x, last) in (x0..=x1).zip(last_row.iter_mut()) {
+                let i = row + x;
+                let ci = components[i];
+                if ci == c {
+                    if *last != usize::MAX {
+                        for r in *last + 1..y {
+                            bin[r * width + x] = 255;
+                        }
+                    }
+                    *last = y;
+                } else if ci > 0 || labels[i] != SHADOW {
+                    *last = usize::MAX;
+                }
             }
         }
     }
-    // Columns, scanned row by row (cache-friendly): per column, the last foreground row.
-    let mut last_row = vec![usize::MAX; width];
-    let mut last_comp = vec![0i32; width];
-    for y in 0..height {
-        for x in 0..width {
-            let i = y * width + x;
-            let c = components[i];
-            if c > 0 {
-                if last_row[x] != usize::MAX && last_comp[x] == c {
-                    for r in last_row[x] + 1..y {
-                        fill[r * width + x] = true;
-                    }
+}
+
+/// The bounding boxes of components `1..=n` (`boxes[c - 1]`; empty, `x1 < x0`, for a label that
+/// does not occur) from OpenCV's `connectedComponentsWithStats` statistics (`n + 1` rows of
+/// left, top, width, height, area; row 0 the background).
+fn component_boxes(stats: &Mat) -> Result<Vec<PixelBox>, MaskError> {
+    let st: &[i32] = stats.data_typed().map_err(cv_err)?;
+    Ok(st
+        .chunks_exact(5)
+        .skip(1)
+        .map(|r| {
+            let (left, top, w, h) = (r[0], r[1], r[2], r[3]);
+            if w <= 0 || h <= 0 {
+                PixelBox {
+                    x0: 1,
+                    y0: 1,
+                    x1: 0,
+                    y1: 0,
                 }
-                last_row[x] = y;
-                last_comp[x] = c;
-            } else if labels[i] != SHADOW {
-                last_row[x] = usize::MAX;
+            } else {
+                PixelBox {
+                    x0: left as u32,
+                    y0: top as u32,
+                    x1: (left + w - 1) as u32,
+                    y1: (top + h - 1) as u32,
+                }
             }
-        }
-    }
-    for (b, f) in bin.iter_mut().zip(&fill) {
-        if *f {
-            *b = 255;
-        }
-    }
+        })
+        .collect())
 }
 
 /// One connected blob at processing resolution.
@@ -932,6 +981,19 @@ struct Blob {
     provenance: Provenance,
 }
 
+/// Calls `f(x, y)` for each of `pixels` (linear indices `y * width + x`) with one division per
+/// row instead of one per pixel when they come in raster order (any order works).
+fn for_each_xy(pixels: &[u32], width: u32, mut f: impl FnMut(u32, u32)) {
+    let (mut y, mut row_start) = (0u32, 0u32);
+    for &p in pixels {
+        if p < row_start || p - row_start >= width {
+            y = p / width;
+            row_start = y * width;
+        }
+        f(p - row_start, y);
+    }
+}
+
 impl Blob {
     fn new(pixels: Vec<u32>, width: u32) -> Blob {
         let mut b = PixelBox {
@@ -940,17 +1002,21 @@ impl Blob {
             x1: 0,
             y1: 0,
         };
-        for &p in &pixels {
-            let (x, y) = (p % width, p / width);
+        for_each_xy(&pixels, width, |x, y| {
             b.x0 = b.x0.min(x);
             b.y0 = b.y0.min(y);
             b.x1 = b.x1.max(x);
             b.y1 = b.y1.max(y);
-        }
+        });
+        Blob::with_box(pixels, width, b)
+    }
+
+    /// A blob whose bounding box is known (OpenCV's component statistics).
+    fn with_box(pixels: Vec<u32>, width: u32, bbox: PixelBox) -> Blob {
         Blob {
             pixels,
             width,
-            bbox: b,
+            bbox,
             provenance: Provenance::Single,
         }
     }
@@ -982,12 +1048,11 @@ impl Blob {
         let b = self.bbox;
         let rows = (b.y1 - b.y0 + 1) as usize;
         let mut span = vec![(u32::MAX, 0u32); rows];
-        for &p in &self.pixels {
-            let (x, y) = (p % w, p / w);
+        for_each_xy(&self.pixels, w, |x, y| {
             let s = &mut span[(y - b.y0) as usize];
             s.0 = s.0.min(x);
             s.1 = s.1.max(x);
-        }
+        });
         let mut pts = Vec::with_capacity(4 * rows);
         for (r, &(lo, hi)) in span.iter().enumerate() {
             if lo == u32::MAX {
@@ -1017,13 +1082,14 @@ impl Blob {
         let width = self.width;
         let b = self.bbox;
         let (bw, bh) = ((b.x1 - b.x0 + 3) as usize, (b.y1 - b.y0 + 3) as usize);
-        let idx = |p: u32| -> usize {
-            let (x, y) = (p % width, p / width);
-            (y - b.y0 + 1) as usize * bw + (x - b.x0 + 1) as usize
-        };
+        // Each pixel's index in the blob's box with a one-pixel margin.
+        let mut local = Vec::with_capacity(self.pixels.len());
+        for_each_xy(&self.pixels, width, |x, y| {
+            local.push((y - b.y0 + 1) as usize * bw + (x - b.x0 + 1) as usize)
+        });
         let mut inside = vec![false; bw * bh];
-        for &p in &self.pixels {
-            inside[idx(p)] = true;
+        for &i in &local {
+            inside[i] = true;
         }
         // Chamfer (3-4) distance to the outside, in processing pixels.
         let mut d = vec![0f32; bw * bh];
@@ -1127,8 +1193,8 @@ impl Blob {
                     }
                 }
                 let mut parts: Vec<Vec<u32>> = vec![Vec::new(); deep.len()];
-                for &p in &self.pixels {
-                    let o = owner[idx(p)];
+                for (&p, &i) in self.pixels.iter().zip(&local) {
+                    let o = owner[i];
                     if o > 0 {
                         parts[o as usize - 1].push(p);
                     }
@@ -1172,6 +1238,136 @@ mod tests {
         assert!((p - 0.74).abs() < 0.015, "{p}");
     }
 
+    /// Component boxes by scanning (what OpenCV's statistics give).
+    fn boxes_of(comps: &[i32], w: usize) -> Vec<PixelBox> {
+        let n = comps.iter().copied().max().unwrap_or(0).max(0) as usize;
+        let mut b = vec![
+            PixelBox {
+                x0: u32::MAX,
+                y0: u32::MAX,
+                x1: 0,
+                y1: 0
+            };
+            n
+        ];
+        for (i, &c) in comps.iter().enumerate() {
+            if c > 0 {
+                let (x, y) = ((i % w) as u32, (i / w) as u32);
+                let bb = &mut b[c as usize - 1];
+                bb.x0 = bb.x0.min(x);
+                bb.y0 = bb.y0.min(y);
+                bb.x1 = bb.x1.max(x);
+                bb.y1 = bb.y1.max(y);
+            }
+        }
+        b
+    }
+
+    /// The whole-frame scan `sandwich_shadows` replaced: two passes over every pixel.
+    fn sandwich_shadows_whole_frame(
+        labels: &[u8],
+        components: &[i32],
+        bin: &mut [u8],
+        width: usize,
+        height: usize,
+    ) {
+        let mut fill = vec![false; width * height];
+        for y in 0..height {
+            let mut last: Option<(usize, i32)> = None;
+            for x in 0..width {
+                let i = y * width + x;
+                let c = components[i];
+                if c > 0 {
+                    if let Some((s, cs)) = last {
+                        if cs == c {
+                            fill[y * width + s + 1..i]
+                                .iter_mut()
+                                .for_each(|f| *f = true);
+                        }
+                    }
+                    last = Some((x, c));
+                } else if labels[i] != 127 {
+                    last = None;
+                }
+            }
+        }
+        let mut last_row = vec![usize::MAX; width];
+        let mut last_comp = vec![0i32; width];
+        for y in 0..height {
+            for x in 0..width {
+                let i = y * width + x;
+                let c = components[i];
+                if c > 0 {
+                    if last_row[x] != usize::MAX && last_comp[x] == c {
+                        for r in last_row[x] + 1..y {
+                            fill[r * width + x] = true;
+                        }
+                    }
+                    last_row[x] = y;
+                    last_comp[x] = c;
+                } else if labels[i] != 127 {
+                    last_row[x] = usize::MAX;
+                }
+            }
+        }
+        for (b, f) in bin.iter_mut().zip(&fill) {
+            if *f {
+                *b = 255;
+            }
+        }
+    }
+
+    #[test]
+    fn pixel_coordinates_without_a_division_per_pixel() {
+        let w = 7u32;
+        let pixels = [0u32, 3, 6, 7, 20, 21, 48, 2, 13, 14];
+        let mut got = Vec::new();
+        for_each_xy(&pixels, w, |x, y| got.push((x, y)));
+        let want: Vec<(u32, u32)> = pixels.iter().map(|p| (p % w, p / w)).collect();
+        assert_eq!(got, want);
+    }
+
+    #[test]
+    fn sandwich_within_component_boxes_equals_the_whole_frame_scan() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        for case in 0..200 {
+            let (w, h) = (rng.gen_range(1..40usize), rng.gen_range(1..30usize));
+            // Foreground rectangles of a few components (overlapping: later ones win), shadow
+            // and background noise around them.
+            let mut labels: Vec<u8> = (0..w * h)
+                .map(|_| if rng.gen_bool(0.5) { 127 } else { 0 })
+                .collect();
+            let mut comps = vec![0i32; w * h];
+            let n = rng.gen_range(0..6);
+            for c in 1..=n {
+                let (x0, y0) = (rng.gen_range(0..w), rng.gen_range(0..h));
+                let (x1, y1) = (rng.gen_range(x0..w), rng.gen_range(y0..h));
+                for y in y0..=y1 {
+                    for x in x0..=x1 {
+                        if rng.gen_bool(0.4) {
+                            labels[y * w + x] = 255;
+                            comps[y * w + x] = c;
+                        }
+                    }
+                }
+            }
+            for i in 0..w * h {
+                if comps[i] == 0 && labels[i] == 255 {
+                    labels[i] = 127;
+                }
+            }
+            let bin: Vec<u8> = labels
+                .iter()
+                .map(|&l| if l == 255 { 255 } else { 0 })
+                .collect();
+            let (mut a, mut b) = (bin.clone(), bin);
+            sandwich_shadows(&labels, &comps, &boxes_of(&comps, w), &mut a, w);
+            sandwich_shadows_whole_frame(&labels, &comps, &mut b, w, h);
+            assert_eq!(a, b, "case {case}: {w}x{h}, {n} components");
+        }
+    }
+
     #[test]
     fn enclosed_shadow_is_taken_back_but_shadow_between_road_users_is_not() {
         // Row 1: fg(comp 1) shadow shadow fg(comp 1) | shadow | fg(comp 2) shadow fg(comp 3)
@@ -1202,7 +1398,7 @@ mod tests {
             .iter()
             .map(|&l| if l == 255 { 255 } else { 0 })
             .collect();
-        sandwich_shadows(&labels, &comps, &mut bin, w, h);
+        sandwich_shadows(&labels, &comps, &boxes_of(&comps, w), &mut bin, w);
         let got: Vec<bool> = (0..w).map(|x| bin[w + x] == 255).collect();
         assert_eq!(
             got,
