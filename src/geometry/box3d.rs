@@ -122,8 +122,13 @@ impl ShapeModel {
     }
 
     /// Calls `f` with each of the parts' corners for a box (no allocation).
-    pub fn for_each_point(&self, b: &GroundBox, mut f: impl FnMut(Point3<f64>)) {
-        let (s, c) = b.heading_rad.sin_cos();
+    pub fn for_each_point(&self, b: &GroundBox, f: impl FnMut(Point3<f64>)) {
+        self.for_each_point_at(b, b.heading_rad.sin_cos(), f)
+    }
+
+    /// [`Self::for_each_point`] with the heading's sine and cosine given (a fit evaluates many
+    /// boxes of one heading).
+    fn for_each_point_at(&self, b: &GroundBox, (s, c): (f64, f64), mut f: impl FnMut(Point3<f64>)) {
         for part in &self.parts {
             // A flat part (a roof, the tyres' contact) has one face.
             let zs = if part.z[0] == part.z[1] {
@@ -197,8 +202,12 @@ pub fn project(image_from_ground: &Matrix3x4<f64>, p: &Point3<f64>) -> Option<Ve
 /// position of a point across the pencil, in pixels near the reference.
 #[derive(Clone, Copy, Debug)]
 enum Pencil {
-    /// Finite vanishing point `v`: angle from the reference ray, and the reference distance.
-    Finite { v: Vector2<f64>, dir: Vector2<f64> },
+    /// Finite vanishing point `v`: angle from the reference ray `dir` (of length `dir_norm`).
+    Finite {
+        v: Vector2<f64>,
+        dir: Vector2<f64>,
+        dir_norm: f64,
+    },
     /// At infinity in direction `d` (unit): signed distance across `d`.
     Infinite {
         d: Vector2<f64>,
@@ -212,7 +221,8 @@ impl Pencil {
             // Vanishing points a million pixels away are parallel lines for every purpose here.
             Some(v) if (v - reference).norm() < 1e7 => {
                 let dir = reference - v;
-                (dir.norm() > 1e-9).then_some(Pencil::Finite { v, dir })
+                let dir_norm = dir.norm();
+                (dir_norm > 1e-9).then_some(Pencil::Finite { v, dir, dir_norm })
             }
             _ => {
                 let d = Vector2::new(vp.0.x, vp.0.y);
@@ -230,9 +240,9 @@ impl Pencil {
     /// arc tangent.
     fn measure(&self, p: &Vector2<f64>) -> f64 {
         match self {
-            Pencil::Finite { v, dir } => {
+            Pencil::Finite { v, dir, dir_norm } => {
                 let b = p - v;
-                let d = dir.norm();
+                let d = *dir_norm;
                 let cross = dir.x * b.y - dir.y * b.x;
                 let denom = b.norm() * d + dir.dot(&b);
                 if denom <= 1e-12 * b.norm() * d {
@@ -250,18 +260,41 @@ impl Pencil {
 
     /// Indices of the points with the smallest and largest measure.
     fn extremes(&self, pts: &[Vector2<f64>]) -> (usize, usize) {
+        let ((lo, _), (hi, _)) = self.extreme_measures(pts);
+        (lo, hi)
+    }
+
+    /// The points with the smallest and largest measure: (index, measure) of each (the first
+    /// of equal ones).
+    fn extreme_measures(&self, pts: &[Vector2<f64>]) -> ((usize, f64), (usize, f64)) {
+        // The measures first, in a loop without branches the compiler can vectorise (a box's
+        // points: at most 64), then the search.
+        let mut buf = [0.0f64; 64];
+        let n = pts.len().min(buf.len());
+        let m = &mut buf[..n];
+        for (v, p) in m.iter_mut().zip(pts) {
+            *v = self.measure(p);
+        }
         let mut lo = (0, f64::INFINITY);
         let mut hi = (0, f64::NEG_INFINITY);
-        for (i, p) in pts.iter().enumerate() {
-            let m = self.measure(p);
-            if m < lo.1 {
-                lo = (i, m);
+        for (i, &v) in m.iter().enumerate() {
+            if v < lo.1 {
+                lo = (i, v);
             }
-            if m > hi.1 {
-                hi = (i, m);
+            if v > hi.1 {
+                hi = (i, v);
             }
         }
-        (lo.0, hi.0)
+        for (i, p) in pts.iter().enumerate().skip(n) {
+            let v = self.measure(p);
+            if v < lo.1 {
+                lo = (i, v);
+            }
+            if v > hi.1 {
+                hi = (i, v);
+            }
+        }
+        (lo, hi)
     }
 }
 
@@ -314,6 +347,8 @@ struct Tangents<'a> {
     image_from_ground: &'a Matrix3x4<f64>,
     model: &'a BoxModel,
     heading_rad: f64,
+    /// The heading's sine and cosine.
+    heading_sin_cos: (f64, f64),
     pencils: Vec<Pencil>,
     targets: [f64; 6],
     /// Lines whose tangent point is hidden (by a nearer road user, or the image border): the
@@ -357,6 +392,7 @@ impl<'a> Tangents<'a> {
             image_from_ground,
             model,
             heading_rad,
+            heading_sin_cos: heading_rad.sin_cos(),
             pencils,
             targets,
             open,
@@ -387,12 +423,14 @@ impl<'a> Tangents<'a> {
         };
         let mut pts = [Point3::origin(); 64];
         let mut n = 0;
-        self.model.shape.for_each_point(&b, |c| {
-            if n < pts.len() {
-                pts[n] = c;
-                n += 1;
-            }
-        });
+        self.model
+            .shape
+            .for_each_point_at(&b, self.heading_sin_cos, |c| {
+                if n < pts.len() {
+                    pts[n] = c;
+                    n += 1;
+                }
+            });
         let mut r = [0.0; 9];
         let mut idx = [0; 6];
         match fixed {
@@ -413,9 +451,9 @@ impl<'a> Tangents<'a> {
                 }
                 let px = &px[..n];
                 for (i, p) in self.pencils.iter().enumerate() {
-                    let (lo, hi) = p.extremes(px);
-                    r[2 * i] = p.measure(&px[lo]) - self.targets[2 * i];
-                    r[2 * i + 1] = p.measure(&px[hi]) - self.targets[2 * i + 1];
+                    let ((lo, m_lo), (hi, m_hi)) = p.extreme_measures(px);
+                    r[2 * i] = m_lo - self.targets[2 * i];
+                    r[2 * i + 1] = m_hi - self.targets[2 * i + 1];
                     idx[2 * i] = lo;
                     idx[2 * i + 1] = hi;
                 }
@@ -673,13 +711,24 @@ pub fn outline_distance_px(
         .map(|c| project(image_from_ground, c))
         .collect();
     let outline = super::polygon::convex_hull(&px?);
-    let to_boundary = |p: &Vector2<f64>, poly: &[Vector2<f64>]| -> f64 {
+    // Each polygon's edges once: start, direction, inverse squared length.
+    let edges = |poly: &[Vector2<f64>]| -> Vec<(Vector2<f64>, Vector2<f64>, f64)> {
         (0..poly.len())
             .map(|i| {
                 let (a, c) = (poly[i], poly[(i + 1) % poly.len()]);
                 let ab = c - a;
-                let t = ((p - a).dot(&ab) / ab.norm_squared().max(1e-18)).clamp(0.0, 1.0);
-                (a + ab * t - p).norm()
+                (a, ab, 1.0 / ab.norm_squared().max(1e-18))
+            })
+            .collect()
+    };
+    let (outline_edges, hull_edges) = (edges(&outline), edges(hull));
+    // Squared distance to the nearest point of a polygon's boundary.
+    let to_boundary_sq = |p: &Vector2<f64>, edges: &[(Vector2<f64>, Vector2<f64>, f64)]| -> f64 {
+        edges
+            .iter()
+            .map(|(a, ab, inv)| {
+                let t = ((p - a).dot(ab) * inv).clamp(0.0, 1.0);
+                (a + ab * t - p).norm_squared()
             })
             .fold(f64::INFINITY, f64::min)
     };
@@ -695,18 +744,18 @@ pub fn outline_distance_px(
         }
         let s: f64 = visible
             .iter()
-            .map(|p| to_boundary(p, &outline).powi(2))
+            .map(|p| to_boundary_sq(p, &outline_edges))
             .sum();
         return Some((s / visible.len() as f64).sqrt());
     }
     let n = (outline.len() + hull.len()) as f64;
     let s: f64 = outline
         .iter()
-        .map(|p| to_boundary(p, hull).powi(2))
+        .map(|p| to_boundary_sq(p, &hull_edges))
         .sum::<f64>()
         + hull
             .iter()
-            .map(|p| to_boundary(p, &outline).powi(2))
+            .map(|p| to_boundary_sq(p, &outline_edges))
             .sum::<f64>();
     Some((s / n).sqrt())
 }
@@ -724,6 +773,38 @@ pub fn construct_box_any_heading(
     model: &BoxModel,
     silhouette: &Silhouette,
     camera_xy: Vector2<f64>,
+) -> Result<BoxFit, BoxError> {
+    construct_box_searched(
+        image_from_ground,
+        model,
+        silhouette,
+        camera_xy,
+        HeadingRange::Any,
+    )
+}
+
+/// Where a heading search looks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum HeadingRange {
+    /// Every direction (half a turn for a symmetric shape, a whole one for a shape with a front).
+    Any,
+    /// Within `half_width_rad` of `heading_rad`, both ways along it for a shape with a front: a
+    /// road user standing still does not turn, so a standing track's axis bounds its heading.
+    Near {
+        heading_rad: f64,
+        half_width_rad: f64,
+    },
+}
+
+/// [`construct_box_any_heading`] over a [`HeadingRange`]: the same 3-degree grid (every
+/// heading of it within a `Near` range, coarse to fine over `Any`), the same golden-section
+/// refinement and the same normalisation of the result.
+pub fn construct_box_searched(
+    image_from_ground: &Matrix3x4<f64>,
+    model: &BoxModel,
+    silhouette: &Silhouette,
+    camera_xy: Vector2<f64>,
+    range: HeadingRange,
 ) -> Result<BoxFit, BoxError> {
     let step = 3f64.to_radians();
     let score = |f: &BoxFit| {
@@ -756,14 +837,35 @@ pub fn construct_box_any_heading(
             Err(e) => last_err = e,
         }
     };
-    for k in (0..turns).step_by(3) {
-        try_at(k, &mut tried);
-    }
-    let mut coarse: Vec<(i64, f64)> = tried.iter().map(|t| (t.0, t.1)).collect();
-    coarse.sort_by(|a, b| a.1.total_cmp(&b.1));
-    for &(k, _) in coarse.iter().take(3) {
-        for d in [-2, -1, 1, 2] {
-            try_at(k + d, &mut tried);
+    match range {
+        HeadingRange::Any => {
+            for k in (0..turns).step_by(3) {
+                try_at(k, &mut tried);
+            }
+            let mut coarse: Vec<(i64, f64)> = tried.iter().map(|t| (t.0, t.1)).collect();
+            coarse.sort_by(|a, b| a.1.total_cmp(&b.1));
+            for &(k, _) in coarse.iter().take(3) {
+                for d in [-2, -1, 1, 2] {
+                    try_at(k + d, &mut tried);
+                }
+            }
+        }
+        HeadingRange::Near {
+            heading_rad,
+            half_width_rad,
+        } => {
+            let n = (half_width_rad / step).round().max(1.0) as i64;
+            let ways: &[f64] = if model.shape.is_symmetric() {
+                &[0.0]
+            } else {
+                &[0.0, std::f64::consts::PI]
+            };
+            for w in ways {
+                let k0 = ((heading_rad + w) / step).round() as i64;
+                for d in -n..=n {
+                    try_at(k0 + d, &mut tried);
+                }
+            }
         }
     }
     let (_, mut best_score, mut best) = tried
@@ -1209,6 +1311,39 @@ mod tests {
             );
             worst_px = worst_px.max(px_err);
             worst_deg = worst_deg.max(deg);
+            // A standing track's axis up to 12 degrees off: the search near it finds the same
+            // heading. One 45 degrees off stays within its range of the axis (folded by 90
+            // degrees: a cuboid's heading and the perpendicular with its sides swapped are
+            // one box): the grid's 15 degrees from the grid point nearest the axis (1.5 degrees
+            // off at most), and 3 degrees of golden section beyond.
+            let near = |axis: f64| -> f64 {
+                construct_box_searched(
+                    &p,
+                    &model,
+                    &Silhouette::whole(&hull),
+                    cam_xy,
+                    HeadingRange::Near {
+                        heading_rad: axis,
+                        half_width_rad: 15f64.to_radians(),
+                    },
+                )
+                .unwrap()
+                .ground_box
+                .heading_rad
+            };
+            let folded_deg = |a: f64, b: f64| -> f64 {
+                let d = (a - b).rem_euclid(std::f64::consts::FRAC_PI_2);
+                d.min(std::f64::consts::FRAC_PI_2 - d).to_degrees()
+            };
+            let close = near(truth.heading_rad + rng.gen_range(-12.0f64..12.0).to_radians());
+            let d = folded_deg(close, truth.heading_rad);
+            assert!(d < 0.5, "draw {tried}: near search off by {d:.3} deg");
+            let axis = truth.heading_rad + 45f64.to_radians();
+            let d = folded_deg(near(axis), axis);
+            assert!(
+                d <= 15.0 + 1.5 + 3.0 + 1e-6,
+                "draw {tried}: the search left its range ({d:.1} deg from the axis)"
+            );
             done += 1;
         }
         println!(
