@@ -93,6 +93,12 @@ pub struct BackgroundOptions {
     pub history_frames: i32,
     /// MOG2's squared Mahalanobis distance for a pixel to match a background mode.
     pub var_threshold: f64,
+    /// MOG2's most Gaussian modes per pixel. 3 (OpenCV's default is 5): a roadside pixel's
+    /// background is the road and what lies on it in shadow and in sun; with 5 the simulator's
+    /// masks figures (`cargo test --release --test masks`) have the same counts, IoUs and
+    /// spills within 0.002, and the model takes 8 % longer (`cargo bench --bench masks -- half_from_half`): MOG2
+    /// streams every pixel's modes each pass, used or not.
+    pub mixtures: i32,
     /// MOG2's shadow threshold `tau`: a shadow is at least this fraction of the background's
     /// brightness.
     pub shadow_tau: f64,
@@ -129,6 +135,7 @@ impl Default for BackgroundOptions {
             scale: ProcessingScale::Half,
             history_frames: 500,
             var_threshold: 16.0,
+            mixtures: 3,
             shadow_tau: 0.5,
             detect_shadows: true,
             learn_shadow_darkness: true,
@@ -358,6 +365,7 @@ impl BackgroundModel {
         )
         .map_err(cv_err)?;
         mog.set_shadow_threshold(opts.shadow_tau).map_err(cv_err)?;
+        mog.set_n_mixtures(opts.mixtures).map_err(cv_err)?;
         let ellipse = |d: i32| {
             imgproc::get_structuring_element(
                 imgproc::MORPH_ELLIPSE,
