@@ -16,7 +16,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector2;
 use roadtwin::boxes::truth::{heading, Truth};
-use roadtwin::boxes::{box_from_hull, box_of, BoxOptions, GroundHeight, HeadingHint};
+use roadtwin::boxes::{box_from_hull, box_of, BoxOptions, GroundHeight};
 use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
 use roadtwin::calibration::Calibration;
 use roadtwin::domain::RoadUserClass;
@@ -156,7 +156,7 @@ fn whole_stage(c: &mut Criterion) {
                 &[],
                 *class,
                 &cal,
-                HeadingHint::Heading(*h),
+                Some(*h),
                 GroundHeight::Plane,
                 &opts,
             )
@@ -167,15 +167,7 @@ fn whole_stage(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % cases.len();
             let (inst, i, h) = &cases[k];
-            box_of(
-                inst,
-                *i,
-                &cal,
-                HeadingHint::Heading(*h),
-                GroundHeight::Plane,
-                &opts,
-            )
-            .unwrap()
+            box_of(inst, *i, &cal, Some(*h), GroundHeight::Plane, &opts).unwrap()
         })
     });
     let unknown: Cases = cases
@@ -192,15 +184,7 @@ fn whole_stage(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % unknown.len();
             let (inst, i, h) = &unknown[k];
-            box_of(
-                inst,
-                *i,
-                &cal,
-                HeadingHint::Heading(*h),
-                GroundHeight::Plane,
-                &opts,
-            )
-            .unwrap()
+            box_of(inst, *i, &cal, Some(*h), GroundHeight::Plane, &opts).unwrap()
         })
     });
     let mut forced = opts.clone();
@@ -210,15 +194,7 @@ fn whole_stage(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % cases.len();
             let (inst, i, _) = &cases[k];
-            box_of(
-                inst,
-                *i,
-                &cal,
-                HeadingHint::None,
-                GroundHeight::Plane,
-                &forced,
-            )
-            .unwrap()
+            box_of(inst, *i, &cal, None, GroundHeight::Plane, &forced).unwrap()
         })
     });
 }

@@ -28,9 +28,8 @@
 use crate::calibration::Calibration;
 use crate::domain::RoadUserClass;
 use crate::geometry::box3d::{
-    construct_box, construct_box_any_heading, construct_box_searched, fit_box, outline_distance_px,
-    rectify, BoxError, BoxFit, BoxModel, GroundBox, HeadingRange, RectifyScales, ShapeModel,
-    ShapePart, Silhouette, SizePrior,
+    construct_box, construct_box_any_heading, fit_box, outline_distance_px, rectify, BoxError,
+    BoxFit, BoxModel, GroundBox, RectifyScales, ShapeModel, ShapePart, Silhouette, SizePrior,
 };
 use crate::geometry::polygon::{convex_hull, convex_hull_sorted};
 use crate::masks::{Instance, Provenance};
@@ -212,9 +211,6 @@ pub struct BoxOptions {
     /// simulator's road users within 2.5 % of their diagonal, a wrong one by 10 degrees most
     /// cars beyond it).
     pub search_outline_rel: f64,
-    /// With a standing track's axis ([`HeadingHint::Axis`]), the search looks this far either
-    /// side of it (degrees) instead of over every direction.
-    pub axis_search_half_width_deg: f64,
     /// On a height field, heights within this of the calibration's ground plane are taken as
     /// the plane (metres): the plane comes from surveyed GCPs, the field from a noisier cloud.
     pub field_plane_tolerance_m: f64,
@@ -233,7 +229,6 @@ impl Default for BoxOptions {
             max_outline_px: 2.0,
             max_outline_rel: 0.06,
             search_outline_rel: 0.02,
-            axis_search_half_width_deg: 15.0,
             field_plane_tolerance_m: 0.05,
         }
     }
@@ -490,32 +485,8 @@ fn ray_ground_z(
     None
 }
 
-/// What the box stage is told of a road user's heading (rad, counter-clockwise from x; the
-/// calibration's frame and the world's share their axes).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum HeadingHint {
-    /// Nothing: the calibration's traffic direction is the axis tried first, both ways, and
-    /// headings are searched when it does not explain the silhouette.
-    None,
-    /// An axis tried first in place of the traffic direction, under the same rule (both ways,
-    /// searched when off): a standing track's heading, which its boxes measured but its motion
-    /// does not confirm.
-    Axis(f64),
-    /// The road user's heading (a moving track's direction of travel): used, never searched.
-    Heading(f64),
-}
-
-impl HeadingHint {
-    /// The heading given, if any.
-    pub fn heading(self) -> Option<f64> {
-        match self {
-            HeadingHint::Heading(h) => Some(h),
-            _ => None,
-        }
-    }
-}
-
-/// The box of instance `index` of a frame's `instances`, with what is known of its heading.
+/// The box of instance `index` of a frame's `instances`. `heading_rad` is the road user's own
+/// heading (from its track) in the calibration's frame, else the traffic direction is used.
 /// `ground` gives the height of the ground under the road user: a pedestrian on a sidewalk
 /// stands a curb above the road plane, and lifted onto the road plane its feet land
 /// 0.15 m x range / camera height too far away.
@@ -523,14 +494,14 @@ pub fn box_of(
     instances: &[Instance],
     index: usize,
     cal: &Calibration,
-    hint: HeadingHint,
+    heading_rad: Option<f64>,
     ground: GroundHeight,
     opts: &BoxOptions,
 ) -> Result<RoadUserBox, BoxError> {
     let inst = &instances[index];
     let occluders = nearer_touching(instances, index);
     let (hull, hidden) = silhouette_cut(inst, &occluders, cal).ok_or(BoxError::TooFewPoints)?;
-    let mut b = box_from_hull(&hull, &hidden, inst.class, cal, hint, ground, opts)?;
+    let mut b = box_from_hull(&hull, &hidden, inst.class, cal, heading_rad, ground, opts)?;
     let (w, h) = (
         cal.camera.intrinsics.width_px,
         cal.camera.intrinsics.height_px,
@@ -555,15 +526,11 @@ pub fn box_from_hull(
     hidden: &[bool],
     given_class: Option<RoadUserClass>,
     cal: &Calibration,
-    hint: HeadingHint,
+    heading_rad: Option<f64>,
     ground: GroundHeight,
     opts: &BoxOptions,
 ) -> Result<RoadUserBox, BoxError> {
-    let (heading, given) = match hint {
-        HeadingHint::None => (cal.traffic_heading_rad, false),
-        HeadingHint::Axis(h) => (h, false),
-        HeadingHint::Heading(h) => (h, true),
-    };
+    let heading = heading_rad.unwrap_or(cal.traffic_heading_rad);
     let cam = cal.camera.center_in_world();
     let cam_xy = Vector2::new(cam.x, cam.y);
     // The plane's height under the lowest silhouette point, then under the fitted centre (or
@@ -614,9 +581,8 @@ pub fn box_from_hull(
         let heading = axis.unwrap_or(heading);
         let mut fit = construct_box(&p, model, &sil, heading, cam_xy)?;
         let mut outline = outline_of(&fit.ground_box);
-        // The traffic direction (or a standing track's) is an axis: a shape with a front is
-        // tried both ways along it.
-        if (!given || axis.is_some()) && !model.shape.is_symmetric() {
+        // The traffic direction is an axis: a shape with a front is tried both ways along it.
+        if (heading_rad.is_none() || axis.is_some()) && !model.shape.is_symmetric() {
             if let Ok(f) = construct_box(&p, model, &sil, heading + std::f64::consts::PI, cam_xy) {
                 let o = outline_of(&f.ground_box);
                 if o < outline {
@@ -626,24 +592,13 @@ pub fn box_from_hull(
         }
         // Searched when the outline is off, or the size is implausible for the class (a car
         // fitted 1.3 m long at a wrong heading can still outline its silhouette closely).
-        if given || axis.is_some() || (outline <= search_limit && fit.prior_rms <= 1.5) {
+        if heading_rad.is_some()
+            || axis.is_some()
+            || (outline <= search_limit && fit.prior_rms <= 1.5)
+        {
             return Ok((fit, outline, false));
         }
-        // A standing track's axis bounds the search (it was searched in full when the track
-        // was new, and a road user standing still does not turn).
-        let any = match hint {
-            HeadingHint::Axis(h) => construct_box_searched(
-                &p,
-                model,
-                &sil,
-                cam_xy,
-                HeadingRange::Near {
-                    heading_rad: h,
-                    half_width_rad: opts.axis_search_half_width_deg.to_radians(),
-                },
-            )?,
-            _ => construct_box_any_heading(&p, model, &sil, cam_xy)?,
-        };
+        let any = construct_box_any_heading(&p, model, &sil, cam_xy)?;
         let o2 = outline_of(&any.ground_box);
         Ok(if o2 < outline {
             (any, o2, true)

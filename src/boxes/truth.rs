@@ -5,7 +5,7 @@
 //!
 //! Pure: the caller reads the masks, the calibrations and the truth.
 
-use super::{box_of, BoxFlag, BoxOptions, GroundHeight, HeadingHint, RoadUserBox};
+use super::{box_of, BoxFlag, BoxOptions, GroundHeight, RoadUserBox};
 use crate::calibration::Calibration;
 use crate::domain::{FootprintSample, RoadUserClass, TrackId};
 use crate::geometry::box3d::{BoxError, RectifyScales};
@@ -219,8 +219,8 @@ pub fn measure_frame(
             continue;
         };
         let h = match heading_source {
-            HeadingSource::Truth => HeadingHint::Heading(heading(&t)),
-            HeadingSource::Search => HeadingHint::None,
+            HeadingSource::Truth => Some(heading(&t)),
+            HeadingSource::Search => None,
         };
         let g = match ground_source {
             GroundSource::Plane => GroundHeight::Plane,

@@ -774,38 +774,6 @@ pub fn construct_box_any_heading(
     silhouette: &Silhouette,
     camera_xy: Vector2<f64>,
 ) -> Result<BoxFit, BoxError> {
-    construct_box_searched(
-        image_from_ground,
-        model,
-        silhouette,
-        camera_xy,
-        HeadingRange::Any,
-    )
-}
-
-/// Where a heading search looks.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum HeadingRange {
-    /// Every direction (half a turn for a symmetric shape, a whole one for a shape with a front).
-    Any,
-    /// Within `half_width_rad` of `heading_rad`, both ways along it for a shape with a front: a
-    /// road user standing still does not turn, so a standing track's axis bounds its heading.
-    Near {
-        heading_rad: f64,
-        half_width_rad: f64,
-    },
-}
-
-/// [`construct_box_any_heading`] over a [`HeadingRange`]: the same 3-degree grid (every
-/// heading of it within a `Near` range, coarse to fine over `Any`), the same golden-section
-/// refinement and the same normalisation of the result.
-pub fn construct_box_searched(
-    image_from_ground: &Matrix3x4<f64>,
-    model: &BoxModel,
-    silhouette: &Silhouette,
-    camera_xy: Vector2<f64>,
-    range: HeadingRange,
-) -> Result<BoxFit, BoxError> {
     let step = 3f64.to_radians();
     let score = |f: &BoxFit| {
         outline_distance_px(image_from_ground, &model.shape, &f.ground_box, silhouette)
@@ -837,35 +805,14 @@ pub fn construct_box_searched(
             Err(e) => last_err = e,
         }
     };
-    match range {
-        HeadingRange::Any => {
-            for k in (0..turns).step_by(3) {
-                try_at(k, &mut tried);
-            }
-            let mut coarse: Vec<(i64, f64)> = tried.iter().map(|t| (t.0, t.1)).collect();
-            coarse.sort_by(|a, b| a.1.total_cmp(&b.1));
-            for &(k, _) in coarse.iter().take(3) {
-                for d in [-2, -1, 1, 2] {
-                    try_at(k + d, &mut tried);
-                }
-            }
-        }
-        HeadingRange::Near {
-            heading_rad,
-            half_width_rad,
-        } => {
-            let n = (half_width_rad / step).round().max(1.0) as i64;
-            let ways: &[f64] = if model.shape.is_symmetric() {
-                &[0.0]
-            } else {
-                &[0.0, std::f64::consts::PI]
-            };
-            for w in ways {
-                let k0 = ((heading_rad + w) / step).round() as i64;
-                for d in -n..=n {
-                    try_at(k0 + d, &mut tried);
-                }
-            }
+    for k in (0..turns).step_by(3) {
+        try_at(k, &mut tried);
+    }
+    let mut coarse: Vec<(i64, f64)> = tried.iter().map(|t| (t.0, t.1)).collect();
+    coarse.sort_by(|a, b| a.1.total_cmp(&b.1));
+    for &(k, _) in coarse.iter().take(3) {
+        for d in [-2, -1, 1, 2] {
+            try_at(k + d, &mut tried);
         }
     }
     let (_, mut best_score, mut best) = tried
@@ -1311,39 +1258,6 @@ mod tests {
             );
             worst_px = worst_px.max(px_err);
             worst_deg = worst_deg.max(deg);
-            // A standing track's axis up to 12 degrees off: the search near it finds the same
-            // heading. One 45 degrees off stays within its range of the axis (folded by 90
-            // degrees: a cuboid's heading and the perpendicular with its sides swapped are
-            // one box): the grid's 15 degrees from the grid point nearest the axis (1.5 degrees
-            // off at most), and 3 degrees of golden section beyond.
-            let near = |axis: f64| -> f64 {
-                construct_box_searched(
-                    &p,
-                    &model,
-                    &Silhouette::whole(&hull),
-                    cam_xy,
-                    HeadingRange::Near {
-                        heading_rad: axis,
-                        half_width_rad: 15f64.to_radians(),
-                    },
-                )
-                .unwrap()
-                .ground_box
-                .heading_rad
-            };
-            let folded_deg = |a: f64, b: f64| -> f64 {
-                let d = (a - b).rem_euclid(std::f64::consts::FRAC_PI_2);
-                d.min(std::f64::consts::FRAC_PI_2 - d).to_degrees()
-            };
-            let close = near(truth.heading_rad + rng.gen_range(-12.0f64..12.0).to_radians());
-            let d = folded_deg(close, truth.heading_rad);
-            assert!(d < 0.5, "draw {tried}: near search off by {d:.3} deg");
-            let axis = truth.heading_rad + 45f64.to_radians();
-            let d = folded_deg(near(axis), axis);
-            assert!(
-                d <= 15.0 + 1.5 + 3.0 + 1e-6,
-                "draw {tried}: the search left its range ({d:.1} deg from the axis)"
-            );
             done += 1;
         }
         println!(

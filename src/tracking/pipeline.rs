@@ -5,17 +5,14 @@ use super::kinematics::{trajectory, Smoothing, Trajectory};
 use super::{
     position_covariance, Assignment, Detection, DetectionQuality, Tracker, TrackerOptions,
 };
-use crate::boxes::{
-    box_of, BoxFlag, BoxOptions, ClassSource, GroundHeight, HeadingHint, RoadUserBox,
-};
+use crate::boxes::{box_of, BoxFlag, BoxOptions, ClassSource, GroundHeight, RoadUserBox};
 use crate::calibration::Calibration;
 use crate::domain::RoadUserClass;
 use crate::masks::{FrameRef, Instance, MaskError, MaskSource};
 use nalgebra::{Point3, Vector2};
 
 /// A confirmed track's heading is given to the box stage when it moves at least this fast, m/s
-/// (slower, the direction of travel is noise, and the heading its boxes measured is only an
-/// axis to try first).
+/// (slower, the direction of travel is noise).
 pub const HINT_MIN_SPEED_MPS: f64 = 1.5;
 /// ... and when its predicted footprint centre is within this distance of where the
 /// instance's lowest point meets the ground, m.
@@ -77,53 +74,28 @@ fn is_poor(b: &RoadUserBox) -> bool {
     b.flags.iter().any(|f| matches!(f, BoxFlag::PoorFit { .. }))
 }
 
-/// What the box stage is told of an instance's heading, from the confirmed track predicted
-/// nearest to where the instance's lowest pixel meets the ground (within
-/// [`HINT_MAX_DISTANCE_M`] of its footprint's near end): its heading when it moves
-/// ([`HINT_MIN_SPEED_MPS`]), the axis its boxes measured when it stands (a queued car: without
-/// it, every frame of a long wait would search headings from the traffic direction again).
-/// `tracks` as [`DynamicStage::predicted_tracks`] gives them.
-fn heading_hint(cal: &Calibration, inst: &Instance, tracks: &[TrackHint]) -> HeadingHint {
-    heading_hint_of(cal, inst, tracks).unwrap_or(HeadingHint::None)
-}
-
-fn heading_hint_of(
+/// The heading the box stage should use for an instance: that of the confirmed track
+/// predicted nearest to where the instance's lowest pixel meets the ground (within
+/// [`HINT_MAX_DISTANCE_M`] of its footprint's near end), when it moves. `tracks` as
+/// [`DynamicStage::predicted_tracks`] gives them.
+fn heading_hint(
     cal: &Calibration,
     inst: &Instance,
-    tracks: &[TrackHint],
-) -> Option<HeadingHint> {
+    tracks: &[(Vector2<f64>, f64, Option<f64>)],
+) -> Option<f64> {
     let bb = inst.bbox();
     let px = Vector2::new((bb.x0 + bb.x1) as f64 / 2.0, bb.y1 as f64);
     let g = cal.ground_from_ideal_px(cal.camera.intrinsics.ideal_from_px(px).ok()?)?;
     let ground = Vector2::new(g.x + cal.world_offset.x, g.y + cal.world_offset.y);
-    let mut best: Option<(f64, HeadingHint)> = None;
-    for t in tracks {
+    let mut best: Option<(f64, Option<f64>)> = None;
+    for (centre, half_length, heading) in tracks {
         // The lowest pixel is the near end of the footprint: allow half the length.
-        let d = (t.center_xy - ground).norm() - t.half_length_m;
+        let d = (centre - ground).norm() - half_length;
         if d < HINT_MAX_DISTANCE_M && best.is_none_or(|(bd, _)| d < bd) {
-            best = Some((d, t.hint));
+            best = Some((d, *heading));
         }
     }
-    best.map(|(_, h)| h)
-}
-
-/// What a confirmed track moving at `speed_mps` with heading `psi_rad` tells the box stage.
-fn track_hint(speed_mps: f64, psi_rad: f64, class: RoadUserClass) -> HeadingHint {
-    if speed_mps >= HINT_MIN_SPEED_MPS {
-        HeadingHint::Heading(psi_rad)
-    } else if class != RoadUserClass::Pedestrian {
-        HeadingHint::Axis(psi_rad)
-    } else {
-        HeadingHint::None
-    }
-}
-
-/// A confirmed track as [`heading_hint`] sees it.
-#[derive(Clone, Copy, Debug)]
-struct TrackHint {
-    center_xy: Vector2<f64>,
-    half_length_m: f64,
-    hint: HeadingHint,
+    best.and_then(|(_, h)| h)
 }
 
 /// One camera frame through the dynamic stage.
@@ -157,10 +129,8 @@ pub struct DynamicStage<'a> {
 pub struct BoxStats {
     /// Instances fitted.
     pub fits: u64,
-    /// ... of them with a moving track's heading.
+    /// ... of them with a track's heading.
     pub hinted: u64,
-    /// ... of them with a standing track's axis to try first.
-    pub axis_hinted: u64,
     /// ... fitted again without it (the hint did not explain the silhouette).
     pub refits: u64,
     /// Boxes whose heading was searched (the outline or the size was off at the traffic or
@@ -185,20 +155,20 @@ impl<'a> DynamicStage<'a> {
     }
 
     /// Where the confirmed tracks are predicted at `time_s` (state only, no covariance), for
-    /// [`heading_hint`]. A pedestrian's heading is not measured (its box's is its body's): it
-    /// gives none.
-    fn predicted_tracks(&self, time_s: f64) -> Vec<TrackHint> {
+    /// [`heading_hint`]: centre, half length, heading when moving.
+    fn predicted_tracks(&self, time_s: f64) -> Vec<(Vector2<f64>, f64, Option<f64>)> {
         self.tracker
             .live()
             .iter()
             .filter(|t| t.id.is_some())
             .map(|t| {
                 let (x, _) = super::filter::transition(&t.estimate.x, time_s - t.last_time_s);
-                TrackHint {
-                    center_xy: Vector2::new(x[super::filter::X], x[super::filter::Y]),
-                    half_length_m: t.size_m()[0] / 2.0,
-                    hint: track_hint(x[super::filter::V], x[super::filter::PSI], t.class()),
-                }
+                let moving = x[super::filter::V] >= HINT_MIN_SPEED_MPS;
+                (
+                    Vector2::new(x[super::filter::X], x[super::filter::Y]),
+                    t.size_m()[0] / 2.0,
+                    moving.then_some(x[super::filter::PSI]),
+                )
             })
             .collect()
     }
@@ -216,23 +186,14 @@ impl<'a> DynamicStage<'a> {
         let mut boxes = Vec::with_capacity(instances.len());
         let mut dets = Vec::with_capacity(instances.len());
         for i in 0..instances.len() {
-            let hint = heading_hint(cal, &instances[i], &tracks);
-            let mut b = box_of(instances, i, cal, hint, self.ground, &self.box_options);
+            let heading = heading_hint(cal, &instances[i], &tracks);
+            let mut b = box_of(instances, i, cal, heading, self.ground, &self.box_options);
             self.stats.fits += 1;
-            self.stats.hinted += matches!(hint, HeadingHint::Heading(_)) as u64;
-            self.stats.axis_hinted += matches!(hint, HeadingHint::Axis(_)) as u64;
-            // A heading that does not explain the silhouette (a wrong neighbour's track, a road
-            // user turning on the spot) gives way to the box stage's own. An axis was searched
-            // from when it did not.
-            if hint.heading().is_some() && b.as_ref().map_or(true, is_poor) {
-                b = box_of(
-                    instances,
-                    i,
-                    cal,
-                    HeadingHint::None,
-                    self.ground,
-                    &self.box_options,
-                );
+            self.stats.hinted += heading.is_some() as u64;
+            // A hint that does not explain the silhouette (a wrong neighbour's track, a road
+            // user turning on the spot) gives way to the box stage's own heading.
+            if heading.is_some() && b.as_ref().map_or(true, is_poor) {
+                b = box_of(instances, i, cal, None, self.ground, &self.box_options);
                 self.stats.refits += 1;
             }
             self.stats.searched += b.as_ref().is_ok_and(|b| b.heading_searched) as u64;
@@ -320,22 +281,4 @@ pub fn run(
         on_frame(&out);
     }
     Ok(stage.finish(smoothing))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn moving_tracks_give_headings_standing_ones_axes() {
-        use RoadUserClass::*;
-        assert_eq!(track_hint(5.0, 0.3, Car), HeadingHint::Heading(0.3));
-        assert_eq!(track_hint(1.5, 0.3, Pedestrian), HeadingHint::Heading(0.3));
-        assert_eq!(track_hint(0.2, 0.3, Truck), HeadingHint::Axis(0.3));
-        assert_eq!(track_hint(-0.4, 1.0, Car), HeadingHint::Axis(1.0));
-        // A pedestrian's box heading is its body's, not a direction to keep.
-        assert_eq!(track_hint(0.2, 0.3, Pedestrian), HeadingHint::None);
-        assert_eq!(HeadingHint::Axis(0.3).heading(), None);
-        assert_eq!(HeadingHint::Heading(0.3).heading(), Some(0.3));
-    }
 }
