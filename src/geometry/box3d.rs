@@ -258,40 +258,18 @@ impl Pencil {
         }
     }
 
-    /// Indices of the points with the smallest and largest measure.
-    fn extremes(&self, pts: &[Vector2<f64>]) -> (usize, usize) {
-        let ((lo, _), (hi, _)) = self.extreme_measures(pts);
-        (lo, hi)
-    }
-
     /// The points with the smallest and largest measure: (index, measure) of each (the first
     /// of equal ones).
     fn extreme_measures(&self, pts: &[Vector2<f64>]) -> ((usize, f64), (usize, f64)) {
-        // The measures first, in a loop without branches the compiler can vectorise (a box's
-        // points: at most 64), then the search.
-        let mut buf = [0.0f64; 64];
-        let n = pts.len().min(buf.len());
-        let m = &mut buf[..n];
-        for (v, p) in m.iter_mut().zip(pts) {
-            *v = self.measure(p);
-        }
         let mut lo = (0, f64::INFINITY);
         let mut hi = (0, f64::NEG_INFINITY);
-        for (i, &v) in m.iter().enumerate() {
-            if v < lo.1 {
-                lo = (i, v);
+        for (i, p) in pts.iter().enumerate() {
+            let m = self.measure(p);
+            if m < lo.1 {
+                lo = (i, m);
             }
-            if v > hi.1 {
-                hi = (i, v);
-            }
-        }
-        for (i, p) in pts.iter().enumerate().skip(n) {
-            let v = self.measure(p);
-            if v < lo.1 {
-                lo = (i, v);
-            }
-            if v > hi.1 {
-                hi = (i, v);
+            if m > hi.1 {
+                hi = (i, m);
             }
         }
         (lo, hi)
@@ -381,9 +359,9 @@ impl<'a> Tangents<'a> {
                 }
             }
             let pencil = Pencil::new(vp, centroid).ok_or(BoxError::VanishingPointInside)?;
-            let (lo, hi) = pencil.extremes(hull);
-            targets[2 * i] = pencil.measure(&hull[lo]);
-            targets[2 * i + 1] = pencil.measure(&hull[hi]);
+            let ((lo, m_lo), (hi, m_hi)) = pencil.extreme_measures(hull);
+            targets[2 * i] = m_lo;
+            targets[2 * i + 1] = m_hi;
             open[2 * i] = hidden.get(lo).copied().unwrap_or(false);
             open[2 * i + 1] = hidden.get(hi).copied().unwrap_or(false);
             pencils.push(pencil);

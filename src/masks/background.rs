@@ -94,10 +94,10 @@ pub struct BackgroundOptions {
     /// MOG2's squared Mahalanobis distance for a pixel to match a background mode.
     pub var_threshold: f64,
     /// MOG2's most Gaussian modes per pixel. 3 (OpenCV's default is 5): a roadside pixel's
-    /// background is the road and what lies on it in shadow and in sun; with 5 the simulator's
+    /// background is the road and what lies on it in shadow and in sun. With 5 the simulator's
     /// masks figures (`cargo test --release --test masks`) have the same counts, IoUs and
-    /// spills within 0.002, and the model takes 8 % longer (`cargo bench --bench masks -- half_from_half`): MOG2
-    /// streams every pixel's modes each pass, used or not.
+    /// spills within 0.002, and the model takes 8 % longer (`cargo bench --bench masks --
+    /// half_from_half`): MOG2 streams every pixel's modes each pass, used or not.
     pub mixtures: i32,
     /// MOG2's shadow threshold `tau`: a shadow is at least this fraction of the background's
     /// brightness.
@@ -453,18 +453,7 @@ impl BackgroundModel {
         let mut bin = Mat::default();
         imgproc::threshold(fg, &mut bin, 200.0, 255.0, imgproc::THRESH_BINARY).map_err(cv_err)?;
         if self.opts.fill_enclosed_shadows {
-            let (mut comps, mut stats, mut centroids) =
-                (Mat::default(), Mat::default(), Mat::default());
-            imgproc::connected_components_with_stats(
-                &bin,
-                &mut comps,
-                &mut stats,
-                &mut centroids,
-                8,
-                cv::CV_32S,
-            )
-            .map_err(cv_err)?;
-            let boxes = component_boxes(&stats)?;
+            let (comps, boxes) = components(&bin)?;
             let labels: &[u8] = fg.data_typed().map_err(cv_err)?;
             let c: &[i32] = comps.data_typed().map_err(cv_err)?;
             let out: &mut [u8] = bin.data_typed_mut().map_err(cv_err)?;
@@ -526,22 +515,9 @@ impl BackgroundModel {
 
     /// Blobs of the cleaned foreground as processing-resolution pixel lists, split and checked.
     fn blobs(&mut self, bin: &Mat) -> Result<Vec<Blob>, MaskError> {
-        let mut labels = Mat::default();
-        let mut stats = Mat::default();
-        let mut centroids = Mat::default();
-        let n = imgproc::connected_components_with_stats(
-            bin,
-            &mut labels,
-            &mut stats,
-            &mut centroids,
-            8,
-            cv::CV_32S,
-        )
-        .map_err(cv_err)?;
+        let (labels, boxes) = components(bin)?;
         let (pw, ph) = self.proc;
         let lab: &[i32] = labels.data_typed().map_err(cv_err)?;
-        let boxes = component_boxes(&stats)?;
-        debug_assert_eq!(boxes.len() + 1, n.max(1) as usize);
         let f = self.opts.scale.factor() as f64;
         let s2 = f * f;
         let mut out = Vec::new();
@@ -949,12 +925,23 @@ pub fn sandwich_shadows(
     }
 }
 
-/// The bounding boxes of components `1..=n` (`boxes[c - 1]`; empty, `x1 < x0`, for a label that
-/// does not occur) from OpenCV's `connectedComponentsWithStats` statistics (`n + 1` rows of
+/// The 8-connected components of a binary image (labels `1..=n`, 0 the background, as
+/// `CV_32S`) and their bounding boxes (`boxes[c - 1]`; empty, `x1 < x0`, for a label that does
+/// not occur), from OpenCV's `connectedComponentsWithStats` (its statistics: `n + 1` rows of
 /// left, top, width, height, area; row 0 the background).
-fn component_boxes(stats: &Mat) -> Result<Vec<PixelBox>, MaskError> {
+fn components(bin: &Mat) -> Result<(Mat, Vec<PixelBox>), MaskError> {
+    let (mut labels, mut stats, mut centroids) = (Mat::default(), Mat::default(), Mat::default());
+    imgproc::connected_components_with_stats(
+        bin,
+        &mut labels,
+        &mut stats,
+        &mut centroids,
+        8,
+        cv::CV_32S,
+    )
+    .map_err(cv_err)?;
     let st: &[i32] = stats.data_typed().map_err(cv_err)?;
-    Ok(st
+    let boxes = st
         .chunks_exact(5)
         .skip(1)
         .map(|r| {
@@ -975,7 +962,8 @@ fn component_boxes(stats: &Mat) -> Result<Vec<PixelBox>, MaskError> {
                 }
             }
         })
-        .collect())
+        .collect();
+    Ok((labels, boxes))
 }
 
 /// One connected blob at processing resolution.
