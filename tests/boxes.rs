@@ -149,6 +149,7 @@ fn boxes_of_simulated_road_users_per_class() {
         );
     }
     let fitted = fit_scales(&train, 10);
+    let mut stale = Vec::new();
     println!(
         "rectification scales fitted on both presets' seed 1 (class: length, width, samples):"
     );
@@ -164,17 +165,19 @@ fn boxes_of_simulated_road_users_per_class() {
             100.0 * f.rel_error_before[1],
             100.0 * f.rel_error_after[1]
         );
-        let k = f.class.index();
         // The shipped defaults are this fit: they must follow the shape models.
         let d = default_scales(f.class);
-        assert!(
-            (d.length - f.scales.length).abs() < 0.01 && (d.width - f.scales.width).abs() < 0.01,
-            "boxes::default_scales({}) = {d:?} no longer matches the fit {:?}: update it",
-            f.class.name(),
-            f.scales
-        );
-        opts.scales[k] = f.scales;
+        if (d.length - f.scales.length).abs() >= 0.01 || (d.width - f.scales.width).abs() >= 0.01 {
+            stale.push(format!(
+                "boxes::default_scales({}) = {d:?} no longer matches the fit {:?}",
+                f.class.name(),
+                f.scales
+            ));
+        }
+        opts.scales[f.class.index()] = f.scales;
     }
+    // All of them at once, so that one run tells every value to change.
+    assert!(stale.is_empty(), "update them:\n{}", stale.join("\n"));
     // ... and measure on others.
     let mut tallies: BTreeMap<String, Tally> = BTreeMap::new();
     let mut searched: BTreeMap<String, Tally> = BTreeMap::new();
@@ -235,8 +238,7 @@ fn boxes_of_simulated_road_users_per_class() {
         println!("{}", t.row(&format!("  searched {name}")));
     }
 
-    // Issue 6's targets, where they hold: trucks are at 3.5 % in width, not 3 % (their few
-    // samples here, one or two trucks per scene, leave the fitted scales view-dependent).
+    // Issue 6's targets.
     let car = &tallies["car"];
     assert!(
         car.n >= 60 && car.flagged * 10 <= car.n,
@@ -258,7 +260,7 @@ fn boxes_of_simulated_road_users_per_class() {
         let t = &tallies[name];
         assert!(t.mean_cm() <= limit, "{name}: {:.1} cm", t.mean_cm());
     }
-    for (name, limit) in [("car", 0.03), ("bus", 0.03), ("truck", 0.04)] {
+    for (name, limit) in [("car", 0.03), ("bus", 0.03), ("truck", 0.03)] {
         let t = &tallies[name];
         for (k, what) in ["length", "width", "height"].iter().enumerate() {
             assert!(

@@ -90,7 +90,11 @@ fn chamfered(cl: f64, cw: f64, z: [f64; 2]) -> [ShapePart; 2] {
 ///   of 37 % x 72 %, centred 7 % behind.
 /// - **bus**: a box from 10 % of the height (floor and skirts), wheels inset by the overhangs.
 /// - **truck**: a rigid box truck: a 2.2 m cab in front up to 80 % of the height, the cargo box
-///   from 30 % of the height behind it after a 0.2 m gap, wheels under both.
+///   from 30 % of the height behind it after a 0.2 m gap, the chassis under the box, and tyres
+///   meeting the ground 1.2 m in from either end (a cab-over's front axle; the rear overhang is
+///   taken the same). With the tyres 8 % in from the ends, as before, the contact the lower
+///   tangents touch lay 0.6 m too far out on a 7-m truck: the boxes came out 10 % short and,
+///   through the length, 11 % wide (fit RMS 2-5 px near the camera; 0.7 px now).
 /// - **pedestrian**: anthropometric proportions (Drillis & Contini): legs to the hip at 53 % of
 ///   the stature across 64 % of the box width (hips), trunk and arms to the shoulders at 82 %
 ///   across all of it, the head across 30 % and 66 % of the depth.
@@ -117,7 +121,10 @@ pub fn default_shape(class: RoadUserClass) -> ShapeModel {
             part([-0.5, 0.5], [-0.5, 0.5], [0.1, 1.0]),
         ],
         RoadUserClass::Truck => vec![
-            part([-0.42, 0.42], [-0.45, 0.45], [0.0, 0.0]),
+            ShapePart {
+                x_m: [1.2, -1.2],
+                ..part([-0.5, 0.5], [-0.45, 0.45], [0.0, 0.0])
+            },
             ShapePart {
                 x_m: [0.0, -2.4],
                 ..part([-0.5, 0.5], [-0.5, 0.5], [0.3, 1.0])
@@ -125,6 +132,10 @@ pub fn default_shape(class: RoadUserClass) -> ShapeModel {
             ShapePart {
                 x_m: [-2.2, 0.0],
                 ..part([0.5, 0.5], [-0.48, 0.48], [0.14, 0.8])
+            },
+            ShapePart {
+                x_m: [0.3, -2.2],
+                ..part([-0.5, 0.5], [-0.35, 0.35], [0.14, 0.3])
             },
         ],
         RoadUserClass::Pedestrian => vec![
@@ -182,7 +193,7 @@ pub fn default_scales(class: RoadUserClass) -> RectifyScales {
     let (length, width) = match class {
         RoadUserClass::Car => (1.119, 0.952),
         RoadUserClass::Bus => (1.046, 1.022),
-        RoadUserClass::Truck => (1.109, 0.899),
+        RoadUserClass::Truck => (1.057, 0.986),
         RoadUserClass::Pedestrian => (1.054, 1.375),
         RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => (1.147, 0.945),
     };
