@@ -27,6 +27,8 @@ use std::collections::BTreeMap;
 struct Scene {
     straight: Vec<(Measured, bool)>,
     searched: Vec<Measured>,
+    /// Per camera: its ground position and the calibration frame's offset (world x, y).
+    cameras: Vec<([f64; 2], [f64; 2])>,
 }
 
 /// `duration_s` of video at `fps`.
@@ -74,7 +76,36 @@ fn measure(
     Scene {
         straight,
         searched: run(HeadingSource::Search, step),
+        cameras: cals
+            .iter()
+            .map(|c| {
+                let (cam, off) = (
+                    c.calibration.camera.center_in_world(),
+                    c.calibration.world_offset,
+                );
+                ([cam.x + off.x, cam.y + off.y], [off.x, off.y])
+            })
+            .collect(),
     }
+}
+
+/// Where a box's error lies: the distances (m) of the constructed (unrectified) box's footprint
+/// corners nearest to and farthest from the camera to the truth's corners nearest and farthest.
+fn end_errors_m(m: &Measured, (camera, off): ([f64; 2], [f64; 2])) -> Option<[f64; 2]> {
+    let b = m.clean_box(true)?;
+    let ours: Vec<[f64; 2]> = b.constructed.corners()[..4]
+        .iter()
+        .map(|p| [p.x + off[0], p.y + off[1]])
+        .collect();
+    let range = |p: &[f64; 2]| (p[0] - camera[0]).hypot(p[1] - camera[1]);
+    let by_range = |v: &[[f64; 2]]| {
+        let mut v = v.to_vec();
+        v.sort_by(|a, b| range(a).total_cmp(&range(b)));
+        (v[0], v[v.len() - 1])
+    };
+    let ((near, far), (t_near, t_far)) = (by_range(&ours), by_range(&m.truth.corners_xy));
+    let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    Some([d(near, t_near), d(far, t_far)])
 }
 
 #[derive(Default)]
@@ -184,6 +215,7 @@ fn boxes_of_simulated_road_users_per_class() {
     let mut ranges: BTreeMap<u32, Tally> = BTreeMap::new();
     let mut all_straight = Tally::default();
     let mut all_searched = Tally::default();
+    let mut ends: BTreeMap<String, Vec<[f64; 2]>> = BTreeMap::new();
     for (preset, seed, clip) in [
         (Preset::Intersection, 2, (3.0, 30.0)),
         (Preset::Intersection, 3, (3.0, 30.0)),
@@ -212,6 +244,9 @@ fn boxes_of_simulated_road_users_per_class() {
                     .add(m);
                 continue;
             }
+            if let Some(e) = end_errors_m(m, s.cameras[m.camera]) {
+                ends.entry(name.clone()).or_default().push(e);
+            }
             tallies.entry(name).or_default().add(m);
         }
         for m in s.searched.iter().filter(|m| m.range_m <= MAX_RANGE_M) {
@@ -226,6 +261,16 @@ fn boxes_of_simulated_road_users_per_class() {
     println!("class                     n flagged  vertex mean / max cm  length%  width% height%");
     for (name, t) in &tallies {
         println!("{}", t.row(name));
+    }
+    println!("the constructed box (before rectification), mean distance of its footprint corner nearest the camera / farthest from it to the truth's, cm:");
+    for (name, e) in &ends {
+        let mean = |k: usize| 100.0 * e.iter().map(|v| v[k]).sum::<f64>() / e.len() as f64;
+        println!(
+            "{name:<22} {:>4}  {:>6.1} / {:>6.1}",
+            e.len(),
+            mean(0),
+            mean(1)
+        );
     }
     println!("\nfurther than {MAX_RANGE_M} m (all classes):");
     for (r, t) in &ranges {

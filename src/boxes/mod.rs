@@ -94,7 +94,7 @@ fn chamfered(cl: f64, cw: f64, z: [f64; 2]) -> [ShapePart; 2] {
 ///   meeting the ground 1.2 m in from either end (a cab-over's front axle; the rear overhang is
 ///   taken the same). With the tyres 8 % in from the ends, as before, the contact the lower
 ///   tangents touch lay 0.6 m too far out on a 7-m truck: the boxes came out 10 % short and,
-///   through the length, 11 % wide (fit RMS 2-5 px near the camera; 0.7 px now).
+///   through the length, 11 % wide (the box test's fit, before its scales).
 /// - **pedestrian**: anthropometric proportions (Drillis & Contini): legs to the hip at 53 % of
 ///   the stature across 64 % of the box width (hips), trunk and arms to the shoulders at 82 %
 ///   across all of it, the head across 30 % and 66 % of the depth.
