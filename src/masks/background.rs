@@ -2,8 +2,8 @@
 //!
 //! Per frame, at the processing resolution ([`ProcessingScale`], half by default):
 //!
-//! 1. **MOG2** (OpenCV, colour, shadow detection on) classifies each pixel as background,
-//!    shadow or foreground against the model *without learning* (`learningRate = 0`).
+//! 1. **MOG2** ([`super::mog2`]: OpenCV's algorithm, colour, shadow detection on) classifies
+//!    each pixel as background, shadow or foreground against the model *without learning*.
 //! 2. **Shadows** are dropped: MOG2 marks a pixel as shadow when it is a darker copy of the
 //!    background (brightness ratio in `[tau, 1]`, small colour distortion; Prati et al. 2003).
 //!    `tau` is learned from the scene ([`ShadowDarkness`]): 0.12 below the darkness at which
@@ -29,13 +29,15 @@
 //!    detector combined with this model, separates them).
 //! 6. **Thin lines** (a blob filling under 12 % of its box: the edge of a long shadow where
 //!    JPEG's colour subsampling defeats the shadow test) are dropped.
-//! 7. **The model learns** (every second frame, at twice the rate: each learning step is a
-//!    second MOG2 pass) from a copy of the frame in which the pixels of this frame's road users
-//!    (dilated) are replaced by the model's own background image: a car waiting at a red
-//!    light never enters the background, however long it waits, while the rest of the scene
-//!    follows slow lighting changes at MOG2's rate. A pixel that stays covered for longer than
-//!    `max_stationary_s` is learned normally, so that a parked car (or a ghost left by a car
-//!    present when the model started) is absorbed at last.
+//! 7. **The model learns** (every second frame, at twice the rate) from a copy of the frame in
+//!    which the pixels of this frame's road users (dilated) are replaced by the model's own
+//!    background image. The step is carried into the next frame's classification pass, which
+//!    learns it pixel by pixel first ([`Mog2::learn_then_classify`]; with OpenCV it was a second
+//!    `apply` over the frame). A car waiting at a red light never enters the background,
+//!    however long it waits, while the rest of the scene follows slow lighting changes at
+//!    MOG2's rate. A pixel that stays covered for longer than `max_stationary_s` is learned
+//!    normally, so that a parked car (or a ghost left by a car present when the model started)
+//!    is absorbed at last.
 //!
 //! Masks are brought back to full resolution by bilinear interpolation of the blob's binary
 //! mask, thresholded at one half (smoother than nearest-neighbour blocks).
@@ -44,14 +46,15 @@
 //! bundle's reference frame of the camera); otherwise from the first frame, and road users present
 //! then are ghosts until `max_stationary_s` passes.
 
+use super::mog2::{Mog2, Mog2Params};
 use super::{CropMask, FrameRef, Instance, MaskError, MaskSource, Provenance};
 use crate::calibration::Calibration;
 use crate::formats::rle::PixelBox;
 use crate::geometry::polygon::{convex_hull, signed_area};
 use nalgebra::{Point3, Vector2, Vector3};
-use opencv::core::{self as cv, Mat, Ptr, Size};
+use opencv::core::{self as cv, Mat, Size};
+use opencv::imgproc;
 use opencv::prelude::*;
-use opencv::{imgproc, video};
 use std::collections::VecDeque;
 
 /// The resolution the background model works at.
@@ -93,11 +96,11 @@ pub struct BackgroundOptions {
     pub history_frames: i32,
     /// MOG2's squared Mahalanobis distance for a pixel to match a background mode.
     pub var_threshold: f64,
-    /// MOG2's most Gaussian modes per pixel. 3 (OpenCV's default is 5): a roadside pixel's
-    /// background is the road and what lies on it in shadow and in sun. With 5 the simulator's
-    /// masks figures (`cargo test --release --test masks`) have the same counts, IoUs and
-    /// spills within 0.002, and the model takes 8 % longer (`cargo bench --bench masks --
-    /// half_from_half`): MOG2 streams every pixel's modes each pass, used or not.
+    /// MOG2's most Gaussian modes per pixel (at most [`super::mog2::MAX_MIXTURES`]). 3 (OpenCV's
+    /// default is 5): a roadside pixel's background is the road and what lies on it in shadow
+    /// and in sun. With 5 the simulator's masks figures (`cargo test --release --test masks`)
+    /// had the same counts, IoUs and spills within 0.002, and OpenCV's model took 8 % longer
+    /// (`cargo bench --bench masks -- half_from_half`).
     pub mixtures: i32,
     /// MOG2's shadow threshold `tau`: a shadow is at least this fraction of the background's
     /// brightness.
@@ -114,7 +117,8 @@ pub struct BackgroundOptions {
     /// Frame rate, for `max_stationary_s`.
     pub fps: f64,
     /// With the background frozen under road users, the model learns from every k-th frame (at
-    /// k times the rate): each learning step is a second MOG2 pass.
+    /// k times the rate): a learning step updates every pixel's modes, which costs about three
+    /// classifications (`cargo bench --bench masks -- mog2`).
     pub learn_every_frames: u32,
     /// Split touching road users.
     pub split_blobs: bool,
@@ -253,7 +257,12 @@ impl AreaPrior {
 /// MOG2 with the post-processing of the module comment.
 pub struct BackgroundModel {
     opts: BackgroundOptions,
-    mog: Ptr<video::BackgroundSubtractorMOG2>,
+    mog: Mog2,
+    /// The learning step of the last frame, carried into this frame's classification pass
+    /// ([`Mog2::learn_then_classify`]): the image and its rate.
+    pending: Option<(Vec<u8>, f64)>,
+    /// The background image is to be refreshed in the next pass.
+    background_due: bool,
     prior: Option<AreaPrior>,
     /// Full and processing sizes.
     size: (u32, u32),
@@ -261,7 +270,9 @@ pub struct BackgroundModel {
     frames: u64,
     /// Frames the model has learned from, the seed's included (MOG2's `nframes`).
     learned: u64,
-    background: Mat,
+    /// The model's background image (packed BGR at the processing size; empty before the first
+    /// frame), refreshed every 15 frames.
+    background: Vec<u8>,
     /// Per processing pixel: consecutive frames it has been frozen.
     stationary: Vec<u16>,
     open_kernel: Mat,
@@ -358,14 +369,17 @@ impl BackgroundModel {
             }
         }
         let proc = (width / f, height / f);
-        let mut mog = video::create_background_subtractor_mog2(
-            opts.history_frames,
-            opts.var_threshold,
-            opts.detect_shadows,
-        )
-        .map_err(cv_err)?;
-        mog.set_shadow_threshold(opts.shadow_tau).map_err(cv_err)?;
-        mog.set_n_mixtures(opts.mixtures).map_err(cv_err)?;
+        let mog = Mog2::new(
+            (proc.0 * proc.1) as usize,
+            Mog2Params {
+                history: opts.history_frames.max(1) as u32,
+                var_threshold: opts.var_threshold as f32,
+                mixtures: opts.mixtures.max(1) as usize,
+                detect_shadows: opts.detect_shadows,
+                shadow_tau: opts.shadow_tau as f32,
+                ..Mog2Params::default()
+            },
+        );
         let ellipse = |d: i32| {
             imgproc::get_structuring_element(
                 imgproc::MORPH_ELLIPSE,
@@ -380,12 +394,14 @@ impl BackgroundModel {
             proc,
             frames: 0,
             learned: 0,
-            background: Mat::default(),
+            background: Vec::new(),
             stationary: vec![0; (proc.0 * proc.1) as usize],
             open_kernel: ellipse(open).map_err(cv_err)?,
             close_kernel: ellipse(close).map_err(cv_err)?,
             freeze_kernel: ellipse(close + 4).map_err(cv_err)?,
             mog,
+            pending: None,
+            background_due: false,
             shadows: ShadowDarkness::new(),
             shadow_tau_in_use: opts.shadow_tau,
             opts,
@@ -397,18 +413,15 @@ impl BackgroundModel {
     /// frame without road users.
     pub fn seed(&mut self, bgr: &[u8]) -> Result<(), MaskError> {
         let small = self.to_processing(bgr)?;
-        let mut fg = Mat::default();
+        let px = small.data_bytes().map_err(cv_err)?;
         // Once at rate 1 (the model becomes the image), then a few times at the warm-up rate so
         // that the modes settle.
-        BackgroundSubtractorMOG2Trait::apply(&mut self.mog, &small, &mut fg, 1.0)
-            .map_err(cv_err)?;
-        for _ in 0..10 {
-            BackgroundSubtractorMOG2Trait::apply(&mut self.mog, &small, &mut fg, -1.0)
-                .map_err(cv_err)?;
+        self.pending = None;
+        self.background_due = false;
+        for k in 0..11 {
+            self.mog.learn(px, if k == 0 { 1.0 } else { -1.0 });
         }
-        self.mog
-            .get_background_image(&mut self.background)
-            .map_err(cv_err)?;
+        self.background = self.mog.background_image();
         self.frames = 1;
         Ok(())
     }
@@ -439,11 +452,32 @@ impl BackgroundModel {
         Ok(r)
     }
 
-    /// Foreground (255), shadow (127) and background (0) of one processing-size frame.
-    fn classify(&mut self, small: &Mat, rate: f64) -> Result<Mat, MaskError> {
-        let mut fg = Mat::default();
-        BackgroundSubtractorMOG2Trait::apply(&mut self.mog, small, &mut fg, rate)
+    /// Foreground (255), shadow (127) and background (0) of one processing-size frame, after
+    /// the last frame's pending learning step; the model learns from the frame itself at `rate`
+    /// (`None`: it does not). The background image due since the last frame is taken in the
+    /// same pass.
+    fn classify(&mut self, small: &Mat, rate: Option<f64>) -> Result<Mat, MaskError> {
+        let (pw, ph) = (self.proc.0 as i32, self.proc.1 as i32);
+        let mut fg = Mat::new_rows_cols_with_default(ph, pw, cv::CV_8UC1, cv::Scalar::all(0.0))
             .map_err(cv_err)?;
+        let px = small.data_bytes().map_err(cv_err)?;
+        let mask = fg.data_bytes_mut().map_err(cv_err)?;
+        let pending = self.pending.take();
+        let pending = pending.as_ref().map(|(l, r)| (l.as_slice(), *r));
+        match rate {
+            None => {
+                let due = self.background_due && self.background.len() == px.len();
+                let background = due.then_some(self.background.as_mut_slice());
+                self.mog.learn_then_classify(pending, px, mask, background);
+                self.background_due &= !due;
+            }
+            Some(r) => {
+                if let Some((l, lr)) = pending {
+                    self.mog.learn(l, lr);
+                }
+                self.mog.apply(px, r, mask);
+            }
+        }
         Ok(fg)
     }
 
@@ -607,12 +641,12 @@ impl BackgroundModel {
     /// Learns how dark the scene's cast shadows are (see [`ShadowDarkness`]) from this frame's
     /// shadow pixels, and tightens MOG2's `tau` to it every second.
     fn observe_shadows(&mut self, small: &Mat, fg: &Mat) -> Result<(), MaskError> {
-        if self.background.empty() {
+        if self.background.is_empty() {
             return Ok(());
         }
         let labels: &[u8] = fg.data_typed().map_err(cv_err)?;
         let px: &[u8] = small.data_bytes().map_err(cv_err)?;
-        let bg: &[u8] = self.background.data_bytes().map_err(cv_err)?;
+        let bg: &[u8] = &self.background;
         self.shadows.decay();
         for (i, &l) in labels.iter().enumerate() {
             if l == 127 {
@@ -626,7 +660,7 @@ impl BackgroundModel {
         if self.frames.is_multiple_of(30) {
             if let Some(peak) = self.shadows.peak() {
                 let tau = (peak as f64 - 0.12).clamp(self.opts.shadow_tau, 0.9);
-                self.mog.set_shadow_threshold(tau).map_err(cv_err)?;
+                self.mog.params.shadow_tau = tau as f32;
                 self.shadow_tau_in_use = tau;
             }
         }
@@ -676,11 +710,11 @@ impl BackgroundModel {
         // The counter advances once per learning step.
         let limit = (self.opts.max_stationary_s * self.opts.fps / k as f64)
             .clamp(1.0, u16::MAX as f64) as u16;
-        let mut update = small.try_clone().map_err(cv_err)?;
+        let mut update = small.data_bytes().map_err(cv_err)?.to_vec();
         {
             let fz: &[u8] = frozen.data_typed().map_err(cv_err)?;
-            let bg: &[u8] = self.background.data_bytes().map_err(cv_err)?;
-            let up: &mut [u8] = update.data_bytes_mut().map_err(cv_err)?;
+            let bg: &[u8] = &self.background;
+            let up: &mut [u8] = &mut update;
             for i in 0..n {
                 if fz[i] == 0 {
                     self.stationary[i] = 0;
@@ -692,7 +726,8 @@ impl BackgroundModel {
                 }
             }
         }
-        self.classify(&update, rate)?;
+        // Learned in the next frame's pass over the pixels (the same model as learning now).
+        self.pending = Some((update, rate));
         Ok(())
     }
 
@@ -808,16 +843,14 @@ impl MaskSource for BackgroundModel {
         };
         let blobs = if self.frames == 0 {
             // Nothing to compare with yet: the first frame starts the model.
-            self.classify(&small, 1.0)?;
-            self.mog
-                .get_background_image(&mut self.background)
-                .map_err(cv_err)?;
+            self.classify(&small, Some(1.0))?;
+            self.background = self.mog.background_image();
             Vec::new()
         } else {
-            let freeze = self.opts.freeze_under_road_users && !self.background.empty();
+            let freeze = self.opts.freeze_under_road_users && !self.background.is_empty();
             // Frozen: classify without learning, learn from the masked copy below. Plain: MOG2
             // learns from the frame itself as it classifies.
-            let rate = if freeze { 0.0 } else { self.rate_per_frame() };
+            let rate = (!freeze).then(|| self.rate_per_frame());
             let fg = self.classify(&small, rate)?;
             if self.opts.learn_shadow_darkness {
                 self.observe_shadows(&small, &fg)?;
@@ -832,9 +865,13 @@ impl MaskSource for BackgroundModel {
                 self.learn(&small, &blobs)?;
             }
             if self.frames.is_multiple_of(15) {
-                self.mog
-                    .get_background_image(&mut self.background)
-                    .map_err(cv_err)?;
+                if freeze {
+                    // The model as this frame's learning step leaves it: taken in the next
+                    // frame's pass, before anything reads it.
+                    self.background_due = true;
+                } else {
+                    self.background = self.mog.background_image();
+                }
             }
             blobs
         };

@@ -3,9 +3,9 @@
 //! One trait, [`MaskSource`], yields per frame a list of [`Instance`]s (class or unknown, score,
 //! a binary mask cropped to its pixel box, an optional track id). Three sources:
 //!
-//! - [`background::BackgroundModel`], the default: OpenCV's MOG2 with shadow suppression, a
-//!   calibration-derived area prior, blob splitting and a frozen background under road users that
-//!   stop. No model, no download.
+//! - [`background::BackgroundModel`], the default: MOG2 ([`mog2`], OpenCV's algorithm in one
+//!   pass per frame) with shadow suppression, a calibration-derived area prior, blob splitting
+//!   and a frozen background under road users that stop. No model, no download.
 //! - [`onnx::YoloSeg`]: YOLOv8 / YOLO11 segmentation (or detection) exports through ONNX Runtime.
 //! - [`files`]: COCO results JSON (RLE or polygons) and PNG instance-id maps.
 //!
@@ -20,6 +20,7 @@
 pub mod background;
 pub mod debug;
 pub mod files;
+pub mod mog2;
 pub mod onnx;
 pub mod pipeline;
 
