@@ -660,7 +660,7 @@ impl BackgroundModel {
         if self.frames.is_multiple_of(30) {
             if let Some(peak) = self.shadows.peak() {
                 let tau = (peak as f64 - 0.12).clamp(self.opts.shadow_tau, 0.9);
-                self.mog.params.shadow_tau = tau as f32;
+                self.mog.set_shadow_tau(tau as f32);
                 self.shadow_tau_in_use = tau;
             }
         }

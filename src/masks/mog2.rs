@@ -85,7 +85,7 @@ pub const MAX_MIXTURES: usize = 8;
 /// The per-pixel mixtures of one image size.
 #[derive(Clone, Debug)]
 pub struct Mog2 {
-    pub params: Mog2Params,
+    params: Mog2Params,
     pixels: usize,
     /// `mixtures` modes per pixel, strongest first, plane by plane: mode `k` of pixel `i` at
     /// `k * pixels + i`. Classifying a background pixel reads its first mode only, so a
@@ -93,7 +93,8 @@ pub struct Mog2 {
     /// MB at half of 1080p with 3 modes, and the passes wait on memory).
     modes: Vec<Mode>,
     used: Vec<u8>,
-    /// Frames learned since the model was (re)initialised (OpenCV's `nframes`).
+    /// Learning steps since the model was (re)initialised: OpenCV's `nframes`, which also counts
+    /// its rate-0 passes. Only the automatic rate reads it.
     frames: u64,
 }
 
@@ -135,6 +136,15 @@ impl Mog2 {
 
     pub fn pixels(&self) -> usize {
         self.pixels
+    }
+
+    pub fn params(&self) -> &Mog2Params {
+        &self.params
+    }
+
+    /// Sets the shadow threshold `tau` (OpenCV's `setShadowThreshold`).
+    pub fn set_shadow_tau(&mut self, tau: f32) {
+        self.params.shadow_tau = tau;
     }
 
     fn check(&self, image: &[u8], mask_len: Option<usize>) {
@@ -365,8 +375,8 @@ fn background_pixel(p: &Mog2Params, modes: impl Modes) -> [u8; 3] {
     let mut total = 0f32;
     for k in 0..modes.len() {
         let g = modes.get(k);
-        for c in 0..3 {
-            mean[c] += g.weight * g.mean[c];
+        for (m, gm) in mean.iter_mut().zip(g.mean) {
+            *m += g.weight * gm;
         }
         total += g.weight;
         if total > p.background_ratio {
@@ -387,7 +397,7 @@ fn background_pixel(p: &Mog2Params, modes: impl Modes) -> [u8; 3] {
 #[inline(always)]
 fn round_to_u8(v: f32) -> u8 {
     const SHIFT: f32 = 8_388_608.0; // 2^23
-    if !(v > 0.0) {
+    if v.is_nan() || v <= 0.0 {
         0
     } else if v >= 255.0 {
         255
@@ -512,8 +522,8 @@ fn update_pixel(
                 weight += r.alpha;
                 let k = r.alpha / weight;
                 let g = &mut modes[mode];
-                for c in 0..3 {
-                    g.mean[c] -= k * d[c];
+                for (m, dc) in g.mean.iter_mut().zip(d) {
+                    *m -= k * dc;
                 }
                 // OpenCV's MAX then MIN (plain comparisons: `f32::max` handles NaN and cost
                 // a fifth of the pass).
@@ -666,7 +676,7 @@ mod tests {
         match t {
             0..=9 => -1.0,
             30 => 1.0,
-            _ if t % 7 == 0 => 0.0,
+            _ if t.is_multiple_of(7) => 0.0,
             _ => 0.02,
         }
     }
