@@ -134,14 +134,6 @@ impl Mog2 {
         }
     }
 
-    pub fn pixels(&self) -> usize {
-        self.pixels
-    }
-
-    pub fn params(&self) -> &Mog2Params {
-        &self.params
-    }
-
     /// Sets the shadow threshold `tau` (OpenCV's `setShadowThreshold`).
     pub fn set_shadow_tau(&mut self, tau: f32) {
         self.params.shadow_tau = tau;
@@ -304,24 +296,7 @@ impl Mog2 {
     }
 }
 
-/// A pixel's modes, strongest first: a slice, or a pixel of the plane-major store.
-trait Modes {
-    fn len(&self) -> usize;
-    fn get(&self, k: usize) -> &Mode;
-}
-
-impl Modes for &[Mode] {
-    #[inline(always)]
-    fn len(&self) -> usize {
-        <[Mode]>::len(self)
-    }
-    #[inline(always)]
-    fn get(&self, k: usize) -> &Mode {
-        &self[k]
-    }
-}
-
-/// Pixel `i`'s first `len` modes in the plane-major store.
+/// Pixel `i`'s first `len` modes (its modes in use, strongest first) in the plane-major store.
 #[derive(Clone, Copy)]
 struct Strided<'a> {
     planes: &'a [Mode],
@@ -330,7 +305,7 @@ struct Strided<'a> {
     len: usize,
 }
 
-impl Modes for Strided<'_> {
+impl Strided<'_> {
     #[inline(always)]
     fn len(&self) -> usize {
         self.len
@@ -370,7 +345,7 @@ fn update_strided(
 /// `background_ratio` of the weight, rounded to the nearest (ties to even, as OpenCV's
 /// `saturate_cast`).
 #[inline(always)]
-fn background_pixel(p: &Mog2Params, modes: impl Modes) -> [u8; 3] {
+fn background_pixel(p: &Mog2Params, modes: Strided) -> [u8; 3] {
     let mut mean = [0f32; 3];
     let mut total = 0f32;
     for k in 0..modes.len() {
@@ -421,7 +396,7 @@ fn distance2(g: &Mode, data: [f32; 3]) -> (f32, [f32; 3]) {
 /// before changing anything: a mode matched within `Tb` while the stronger modes' weight is under
 /// `TB`, looking no further than the first mode within `Tg`.
 #[inline(always)]
-fn is_background(p: &Mog2Params, modes: &impl Modes, data: [f32; 3]) -> bool {
+fn is_background(p: &Mog2Params, modes: Strided, data: [f32; 3]) -> bool {
     let mut total = 0f32;
     for k in 0..modes.len() {
         let g = modes.get(k);
@@ -439,10 +414,10 @@ fn is_background(p: &Mog2Params, modes: &impl Modes, data: [f32; 3]) -> bool {
 
 /// The mask value of a pixel whose background test gave `background`.
 #[inline(always)]
-fn label(p: &Mog2Params, modes: impl Modes, data: [f32; 3], background: bool) -> u8 {
+fn label(p: &Mog2Params, modes: Strided, data: [f32; 3], background: bool) -> u8 {
     if background {
         0
-    } else if p.detect_shadows && is_shadow(p, &modes, data) {
+    } else if p.detect_shadows && is_shadow(p, modes, data) {
         p.shadow_value
     } else {
         255
@@ -450,8 +425,8 @@ fn label(p: &Mog2Params, modes: impl Modes, data: [f32; 3], background: bool) ->
 }
 
 #[inline(always)]
-fn classify_pixel(p: &Mog2Params, modes: impl Modes, data: [f32; 3]) -> u8 {
-    let background = is_background(p, &modes, data);
+fn classify_pixel(p: &Mog2Params, modes: Strided, data: [f32; 3]) -> u8 {
+    let background = is_background(p, modes, data);
     label(p, modes, data, background)
 }
 
@@ -459,7 +434,7 @@ fn classify_pixel(p: &Mog2Params, modes: impl Modes, data: [f32; 3]) -> u8 {
 /// (brightness ratio `a` in `[tau, 1]`) with a colour distortion within `Tb` of its variance
 /// scaled by `a^2`.
 #[inline(always)]
-fn is_shadow(p: &Mog2Params, modes: &impl Modes, data: [f32; 3]) -> bool {
+fn is_shadow(p: &Mog2Params, modes: Strided, data: [f32; 3]) -> bool {
     let mut total = 0f32;
     for k in 0..modes.len() {
         let g = modes.get(k);
