@@ -13,7 +13,7 @@
 //! object there (neither required nor counted against the tracker). The hypotheses are all trajectories at
 //! the frame's time (interpolated between their points, which interleave the cameras'). A
 //! track matches a road user within 2 m (nuScenes' centre-distance threshold) of its footprint
-//! centre.
+//! centre. Each scene's line is followed by where its misses and false positives come from.
 //!
 //!     cargo test --release --test tracking -- --nocapture
 
@@ -29,8 +29,8 @@ use roadtwin::masks::files::CocoSource;
 use roadtwin::masks::{ClassMap, CropMask};
 use roadtwin::sim::Preset;
 use roadtwin::tracking::kinematics::{one_second_speeds, Smoothing, Trajectory};
-use roadtwin::tracking::pipeline::{run, CameraFeed};
-use roadtwin::tracking::{largest_sigma_m, position_covariance, TrackerOptions};
+use roadtwin::tracking::pipeline::{detection_of, run, CameraFeed};
+use roadtwin::tracking::{largest_sigma_m, position_covariance, DetectionQuality, TrackerOptions};
 use std::collections::HashMap;
 
 const MAX_DISTANCE_M: f64 = 2.0;
@@ -44,6 +44,21 @@ struct SceneResult {
     cameras: Vec<usize>,
     trajectories: Vec<Trajectory>,
     truth: Truth,
+    /// Per evaluation frame: (camera, frame).
+    keys: Vec<(usize, u32)>,
+    /// Per (camera, frame, road user): what the box stage and the tracker made of its instance.
+    instances: HashMap<(usize, u32, u64), InstanceRecord>,
+}
+
+/// One road user's instance in one camera frame, for [`error_breakdown`].
+struct InstanceRecord {
+    /// Footprint centre of its box, world (`None`: no box).
+    center_xy: Option<[f64; 2]>,
+    /// Whether the tracker took it, and the track's identity (`None`: tentative).
+    assigned: bool,
+    track: Option<u32>,
+    /// Partly hidden or truncated beyond the tracker's `max_partial_sigma_m`.
+    beyond_partial_range: bool,
 }
 
 fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResult {
@@ -123,13 +138,33 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
             source: Box::new(CocoSource::open(&masks, ClassMap::default()).unwrap()),
         });
     }
+    let mut instances = HashMap::new();
     let trajectories = run(
         feeds,
         GroundHeight::Field(&field),
         BoxOptions::default(),
         topts.clone(),
         Smoothing::Rts,
-        &mut |_| {},
+        &mut |o| {
+            let cal = &cals[o.camera].calibration;
+            for (i, b) in o.boxes.iter().enumerate() {
+                let Some(id) = o.source_ids[i] else { continue };
+                let assignment = o.assignments.iter().find(|a| a.instance == i);
+                let det = b.as_ref().ok().map(|b| detection_of(b, cal, i, &topts));
+                instances.insert(
+                    (o.camera, o.frame, id.0 as u64),
+                    InstanceRecord {
+                        center_xy: det.as_ref().map(|d| [d.center_xy.x, d.center_xy.y]),
+                        assigned: assignment.is_some(),
+                        track: assignment.and_then(|a| a.track).map(|t| t.0),
+                        beyond_partial_range: det.is_some_and(|d| {
+                            d.quality != DetectionQuality::Clean
+                                && largest_sigma_m(&d.position_cov) > topts.max_partial_sigma_m
+                        }),
+                    },
+                );
+            }
+        },
     )
     .unwrap();
     // Hypotheses of a camera frame: every trajectory at its time.
@@ -147,6 +182,7 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
         }
     }
     gt_frames.sort_by(|a, b| a.2.total_cmp(&b.2));
+    let keys = gt_frames.iter().map(|g| (g.0, g.1)).collect();
     let cameras = gt_frames.iter().map(|g| g.0).collect();
     let frames = gt_frames
         .into_iter()
@@ -161,7 +197,65 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
         cameras,
         trajectories,
         truth: sim.truth.clone(),
+        keys,
+        instances,
     }
+}
+
+fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// Where the misses and false positives of a scene come from: each miss by what became of its
+/// instance (no box; a box more than 2 m off; a partial view beyond the tracker's range for
+/// them; a good box no confirmed track took; taken by a confirmed track that is elsewhere in
+/// the output: merged away, smoothed off or matched to another road user), each false
+/// positive by its distance to the nearest road user (within 2 m: a second track on one).
+fn error_breakdown(r: &SceneResult, matches: &[Vec<(u64, u64)>]) -> String {
+    let kept = roadtwin::eval::mot::remove_ignored(&r.frames, MAX_DISTANCE_M);
+    let mut misses = [0usize; 5];
+    let mut fps = [0usize; 3];
+    for (k, f) in kept.iter().enumerate() {
+        let (camera, frame) = r.keys[k];
+        for g in
+            f.gt.iter()
+                .filter(|g| !matches[k].iter().any(|m| m.0 == g.id))
+        {
+            let cause = match r.instances.get(&(camera, frame, g.id)) {
+                None => 0,
+                Some(InstanceRecord {
+                    center_xy: None, ..
+                }) => 0,
+                Some(i) if distance(i.center_xy.unwrap(), g.xy) > MAX_DISTANCE_M => 1,
+                Some(i) if !i.assigned && i.beyond_partial_range => 2,
+                Some(i) if i.track.is_none() => 3,
+                Some(_) => 4,
+            };
+            misses[cause] += 1;
+        }
+        for h in f
+            .hyp
+            .iter()
+            .filter(|h| !matches[k].iter().any(|m| m.1 == h.id))
+        {
+            let d = r.frames[k]
+                .gt
+                .iter()
+                .map(|o| distance(o.xy, h.xy))
+                .fold(f64::INFINITY, f64::min);
+            fps[if d <= MAX_DISTANCE_M {
+                0
+            } else if d <= 5.0 {
+                1
+            } else {
+                2
+            }] += 1;
+        }
+    }
+    format!(
+        "misses: {} no box, {} box > 2 m off, {} partial beyond range, {} not taken by a confirmed track, {} its track elsewhere; false positives: {} within 2 m of a road user, {} 2-5 m, {} farther",
+        misses[0], misses[1], misses[2], misses[3], misses[4], fps[0], fps[1], fps[2]
+    )
 }
 
 struct Scored {
@@ -174,6 +268,7 @@ struct Scored {
 
 fn score(r: &SceneResult) -> Scored {
     let (mot, matches) = evaluate_with_matches(&r.frames, MAX_DISTANCE_M);
+    println!("  {}", error_breakdown(r, &matches));
     // Per road user and camera, the identities it was matched to.
     let mut ids: HashMap<(u64, usize), HashMap<u64, usize>> = HashMap::new();
     let mut traj_gt: HashMap<u64, HashMap<u64, usize>> = HashMap::new();
@@ -283,13 +378,13 @@ fn tracking_on_simulated_scenes() {
     common::cross_check_with_motmetrics(&all_frames, &pooled, &hota, MAX_DISTANCE_M);
     // Issue 7's targets are MOTA and IDF1 >= 95 %, <= 1 switch per 100 road users, one
     // identity across cameras for every road user, speed RMSE <= 0.5 km/h and r >= 0.99; they
-    // are not met yet (see the README's tracking figures: boxes of partly hidden road users are
-    // metres off too often). These floors sit just under what is measured now, so that a
-    // regression fails.
-    assert!(pooled.mota >= 0.78, "MOTA {}", pooled.mota);
-    assert!(pooled.idf1 >= 0.86, "IDF1 {}", pooled.idf1);
+    // are not met yet (each scene's breakdown above: partial views beyond the tracker's range
+    // for them, boxes of partly hidden road users metres off, and the tracks those start).
+    // These floors sit just under what is measured now, so that a regression fails.
+    assert!(pooled.mota >= 0.84, "MOTA {}", pooled.mota);
+    assert!(pooled.idf1 >= 0.90, "IDF1 {}", pooled.idf1);
     assert!(
-        pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.15,
+        pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.08,
         "{} switches over {} road users",
         pooled.id_switches,
         pooled.gt_ids
@@ -300,6 +395,6 @@ fn tracking_on_simulated_scenes() {
         totals.1,
         totals.0
     );
-    assert!(sp.rmse <= 4.0, "speed RMSE {} km/h", sp.rmse);
-    assert!(sp.pearson_r >= 0.97, "speed r {}", sp.pearson_r);
+    assert!(sp.rmse <= 3.0, "speed RMSE {} km/h", sp.rmse);
+    assert!(sp.pearson_r >= 0.98, "speed r {}", sp.pearson_r);
 }

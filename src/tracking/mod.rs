@@ -19,13 +19,17 @@
 //!    predicted and the detected footprints, plus a class-disagreement cost.
 //! 2. The confident detections left against tracks lost for a while (DeepSORT's matching
 //!    cascade: their wide gates must not take a detection a recent track explains).
-//! 3. Low-confidence detections (a poor fit) against the recent confirmed tracks left, with a
-//!    tighter gate, as ByteTrack's second pass; they never start a track.
+//! 3. Low-confidence detections (a poor fit, or a partial view beyond `max_partial_sigma_m`)
+//!    against the recent confirmed tracks left, with a tighter gate, as ByteTrack's second
+//!    pass; they never start a track.
 //! 4. A confident detection left over starts a tentative track unless it overlaps a live
 //!    track's predicted footprint.
-//! 5. Two confirmed tracks that move together (centres within half a length, speeds within
-//!    1.5 m/s) for five steps are one road user: the younger is merged into the older (each
-//!    camera may have started its own before they met).
+//! 5. Two confirmed tracks that move together for five steps (one's centre inside the other's
+//!    footprint grown by 0.6 m, speeds within 1.5 m/s) are one road user: the younger is
+//!    merged into the older (each camera may have started its own before they met). Not when
+//!    both were measured in the same camera frame with footprints that barely overlap (two
+//!    instances: pedestrians walking side by side), nor a pedestrian and a vehicle unless each
+//!    centre is inside the other's footprint (a pedestrian walking past a stopped car).
 //!
 //! Lifecycle (DeepSORT / ByteTrack style, in seconds rather than frames because the cameras'
 //! rates differ): a track is confirmed after `confirm_hits` measurements (the seed papers use
@@ -129,9 +133,10 @@ pub struct TrackerOptions {
     /// A detection overlapping a live track's predicted footprint by more than this IoU does
     /// not start a track.
     pub new_track_max_iou: f64,
-    /// Two confirmed tracks closer than half the longer one's length (at least this, m) at
-    /// speeds within `merge_max_speed_diff_mps` for `merge_steps` steps in a row are one road
-    /// user: the younger is merged into the older.
+    /// Two confirmed tracks, one's centre inside the other's footprint grown by this (m) on
+    /// every side, at speeds within `merge_max_speed_diff_mps` for `merge_steps` steps in a
+    /// row are one road user: the younger is merged into the older (see the module comment
+    /// for when they are not).
     pub merge_min_distance_m: f64,
     pub merge_max_speed_diff_mps: f64,
     pub merge_steps: u32,
@@ -155,8 +160,10 @@ pub struct TrackerOptions {
     /// a camera 6 m up with a 1400 px focal length; farther, boxes are metres off too often
     /// and a track following them jumps between road users.
     pub max_position_sigma_m: f64,
-    /// The same for partly hidden or truncated detections, m: beyond it their boxes are
-    /// metres off as often as not.
+    /// Partly hidden or truncated detections noisier than this (m) neither start tracks nor
+    /// match lost ones (their boxes are metres off as often as not there); they update recent
+    /// confirmed tracks only, as a poor fit does (left out altogether, the frames of a tracked
+    /// road user seen partly hidden at range are lost).
     pub max_partial_sigma_m: f64,
     /// Floor of the footprint centre's noise on the ground, m.
     pub min_position_sigma_m: f64,
@@ -370,6 +377,11 @@ impl Track {
     }
 }
 
+/// Two tracks measured in the same camera frame are one road user only when their footprints
+/// overlap by more than this IoU (road users' footprints do not overlap; side-by-side
+/// pedestrians' boxes do, by about 0.25).
+const MERGE_SAME_FRAME_MIN_IOU: f64 = 0.4;
+
 /// A tentative track becomes confirmed and gets the next identity.
 fn confirm(track: &mut Track, next_id: &mut u32) {
     if track.state == TrackState::Tentative {
@@ -460,12 +472,17 @@ impl Tracker {
         // Beyond the camera's measurement range a detection is left out altogether.
         let mut det_taken: Vec<bool> = detections
             .iter()
+            .map(|d| largest_sigma_m(&d.position_cov) > opts.max_position_sigma_m)
+            .collect();
+        // Confident detections start tracks and match lost ones. Partly hidden or truncated
+        // ones beyond `max_partial_sigma_m` are not: there their boxes are metres off as
+        // often as not, so they only update recent confirmed tracks (as a poor fit does).
+        let confident: Vec<bool> = detections
+            .iter()
             .map(|d| {
-                let limit = match d.quality {
-                    DetectionQuality::Clean => opts.max_position_sigma_m,
-                    _ => opts.max_partial_sigma_m,
-                };
-                largest_sigma_m(&d.position_cov) > limit
+                d.quality.confident()
+                    && (d.quality == DetectionQuality::Clean
+                        || largest_sigma_m(&d.position_cov) <= opts.max_partial_sigma_m)
             })
             .collect();
         let recent: Vec<bool> = self
@@ -482,13 +499,13 @@ impl Tracker {
             (true, false, true, opts.gate_chi2),
             (false, true, true, opts.low_confidence_gate_chi2),
         ];
-        for (confident, want_recent, confirmed_only, gate) in passes {
+        for (want_confident, want_recent, confirmed_only, gate) in passes {
             let track_ok = |t: usize| {
                 recent[t] == want_recent
                     && (!confirmed_only || self.live[t].state == TrackState::Confirmed)
             };
             let dets: Vec<usize> = (0..detections.len())
-                .filter(|&d| !det_taken[d] && detections[d].quality.confident() == confident)
+                .filter(|&d| !det_taken[d] && confident[d] == want_confident)
                 .collect();
             let tracks: Vec<usize> = (0..self.live.len())
                 .filter(|&t| track_det[t].is_none() && track_ok(t))
@@ -545,7 +562,7 @@ impl Tracker {
             .enumerate()
             .map(|(d, det)| {
                 !det_taken[d]
-                    && det.quality.confident()
+                    && confident[d]
                     && footprints
                         .iter()
                         .all(|f| convex_iou(f, &det.footprint_xy) <= opts.new_track_max_iou)
@@ -721,42 +738,80 @@ impl Tracker {
         out
     }
 
-    /// Counts, per pair of recently measured confirmed tracks, the steps in a row their centres
-    /// stayed within `merge_distance` (half the longer one's length, at least
-    /// `merge_min_distance_m`) at speeds within `merge_max_speed_diff_mps`; at `merge_steps`
-    /// the younger is dropped (`keep[t] = false`, not kept as finished).
+    /// Counts, per pair of confirmed tracks (one of them measured recently), the steps in a row
+    /// they moved together (the module comment's item 5); at `merge_steps` the younger is
+    /// dropped (`keep[t] = false`, not kept as finished). A track that stopped being measured
+    /// because its road user's detections went to the other is still merged while it coasts
+    /// beside it.
     fn merge_duplicates(&mut self, time_s: f64, keep: &mut [bool]) {
         let opts = &self.options;
         let idx: Vec<usize> = (0..self.live.len())
             .filter(|&t| {
                 let tr = &self.live[t];
-                keep[t]
-                    && tr.state == TrackState::Confirmed
-                    && time_s - tr.last_measured_s <= opts.recent_s
+                keep[t] && tr.state == TrackState::Confirmed
             })
             .collect();
-        let info: Vec<(Vector2<f64>, Vector2<f64>, f64, u32)> = idx
+        struct Info {
+            center: Vector2<f64>,
+            velocity: Vector2<f64>,
+            heading_rad: f64,
+            size_m: [f64; 3],
+            pedestrian: bool,
+            measured_now: bool,
+            recent: bool,
+            footprint: [Vector2<f64>; 4],
+            id: u32,
+        }
+        let info: Vec<Info> = idx
             .iter()
             .map(|&t| {
                 let tr = &self.live[t];
-                (
-                    tr.estimate.position(),
-                    tr.estimate.velocity(),
-                    tr.size_m()[0],
-                    tr.id.map_or(0, |i| i.0),
-                )
+                Info {
+                    center: tr.estimate.position(),
+                    velocity: tr.estimate.velocity(),
+                    heading_rad: tr.estimate.x[filter::PSI],
+                    size_m: tr.size_m(),
+                    pedestrian: tr.class() == RoadUserClass::Pedestrian,
+                    measured_now: tr.last_measured_s == time_s,
+                    recent: time_s - tr.last_measured_s <= opts.recent_s,
+                    footprint: tr.footprint(&tr.estimate),
+                    id: tr.id.map_or(0, |i| i.0),
+                }
             })
             .collect();
+        // Whether `p` lies in `o`'s footprint grown by `merge_min_distance_m` on every side.
+        let inside = |p: Vector2<f64>, o: &Info| {
+            let (s, c) = o.heading_rad.sin_cos();
+            let d = p - o.center;
+            let along = d.x * c + d.y * s;
+            let across = -d.x * s + d.y * c;
+            along.abs() <= o.size_m[0] / 2.0 + opts.merge_min_distance_m
+                && across.abs() <= o.size_m[1] / 2.0 + opts.merge_min_distance_m
+        };
         let mut close = std::collections::HashMap::new();
-        for (a, (pa, va, la, ia)) in info.iter().enumerate() {
-            for (pb, vb, lb, ib) in &info[a + 1..] {
-                let reach = (la.max(*lb) / 2.0).max(opts.merge_min_distance_m);
-                let dp = pa - pb;
-                if dp.x.abs() > reach || dp.y.abs() > reach || dp.norm() > reach {
+        for (k, a) in info.iter().enumerate() {
+            for b in &info[k + 1..] {
+                // One centre inside the other's footprint (two cars queued nose to tail, or a
+                // pedestrian beside a bus, are two road users); a pedestrian and a vehicle
+                // only when each centre is inside the other's (a pedestrian walking past a
+                // stopped car moves within the speed tolerance of it).
+                let (ab, ba) = (inside(a.center, b), inside(b.center, a));
+                let together = if a.pedestrian == b.pedestrian {
+                    ab || ba
+                } else {
+                    ab && ba
+                };
+                // Both measured in this frame: two instances of one camera frame, which are
+                // two road users (two pedestrians walking side by side) unless their footprints
+                // overlap more than road users can (a blob split in two by a pole).
+                let two_instances = a.measured_now
+                    && b.measured_now
+                    && convex_iou(&a.footprint, &b.footprint) < MERGE_SAME_FRAME_MIN_IOU;
+                if !together || two_instances || !(a.recent || b.recent) {
                     continue;
                 }
-                if (va - vb).norm() <= opts.merge_max_speed_diff_mps {
-                    let key = ((*ia).min(*ib), (*ia).max(*ib));
+                if (a.velocity - b.velocity).norm() <= opts.merge_max_speed_diff_mps {
+                    let key = (a.id.min(b.id), a.id.max(b.id));
                     let n = self.together.get(&key).copied().unwrap_or(0) + 1;
                     close.insert(key, n);
                 }
@@ -882,5 +937,111 @@ mod tests {
         assert!(ratio_x > 12.0 && ratio_x < 18.0, "{ratio_x}");
         assert!(ratio_y > 3.5 && ratio_y < 4.5, "{ratio_y}");
         assert!(far[(0, 0)] > far[(1, 1)] * 10.0);
+    }
+}
+
+#[cfg(test)]
+mod merge_tests {
+    use super::*;
+
+    /// A detection at (x, y) with a 5 cm position noise.
+    fn det(x: f64, y: f64, size_m: [f64; 3], class: RoadUserClass, instance: usize) -> Detection {
+        let center = Vector2::new(x, y);
+        Detection {
+            center_xy: center,
+            z: 0.0,
+            footprint_xy: footprint(center, 0.0, size_m),
+            heading_rad: (class != RoadUserClass::Pedestrian).then_some(0.0),
+            size_m,
+            class,
+            class_weight: 1.0,
+            position_cov: Matrix2::identity() * 0.05f64.powi(2),
+            quality: DetectionQuality::Clean,
+            instance,
+        }
+    }
+
+    const PEDESTRIAN: [f64; 3] = [0.3, 0.6, 1.7];
+    const CAR: [f64; 3] = [4.5, 1.8, 1.5];
+
+    /// Two cameras at 15 fps each, interleaved: `at(camera, t)` gives the frame's detections.
+    fn run(seconds: f64, at: &dyn Fn(usize, f64) -> Vec<Detection>) -> Vec<Track> {
+        let mut tracker = Tracker::new(TrackerOptions::default());
+        let frames = (seconds * 15.0) as u32;
+        for f in 0..frames {
+            for camera in 0..2 {
+                let t = f as f64 / 15.0 + camera as f64 / 30.0;
+                tracker.step(camera, f, t, &at(camera, t), &|_| true);
+            }
+        }
+        tracker.finish()
+    }
+
+    #[test]
+    fn pedestrians_walking_side_by_side_stay_two() {
+        // 0.35 m apart (shoulder to shoulder), both seen by camera 0 in every frame.
+        let tracks = run(4.0, &|camera, t| {
+            if camera != 0 {
+                return Vec::new();
+            }
+            let x = 1.4 * t;
+            vec![
+                det(x, 0.0, PEDESTRIAN, RoadUserClass::Pedestrian, 0),
+                det(x, 0.35, PEDESTRIAN, RoadUserClass::Pedestrian, 1),
+            ]
+        });
+        assert_eq!(
+            tracks.len(),
+            2,
+            "{:?}",
+            tracks.iter().map(|t| t.id).collect::<Vec<_>>()
+        );
+        assert!(
+            tracks.iter().all(|t| t.hits >= 55),
+            "{:?}",
+            tracks.iter().map(|t| t.hits).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn a_pedestrian_walking_past_a_stopped_car_is_not_merged_into_it() {
+        // The car is seen by camera 1 only and the pedestrian by camera 0 only (never in the same
+        // frame); the pedestrian walks at 1.2 m/s along the car's side, 0.3 m from it.
+        let tracks = run(4.0, &|camera, t| match camera {
+            0 => vec![det(
+                -3.0 + 1.2 * t,
+                1.35,
+                PEDESTRIAN,
+                RoadUserClass::Pedestrian,
+                0,
+            )],
+            _ => vec![det(0.0, 0.0, CAR, RoadUserClass::Car, 0)],
+        });
+        let classes: Vec<_> = tracks.iter().map(|t| t.class()).collect();
+        assert_eq!(classes.len(), 2, "{classes:?}");
+        assert!(classes.contains(&RoadUserClass::Pedestrian), "{classes:?}");
+    }
+
+    #[test]
+    fn one_car_tracked_by_each_camera_becomes_one_track() {
+        // Camera 1's boxes start 6 m ahead of camera 0's (no footprint overlap: it starts its
+        // own track) and come within 1 m of them after 2 s (the cameras' calibrations disagree
+        // by more than the tracks' gates there).
+        let tracks = run(5.0, &|camera, t| {
+            let x = 10.0 * t;
+            let off = if camera == 1 {
+                (6.0 - 2.5 * t).max(1.0)
+            } else {
+                0.0
+            };
+            vec![det(x + off, 0.0, CAR, RoadUserClass::Car, 0)]
+        });
+        assert_eq!(
+            tracks.len(),
+            1,
+            "{:?}",
+            tracks.iter().map(|t| (t.id, t.hits)).collect::<Vec<_>>()
+        );
+        assert_eq!(tracks[0].cameras.len(), 2);
     }
 }
