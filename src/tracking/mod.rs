@@ -26,10 +26,10 @@
 //!    track's predicted footprint.
 //! 5. Two confirmed tracks that move together for five steps (one's centre inside the other's
 //!    footprint grown by 0.6 m, speeds within 1.5 m/s) are one road user: the younger is
-//!    merged into the older (each camera may have started its own before they met). Not when
-//!    both were measured in the same camera frame with footprints that barely overlap (two
-//!    instances: pedestrians walking side by side), nor a pedestrian and a vehicle unless each
-//!    centre is inside the other's footprint (a pedestrian walking past a stopped car).
+//!    merged into the older (each camera may have started its own before they met). Not two
+//!    pedestrians measured in the same camera frame with footprints that barely overlap (two
+//!    instances: people walking abreast), nor a pedestrian and a vehicle unless each centre is
+//!    inside the other's footprint (a pedestrian walking past a stopped car).
 //!
 //! Lifecycle (DeepSORT / ByteTrack style, in seconds rather than frames because the cameras'
 //! rates differ): a track is confirmed after `confirm_hits` measurements (the seed papers use
@@ -377,9 +377,9 @@ impl Track {
     }
 }
 
-/// Two tracks measured in the same camera frame are one road user only when their footprints
-/// overlap by more than this IoU (road users' footprints do not overlap; side-by-side
-/// pedestrians' boxes do, by about 0.25).
+/// Two pedestrian tracks measured in the same camera frame are one pedestrian only when their
+/// footprints overlap by more than this IoU (side-by-side pedestrians' boxes overlap by about
+/// 0.25).
 const MERGE_SAME_FRAME_MIN_IOU: f64 = 0.4;
 
 /// A tentative track becomes confirmed and gets the next identity.
@@ -801,10 +801,13 @@ impl Tracker {
                 } else {
                     ab && ba
                 };
-                // Both measured in this frame: two instances of one camera frame, which are
-                // two road users (two pedestrians walking side by side) unless their footprints
-                // overlap more than road users can (a blob split in two by a pole).
-                let two_instances = a.measured_now
+                // Two pedestrians measured in this frame are two instances of one camera frame:
+                // two people walking abreast, unless their footprints overlap more than people
+                // can. (Not for vehicles: a background model's blob of one vehicle split in two
+                // by a pole gives two boxes in one frame, which must merge.)
+                let two_instances = a.pedestrian
+                    && b.pedestrian
+                    && a.measured_now
                     && b.measured_now
                     && convex_iou(&a.footprint, &b.footprint) < MERGE_SAME_FRAME_MIN_IOU;
                 if !together || two_instances || !(a.recent || b.recent) {
