@@ -382,9 +382,9 @@ fn tracking_on_simulated_scenes() {
     // for them, boxes of partly hidden road users metres off, and the tracks those start).
     // These floors sit just under what is measured now, so that a regression fails.
     assert!(pooled.mota >= 0.84, "MOTA {}", pooled.mota);
-    assert!(pooled.idf1 >= 0.90, "IDF1 {}", pooled.idf1);
+    assert!(pooled.idf1 >= 0.91, "IDF1 {}", pooled.idf1);
     assert!(
-        pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.08,
+        pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.03,
         "{} switches over {} road users",
         pooled.id_switches,
         pooled.gt_ids
@@ -395,6 +395,6 @@ fn tracking_on_simulated_scenes() {
         totals.1,
         totals.0
     );
-    assert!(sp.rmse <= 3.0, "speed RMSE {} km/h", sp.rmse);
-    assert!(sp.pearson_r >= 0.98, "speed r {}", sp.pearson_r);
+    assert!(sp.rmse <= 1.6, "speed RMSE {} km/h", sp.rmse);
+    assert!(sp.pearson_r >= 0.993, "speed r {}", sp.pearson_r);
 }

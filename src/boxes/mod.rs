@@ -305,6 +305,10 @@ pub struct RoadUserBox {
     pub fit_rms_px: f64,
     pub outline_px: f64,
     pub heading_searched: bool,
+    /// The silhouette's lowest point is hidden (cut by a nearer road user or the image
+    /// border): where the road user meets the ground is not seen, and the box's position
+    /// along the view comes from its size prior (its height, mostly).
+    pub ground_contact_hidden: bool,
     pub flags: Vec<BoxFlag>,
 }
 
@@ -709,6 +713,7 @@ pub fn box_from_hull(
         fit_rms_px: fit.rms_px,
         outline_px,
         heading_searched: searched,
+        ground_contact_hidden: !low_visible,
         flags,
     })
 }

@@ -7,11 +7,19 @@
 //! fall into the gate of the track the first camera made (centralised fusion of the cameras'
 //! measurements, one after the other in time order).
 //!
+//! Measurement noise: the footprint centre's pixel noise carried to the ground through the
+//! calibration (it grows with range, most along the view), scaled up for partial views and
+//! poor fits; the gates use that. The filter's update adds, for a box whose ground contact is
+//! hidden, the size prior's uncertainty along the view ([`hidden_contact_covariance`]): such a
+//! box is placed by its apparent size, metres off along the view at range, and should move its
+//! track across the view only.
+//!
 //! Association (one frame), a cascade:
 //!
 //! 0. Detections beyond the camera's measurement range are left out: those whose footprint
 //!    centre's noise, predicted by the calibration, exceeds `max_position_sigma_m` (0.6 m,
-//!    about 58 m along the view of the simulator's cameras, 6 m up with f = 1330-1450 px; `max_partial_sigma_m` for partly hidden ones).
+//!    about 58 m along the view of the simulator's cameras, 6 m up with f = 1330-1450 px;
+//!    partly hidden ones beyond `max_partial_sigma_m` only take part in pass 3).
 //! 1. Confident detections (whole silhouettes, and partly hidden or truncated ones fitted with
 //!    one-sided lines) against the recently measured tracks: a gate on the Mahalanobis
 //!    distance of the footprint centre (chi-square, 2 dof), a distance cap, then Hungarian
@@ -78,8 +86,12 @@ pub struct Detection {
     /// Weight of the class in the track's vote: 1 for a class from the mask source, less for
     /// a class from the box's size.
     pub class_weight: f64,
-    /// Covariance of the footprint centre, m^2.
+    /// Covariance of the footprint centre from the pixel noise, m^2 (what the measurement
+    /// range is judged by).
     pub position_cov: Matrix2<f64>,
+    /// Covariance added along the view when the box's ground contact is hidden, m^2 (zero
+    /// otherwise): see [`hidden_contact_covariance`].
+    pub hidden_contact_cov: Matrix2<f64>,
     /// How far the box can be trusted.
     pub quality: DetectionQuality,
     /// Index of the instance in its frame (for the caller's bookkeeping).
@@ -268,6 +280,41 @@ pub fn position_covariance(
         Some(ji) => ji * ji.transpose() * sigma_px * sigma_px + floor,
         None => floor * 1e6,
     }
+}
+
+/// The covariance (m^2) that a box whose ground contact is hidden (its silhouette's bottom
+/// cut by a nearer road user or the image border) adds along the camera's view: its range then
+/// comes from its apparent size against the class's size prior, so it is uncertain by the
+/// range times the prior's relative spread, of the best known of length and width
+/// (`sigma / mean`) and of the height seen from above (`sigma_h / (camera height - h)`: the
+/// roof's image row at a height one sigma off). From a camera 5.5 m up, a bus 40 m away
+/// (width 2.55 +- 0.1 m) is 1.6 m uncertain along the view, a car (height 1.5 +- 0.2 m) 2.0 m,
+/// a pedestrian (breadth 0.55 +- 0.1 m) 7.3 m. (The tracking test's stopped bus, its bottom
+/// hidden, was boxed 2.5 m nearer than it stood.) `ray_xy` points from the camera to the box
+/// on the ground.
+pub fn hidden_contact_covariance(
+    ray_xy: Vector2<f64>,
+    camera_height_m: f64,
+    size_m: [f64; 3],
+    prior: &crate::geometry::box3d::SizePrior,
+) -> Matrix2<f64> {
+    let range = ray_xy.norm();
+    if range < 1e-9 {
+        return Matrix2::zeros();
+    }
+    let mut rel = f64::INFINITY;
+    for k in 0..2 {
+        if prior.mean_m[k] > 0.0 {
+            rel = rel.min(prior.sigma_m[k] / prior.mean_m[k]);
+        }
+    }
+    let above = camera_height_m - size_m[2];
+    if above > 0.5 {
+        rel = rel.min(prior.sigma_m[2] / above);
+    }
+    let sigma = (range * rel).min(50.0);
+    let u = ray_xy / range;
+    u * u.transpose() * sigma * sigma
 }
 
 /// The standard deviation along the major axis of a 2D covariance.
@@ -522,7 +569,7 @@ impl Tracker {
                 let cap = opts.max_jump_m + opts.max_jump_growth_mps * since;
                 for (di, &d) in dets.iter().enumerate() {
                     let det = &detections[d];
-                    let r = self.noise_of(det);
+                    let r = self.gate_noise_of(det);
                     // Cheap pre-gate: the gate's extent, and the distance cap (widened by
                     // the detection's own noise: far away a footprint is metres uncertain
                     // along the viewing ray).
@@ -875,13 +922,23 @@ impl Tracker {
         }
     }
 
-    fn noise_of(&self, det: &Detection) -> Matrix2<f64> {
+    /// A detection's measurement noise in the gates: its pixel noise, scaled by its quality.
+    /// A box whose ground contact is hidden keeps this gate (its uncertainty along the view
+    /// would let a box metres off into other tracks' gates).
+    fn gate_noise_of(&self, det: &Detection) -> Matrix2<f64> {
         let f = match det.quality {
             DetectionQuality::Clean => 1.0,
             DetectionQuality::Partial => self.options.uncertain_noise_factor,
             DetectionQuality::PoorFit => self.options.low_confidence_noise_factor,
         };
         det.position_cov * f * f
+    }
+
+    /// A detection's measurement noise in the filter: the gate's, plus the uncertainty along
+    /// the view of a box whose ground contact is hidden (it moves its track little along the
+    /// view).
+    fn noise_of(&self, det: &Detection) -> Matrix2<f64> {
+        self.gate_noise_of(det) + det.hidden_contact_cov
     }
 
     /// Confirmed tracks that have ended (deleted after `max_age_s`), taken out: a long video's
@@ -944,6 +1001,48 @@ mod tests {
 }
 
 #[cfg(test)]
+mod hidden_contact_tests {
+    use super::*;
+    use crate::boxes::default_prior;
+
+    #[test]
+    fn hidden_contact_noise_lies_along_the_view_and_grows_with_range() {
+        let sigma = |class, ray: Vector2<f64>, size: [f64; 3]| {
+            let c = hidden_contact_covariance(ray, 5.5, size, &default_prior(class).unwrap());
+            // Nothing across the view (here y).
+            assert!(c[(1, 1)].abs() < 1e-12 && c[(0, 1)].abs() < 1e-12, "{c}");
+            c[(0, 0)].sqrt()
+        };
+        let x = |d: f64| Vector2::new(d, 0.0);
+        // Bus: its width's 0.1 / 2.55 beats its height's 0.3 / (5.5 - 3.2).
+        let bus = sigma(RoadUserClass::Bus, x(40.0), [12.0, 2.55, 3.2]);
+        assert!((bus - 40.0 * 0.1 / 2.55).abs() < 1e-9, "{bus}");
+        assert!((sigma(RoadUserClass::Bus, x(20.0), [12.0, 2.55, 3.2]) - bus / 2.0).abs() < 1e-9);
+        // Car: its height's 0.2 / (5.5 - 1.5) beats its width's 0.15 / 1.8.
+        let car = sigma(RoadUserClass::Car, x(40.0), [4.5, 1.8, 1.5]);
+        assert!((car - 40.0 * 0.2 / 4.0).abs() < 1e-9, "{car}");
+        // Pedestrians: the breadth (0.1 / 0.55); their height prior says nothing.
+        let ped = sigma(RoadUserClass::Pedestrian, x(40.0), [0.3, 0.55, 1.7]);
+        assert!((ped - 40.0 * 0.1 / 0.55).abs() < 1e-9, "{ped}");
+        // A diagonal view: the same sigma along the ray.
+        let c = hidden_contact_covariance(
+            Vector2::new(30.0, 30.0),
+            5.5,
+            [4.5, 1.8, 1.5],
+            &default_prior(RoadUserClass::Car).unwrap(),
+        );
+        let u = Vector2::new(1.0, 1.0).normalize();
+        let v = Vector2::new(-1.0, 1.0).normalize();
+        let along = (u.transpose() * c * u)[0].sqrt();
+        assert!(
+            (along - 30.0 * 2f64.sqrt() * 0.2 / 4.0).abs() < 1e-9,
+            "{along}"
+        );
+        assert!((v.transpose() * c * v)[0].abs() < 1e-9);
+    }
+}
+
+#[cfg(test)]
 mod merge_tests {
     use super::*;
 
@@ -959,6 +1058,7 @@ mod merge_tests {
             class,
             class_weight: 1.0,
             position_cov: Matrix2::identity() * 0.05f64.powi(2),
+            hidden_contact_cov: Matrix2::zeros(),
             quality: DetectionQuality::Clean,
             instance,
         }

@@ -9,7 +9,7 @@ use crate::boxes::{box_of, BoxFlag, BoxOptions, ClassSource, GroundHeight, RoadU
 use crate::calibration::Calibration;
 use crate::domain::RoadUserClass;
 use crate::masks::{FrameRef, Instance, MaskError, MaskSource};
-use nalgebra::{Point3, Vector2};
+use nalgebra::{Matrix2, Point3, Vector2};
 
 /// A confirmed track's heading is given to the box stage when it moves at least this fast, m/s
 /// (slower, the direction of travel is noise).
@@ -39,12 +39,25 @@ pub fn detection_of(
         DetectionQuality::Partial
     };
     let g = &b.ground_box;
+    let size_m = [g.length_m, g.width_m, g.height_m];
+    let hidden_contact_cov = match (
+        b.ground_contact_hidden,
+        crate::boxes::default_prior(b.class),
+    ) {
+        (true, Some(prior)) => {
+            let cam = cal.camera.center_in_world();
+            let off = &cal.world_offset;
+            let ray = Vector2::new(center.x - off.x - cam.x, center.y - off.y - cam.y);
+            super::hidden_contact_covariance(ray, cam.z - (z - off.z), size_m, &prior)
+        }
+        _ => Matrix2::zeros(),
+    };
     Detection {
         center_xy: center,
         z,
         footprint_xy: [0, 1, 2, 3].map(|k| Vector2::new(f[k][0], f[k][1])),
         heading_rad: (b.class != RoadUserClass::Pedestrian).then_some(g.heading_rad),
-        size_m: [g.length_m, g.width_m, g.height_m],
+        size_m,
         class: b.class,
         class_weight: match b.class_source {
             ClassSource::MaskSource => 1.0,
@@ -56,6 +69,7 @@ pub fn detection_of(
             opts.pixel_sigma_px,
             opts.min_position_sigma_m,
         ),
+        hidden_contact_cov,
         quality,
         instance,
     }
