@@ -86,10 +86,17 @@ pub fn trajectory(track: &Track, smoothing: Smoothing) -> Option<Trajectory> {
     let last = track.steps.iter().rposition(|s| s.measured)?;
     let steps = &track.steps[..=last];
     let filtered: Vec<FilteredStep> = steps.iter().map(|s| s.filtered).collect();
-    let est = match smoothing {
+    let mut est = match smoothing {
         Smoothing::Rts => rts_smooth(&filtered),
         Smoothing::Causal => filtered.iter().map(|f| f.filtered).collect(),
     };
+    // Speeds are reported as magnitudes, the heading as the direction of motion (the filter's
+    // convention after each update): the smoother can come out with a negative speed along
+    // the opposite heading (a pedestrian, whose heading is not measured; a stop), the same
+    // motion described from the other end.
+    for e in est.iter_mut().filter(|e| e.x[V] < 0.0) {
+        e.flip();
+    }
     let times: Vec<f64> = steps.iter().map(|s| s.time_s).collect();
     let speeds: Vec<f64> = est.iter().map(|e| e.x[V]).collect();
     let mut points = Vec::with_capacity(steps.len());

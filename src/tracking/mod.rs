@@ -1043,7 +1043,8 @@ mod hidden_contact_tests {
 }
 
 #[cfg(test)]
-mod merge_tests {
+mod tracker_tests {
+    use super::kinematics::Smoothing;
     use super::*;
 
     /// A detection at (x, y) with a 5 cm position noise.
@@ -1078,6 +1079,37 @@ mod merge_tests {
             }
         }
         tracker.finish()
+    }
+
+    #[test]
+    fn trajectories_report_speeds_as_magnitudes() {
+        // A pedestrian walking towards -x. The same track with every state described from the
+        // other end (heading + pi, speed negated: what the smoother can give near a stop) must
+        // give the same trajectory: speeds >= 0, the heading the direction of motion.
+        let tracks = run(3.0, &|camera, t| {
+            if camera != 0 {
+                return Vec::new();
+            }
+            vec![det(-1.4 * t, 0.0, PEDESTRIAN, RoadUserClass::Pedestrian, 0)]
+        });
+        assert_eq!(tracks.len(), 1);
+        let mut flipped = tracks[0].clone();
+        for s in &mut flipped.steps {
+            s.filtered.filtered.flip();
+        }
+        for smoothing in [Smoothing::Rts, Smoothing::Causal] {
+            let a = super::kinematics::trajectory(&tracks[0], smoothing).unwrap();
+            let b = super::kinematics::trajectory(&flipped, Smoothing::Causal).unwrap();
+            for tr in [&a, &b] {
+                assert!(
+                    tr.points.iter().all(|p| p.speed_mps >= 0.0),
+                    "{smoothing:?}"
+                );
+                let last = tr.points.last().unwrap();
+                assert!((last.speed_mps - 1.4).abs() < 0.2, "{}", last.speed_mps);
+                assert!(filter::wrap_angle(last.heading_rad - std::f64::consts::PI).abs() < 0.2);
+            }
+        }
     }
 
     #[test]
