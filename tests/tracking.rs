@@ -139,10 +139,11 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
         });
     }
     let mut instances = HashMap::new();
+    let box_options = BoxOptions::default();
     let trajectories = run(
         feeds,
         GroundHeight::Field(&field),
-        BoxOptions::default(),
+        box_options.clone(),
         topts.clone(),
         Smoothing::Rts,
         &mut |o| {
@@ -150,7 +151,10 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
             for (i, b) in o.boxes.iter().enumerate() {
                 let Some(id) = o.source_ids[i] else { continue };
                 let assignment = o.assignments.iter().find(|a| a.instance == i);
-                let det = b.as_ref().ok().map(|b| detection_of(b, cal, i, &topts));
+                let det = b
+                    .as_ref()
+                    .ok()
+                    .map(|b| detection_of(b, cal, i, &topts, &box_options));
                 instances.insert(
                     (o.camera, o.frame, id.0 as u64),
                     InstanceRecord {

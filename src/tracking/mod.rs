@@ -806,7 +806,6 @@ impl Tracker {
             pedestrian: bool,
             measured_now: bool,
             recent: bool,
-            footprint: [Vector2<f64>; 4],
             id: u32,
         }
         let info: Vec<Info> = idx
@@ -821,7 +820,6 @@ impl Tracker {
                     pedestrian: tr.class() == RoadUserClass::Pedestrian,
                     measured_now: tr.last_measured_s == time_s,
                     recent: time_s - tr.last_measured_s <= opts.recent_s,
-                    footprint: tr.footprint(&tr.estimate),
                     id: tr.id.map_or(0, |i| i.0),
                 }
             })
@@ -856,7 +854,10 @@ impl Tracker {
                     && b.pedestrian
                     && a.measured_now
                     && b.measured_now
-                    && convex_iou(&a.footprint, &b.footprint) < MERGE_SAME_FRAME_MIN_IOU;
+                    && convex_iou(
+                        &footprint(a.center, a.heading_rad, a.size_m),
+                        &footprint(b.center, b.heading_rad, b.size_m),
+                    ) < MERGE_SAME_FRAME_MIN_IOU;
                 if !together || two_instances || !(a.recent || b.recent) {
                     continue;
                 }

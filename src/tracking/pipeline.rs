@@ -18,12 +18,15 @@ pub const HINT_MIN_SPEED_MPS: f64 = 1.5;
 /// instance's lowest point meets the ground, m.
 pub const HINT_MAX_DISTANCE_M: f64 = 4.0;
 
-/// The detection of a road user's box, with the camera's measurement noise.
+/// The detection of a road user's box, with the camera's measurement noise; `box_options` are
+/// those the box was fitted with (its class's size prior places a box whose ground contact is
+/// hidden).
 pub fn detection_of(
     b: &RoadUserBox,
     cal: &Calibration,
     instance: usize,
     opts: &TrackerOptions,
+    box_options: &BoxOptions,
 ) -> Detection {
     let f = &b.footprint_world;
     let center = Vector2::new(
@@ -40,15 +43,13 @@ pub fn detection_of(
     };
     let g = &b.ground_box;
     let size_m = [g.length_m, g.width_m, g.height_m];
-    let hidden_contact_cov = match (
-        b.ground_contact_hidden,
-        crate::boxes::default_prior(b.class),
-    ) {
+    let prior = &box_options.models[b.class.index()].prior;
+    let hidden_contact_cov = match (b.ground_contact_hidden, prior) {
         (true, Some(prior)) => {
             let cam = cal.camera.center_in_world();
             let off = &cal.world_offset;
             let ray = Vector2::new(center.x - off.x - cam.x, center.y - off.y - cam.y);
-            super::hidden_contact_covariance(ray, cam.z - (z - off.z), size_m, &prior)
+            super::hidden_contact_covariance(ray, cam.z - (z - off.z), size_m, prior)
         }
         _ => Matrix2::zeros(),
     };
@@ -213,7 +214,13 @@ impl<'a> DynamicStage<'a> {
             self.stats.searched += b.as_ref().is_ok_and(|b| b.heading_searched) as u64;
             match b {
                 Ok(b) => {
-                    dets.push(detection_of(&b, cal, i, &self.tracker.options));
+                    dets.push(detection_of(
+                        &b,
+                        cal,
+                        i,
+                        &self.tracker.options,
+                        &self.box_options,
+                    ));
                     boxes.push(Ok(b));
                 }
                 Err(e) => boxes.push(Err(e.to_string())),
