@@ -45,6 +45,19 @@ impl RoadUserClass {
         }
     }
 
+    /// A typical size, (length, width, height) in metres: the mean of the box stage's size prior
+    /// (`boxes::default_prior`, where the figures are explained) and the shapes the background
+    /// model splits blobs of several road users by (`masks::decompose`).
+    pub fn typical_size_m(self) -> [f64; 3] {
+        match self {
+            RoadUserClass::Car => [4.5, 1.8, 1.5],
+            RoadUserClass::Bus => [12.0, 2.55, 3.2],
+            RoadUserClass::Truck => [8.0, 2.45, 3.3],
+            RoadUserClass::Pedestrian => [0.3, 0.55, 1.7],
+            RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => [1.9, 0.7, 1.6],
+        }
+    }
+
     /// Parses a class name as written in the bundle's files.
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|c| c.name() == name)

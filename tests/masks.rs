@@ -64,6 +64,10 @@ struct Score {
     /// every road user), and how many of them predicted masks include.
     shadow_px: u64,
     shadow_in_masks: u64,
+    /// Eligible road users not found, by what became of them (see [`Score::add`]).
+    misses: BTreeMap<&'static str, usize>,
+    /// Tracks found (alone) in some earlier frame.
+    found_before: std::collections::BTreeSet<u32>,
 }
 
 #[derive(Debug, Default)]
@@ -133,6 +137,41 @@ impl Score {
         }
     }
 
+    /// What became of an eligible road user that no instance matched: most of it outside every
+    /// instance (not foreground), spread over several instances (fragmented), in one instance
+    /// that also holds another road user (merged; "found alone before" when it had been found
+    /// in an earlier frame, which a blob tracker could carry over), or in one instance too large
+    /// for it otherwise (spill).
+    fn why_missed(&self, t: &Truth, truth: &[Truth], pred: &[Instance]) -> &'static str {
+        let area = t.mask.area() as f64;
+        let inter: Vec<f64> = pred
+            .iter()
+            .map(|p| p.mask.intersection(&t.mask) as f64)
+            .collect();
+        if inter.iter().sum::<f64>() < 0.5 * area {
+            return "not foreground";
+        }
+        let (j, best) = inter
+            .iter()
+            .copied()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap();
+        if best < 0.5 * area {
+            return "fragmented";
+        }
+        let p = &pred[j].mask;
+        let others = truth
+            .iter()
+            .filter(|o| o.track != t.track)
+            .any(|o| p.intersection(&o.mask) as f64 >= 0.3 * o.mask.area() as f64);
+        match (others, self.found_before.contains(&t.track)) {
+            (true, true) => "merged, found alone before",
+            (true, false) => "merged, never found alone",
+            (false, _) => "spill",
+        }
+    }
+
     fn add(&mut self, frame: u32, truth: &[Truth], pred: &[Instance]) {
         let mut pairs = Vec::new();
         for (i, t) in truth.iter().enumerate() {
@@ -168,6 +207,10 @@ impl Score {
                 .iter()
                 .enumerate()
                 .any(|(k, o)| k != i && near(t.mask.bbox, o.mask.bbox));
+            if t_used[i].is_none() {
+                let why = self.why_missed(t, truth, pred);
+                *self.misses.entry(why).or_default() += 1;
+            }
             for (tally, take) in [(&mut self.all, true), (&mut self.isolated, isolated)] {
                 if !take {
                     continue;
@@ -179,6 +222,11 @@ impl Score {
                     let p = &pred[j].mask;
                     tally.spill_sum += 1.0 - p.intersection(&t.mask) as f64 / p.area() as f64;
                 }
+            }
+        }
+        for (i, t) in truth.iter().enumerate() {
+            if t_used[i].is_some() {
+                self.found_before.insert(t.track);
             }
         }
     }
@@ -249,9 +297,10 @@ fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)>
 
 /// The default scene at full size (1080p, processed at half resolution, the default), default
 /// noise and shadows. Road users with no other near them are found and well outlined; road users
-/// that overlap others in the image (queues at the red light, pedestrians abreast) mostly end up
-/// in shared blobs: the figures for all of them are printed, not asserted (issue 5 stays open on
-/// them).
+/// that overlap others in the image (queues at the red light, pedestrians abreast) share blobs,
+/// which the box silhouettes split. The second camera meets the issue's 95 % / 0.85 for all of
+/// them; the first (a far queue of a bus and three cars, cut by the image's edge) does not, so
+/// its floors sit just under what it reaches (issue 5 stays open on it).
 #[test]
 fn background_model_finds_separable_road_users_with_good_masks() {
     let dir = tmp("recall");
@@ -265,6 +314,7 @@ fn background_model_finds_separable_road_users_with_good_masks() {
     for (cam, s) in score_background(&dir, BackgroundOptions::default()) {
         println!("{cam} all road users:      {}", s.all.line());
         println!("{cam} isolated road users: {}", s.isolated.line());
+        println!("{cam} misses: {:?}", s.misses);
         assert!(
             s.isolated.eligible > 100,
             "{cam}: too few road users to judge"
@@ -274,6 +324,16 @@ fn background_model_finds_separable_road_users_with_good_masks() {
             s.isolated.mean_iou() >= 0.80,
             "{cam}: {}",
             s.isolated.line()
+        );
+        let (recall, iou) = if cam == "cam2" {
+            (0.95, 0.85)
+        } else {
+            (0.65, 0.78)
+        };
+        assert!(
+            s.all.recall() >= recall && s.all.mean_iou() >= iou,
+            "{cam}: {}",
+            s.all.line()
         );
     }
     let _ = std::fs::remove_dir_all(&dir);
@@ -484,4 +544,147 @@ fn coco_files_round_trip_through_the_pipeline() {
         assert_eq!(x.segmentation, y.segmentation);
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Calibration of the default scene's first camera (a one-frame bundle of the same site).
+fn default_calibration() -> roadtwin::calibration::Calibration {
+    let dir = tmp("decompose");
+    simulate(
+        &SimConfig {
+            seed: 3,
+            duration_s: 0.04,
+            cloud_points: 1000,
+            ..SimConfig::default()
+        },
+        &dir,
+    );
+    let bundle = SceneBundle::open(&dir).unwrap();
+    let cal = calibrate(
+        &bundle,
+        Some("cam1"),
+        &PipelineOptions {
+            use_video: false,
+            traffic_heading_rad: Some(0.0),
+            ..Default::default()
+        },
+    )
+    .expect("calibrate")
+    .remove(0)
+    .calibration;
+    let _ = std::fs::remove_dir_all(&dir);
+    cal
+}
+
+/// The half-resolution pixels (linear indices) of a box's silhouette standing on the ground.
+fn box_pixels(
+    cal: &roadtwin::calibration::Calibration,
+    centre: nalgebra::Vector2<f64>,
+    heading_rad: f64,
+    size_m: [f64; 3],
+) -> std::collections::BTreeSet<u32> {
+    use nalgebra::{Point3, Vector2};
+    let (s, c) = heading_rad.sin_cos();
+    let (ax, ay) = (Vector2::new(c, s), Vector2::new(-s, c));
+    let mut pts = Vec::new();
+    for (i, j) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+        let g = centre + ax * (i * size_m[0] / 2.0) + ay * (j * size_m[1] / 2.0);
+        for dz in [0.0, size_m[2]] {
+            let z = cal.plane.z_at(g.x, g.y) + dz;
+            pts.push(cal.camera.project(&Point3::new(g.x, g.y, z)).unwrap());
+        }
+    }
+    let hull = roadtwin::geometry::polygon::convex_hull(&pts);
+    let inside = |p: Vector2<f64>| {
+        (0..hull.len()).all(|k| {
+            let (a, b) = (hull[k], hull[(k + 1) % hull.len()]);
+            (b - a).perp(&(p - a)) >= 0.0
+        }) || (0..hull.len()).all(|k| {
+            let (a, b) = (hull[k], hull[(k + 1) % hull.len()]);
+            (b - a).perp(&(p - a)) <= 0.0
+        })
+    };
+    let (w, h) = (960u32, 540u32);
+    let mut out = std::collections::BTreeSet::new();
+    for y in 0..h {
+        for x in 0..w {
+            let p = Vector2::new(x as f64 * 2.0 + 0.5, y as f64 * 2.0 + 0.5);
+            if inside(p) {
+                out.insert(y * w + x);
+            }
+        }
+    }
+    out
+}
+
+fn set_iou(a: &std::collections::BTreeSet<u32>, b: &[u32]) -> f64 {
+    let inter = b.iter().filter(|p| a.contains(p)).count();
+    inter as f64 / (a.len() + b.len() - inter) as f64
+}
+
+/// Two cars queued one behind the other in a lane overlap in the image: the decomposition gives
+/// each its visible part; one car alone, also when it turns across the lanes, stays whole.
+#[test]
+fn overlapping_road_users_are_split_by_their_boxes() {
+    use roadtwin::masks::decompose::{DecomposeOptions, Decomposer};
+    let cal = default_calibration();
+    let g = cal
+        .ground_from_ideal_px(nalgebra::Vector2::new(1300.0, 600.0))
+        .unwrap();
+    let near = nalgebra::Vector2::new(g.x, g.y);
+    // The lane (the traffic heading or the road across it) closer to the view direction.
+    let c = cal.camera.center_in_world();
+    let view = (near - nalgebra::Vector2::new(c.x, c.y)).normalize();
+    let h = [0.0, std::f64::consts::FRAC_PI_2]
+        .map(|d| cal.traffic_heading_rad + d)
+        .into_iter()
+        .max_by(|a, b| {
+            let f = |t: f64| (t.cos() * view.x + t.sin() * view.y).abs();
+            f(*a).total_cmp(&f(*b))
+        })
+        .unwrap();
+    let along = nalgebra::Vector2::new(h.cos(), h.sin());
+    let range = |p: nalgebra::Vector2<f64>| {
+        let c = cal.camera.center_in_world();
+        (p.x - c.x).hypot(p.y - c.y)
+    };
+    // The second car 5.5 m behind (farther from the camera) the first.
+    let far = [near + along * 5.5, near - along * 5.5]
+        .into_iter()
+        .max_by(|a, b| range(*a).total_cmp(&range(*b)))
+        .unwrap();
+    let car = [4.4, 1.8, 1.5];
+    let a = box_pixels(&cal, near, h, car);
+    let b_all = box_pixels(&cal, far, h, car);
+    let b: std::collections::BTreeSet<u32> = b_all.difference(&a).copied().collect();
+    assert!(
+        b.len() < b_all.len() * 9 / 10,
+        "the cars should overlap in the image ({} of {} hidden)",
+        b_all.len() - b.len(),
+        b_all.len()
+    );
+    let plausible = |n: usize, _: f64, _: f64| n >= 100;
+    let split = |pixels: &std::collections::BTreeSet<u32>| {
+        let px: Vec<u32> = pixels.iter().copied().collect();
+        let (xs, ys): (Vec<u32>, Vec<u32>) = px.iter().map(|p| (p % 960, p / 960)).unzip();
+        let bbox = [
+            *xs.iter().min().unwrap(),
+            *ys.iter().min().unwrap(),
+            *xs.iter().max().unwrap(),
+            *ys.iter().max().unwrap(),
+        ];
+        let mut d = Decomposer::new(&cal, 2, DecomposeOptions::default());
+        d.next_frame();
+        d.split(&px, bbox, &plausible)
+    };
+    let union: std::collections::BTreeSet<u32> = a.union(&b).copied().collect();
+    let parts = split(&union).expect("two cars in one blob");
+    assert_eq!(parts.len(), 2, "{} parts", parts.len());
+    for (name, truth) in [("near", &a), ("far", &b)] {
+        let best = parts.iter().map(|p| set_iou(truth, p)).fold(0.0, f64::max);
+        println!("{name} car: visible part IoU {best:.3}");
+        assert!(best >= 0.8, "{name} car: IoU {best:.3}");
+    }
+    assert!(split(&a).is_none(), "one car is one road user");
+    let turning = box_pixels(&cal, near, h + 0.6, car);
+    assert!(split(&turning).is_none(), "a turning car is one road user");
 }

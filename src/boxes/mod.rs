@@ -161,16 +161,17 @@ pub fn default_shape(class: RoadUserClass) -> ShapeModel {
 /// the elbows; two-wheelers 1.9 +- 0.3 m long, 0.7 +- 0.15 m across the handlebar. Heights of
 /// pedestrians and two-wheelers are left to the data (sigma 10 m).
 pub fn default_prior(class: RoadUserClass) -> Option<SizePrior> {
-    let (mean_m, sigma_m) = match class {
-        RoadUserClass::Car => ([4.5, 1.8, 1.5], [0.5, 0.15, 0.2]),
-        RoadUserClass::Bus => ([12.0, 2.55, 3.2], [1.5, 0.1, 0.3]),
-        RoadUserClass::Truck => ([8.0, 2.45, 3.3], [2.0, 0.1, 0.5]),
-        RoadUserClass::Pedestrian => ([0.3, 0.55, 1.7], [0.08, 0.1, 10.0]),
-        RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => {
-            ([1.9, 0.7, 1.6], [0.3, 0.15, 10.0])
-        }
+    let sigma_m = match class {
+        RoadUserClass::Car => [0.5, 0.15, 0.2],
+        RoadUserClass::Bus => [1.5, 0.1, 0.3],
+        RoadUserClass::Truck => [2.0, 0.1, 0.5],
+        RoadUserClass::Pedestrian => [0.08, 0.1, 10.0],
+        RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => [0.3, 0.15, 10.0],
     };
-    Some(SizePrior { mean_m, sigma_m })
+    Some(SizePrior {
+        mean_m: class.typical_size_m(),
+        sigma_m,
+    })
 }
 
 /// Starting sizes (length, width, height) of the fit: a pedestrian, a two-wheeler, a car, a bus.

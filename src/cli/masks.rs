@@ -42,6 +42,10 @@ pub struct SourceArgs {
     /// Background-model processing resolution: full, half or quarter.
     #[arg(long, default_value = "half")]
     pub scale: String,
+    /// Background model: keep blobs of road users that overlap in the image whole instead of
+    /// splitting them by the silhouettes of class-sized boxes (faster; queues stay one blob).
+    #[arg(long)]
+    pub no_overlap_split: bool,
     /// Model confidence threshold.
     #[arg(long, default_value_t = 0.25)]
     pub conf: f32,
@@ -79,6 +83,7 @@ impl SourceArgs {
         };
         let background = BackgroundOptions {
             scale,
+            decompose_blobs: !self.no_overlap_split,
             ..Default::default()
         };
         let need_model = || {

@@ -22,11 +22,11 @@
 //!    of the blob is thresholded at rising depths until it falls into two or more cores, each of
 //!    a plausible area and at least twice as deep as the neck, and the blob's pixels go to the
 //!    geodesically nearest core. Road users that *overlap* in the image (a car in front of a
-//!    truck in a queue, pedestrians walking abreast) have no neck, and a background model has no
-//!    cue that separates them: a blob larger than the largest road user there, or larger than a
-//!    car and far from convex, that does not split is kept whole and marked
-//!    [`Provenance::Unsplit`] (the box stage then treats it with care; an ONNX model, or a
-//!    detector combined with this model, separates them).
+//!    truck in a queue, pedestrians walking abreast) have no neck; with a calibration they are
+//!    split by the silhouettes of class-sized boxes on the ground ([`super::decompose`]). A blob
+//!    larger than the largest road user there, or larger than a car and far from convex, that
+//!    does not split is kept whole and marked [`Provenance::Unsplit`] (the box stage then treats
+//!    it with care; an ONNX model, or a detector combined with this model, separates them).
 //! 6. **Thin lines** (a blob filling under 12 % of its box: the edge of a long shadow where
 //!    JPEG's colour subsampling defeats the shadow test) are dropped.
 //! 7. **The model learns** (every second frame, at twice the rate) from a copy of the frame in
@@ -46,6 +46,7 @@
 //! bundle's reference frame of the camera); otherwise from the first frame, and road users present
 //! then are ghosts until `max_stationary_s` passes.
 
+use super::decompose::{DecomposeOptions, Decomposer};
 use super::mog2::{Mog2, Mog2Params};
 use super::{CropMask, FrameRef, Instance, MaskError, MaskSource, Provenance};
 use crate::calibration::Calibration;
@@ -122,6 +123,9 @@ pub struct BackgroundOptions {
     pub learn_every_frames: u32,
     /// Split touching road users.
     pub split_blobs: bool,
+    /// Split blobs of road users that overlap in the image by the boxes the calibration
+    /// predicts ([`super::decompose`]; needs a calibration).
+    pub decompose_blobs: bool,
     /// Smallest blob without a calibration (full-resolution pixels).
     pub min_area_px: u64,
     /// Diameter of the opening (speckle removal) and closing (gap filling) disks, processing
@@ -148,6 +152,7 @@ impl Default for BackgroundOptions {
             fps: 30.0,
             learn_every_frames: 2,
             split_blobs: true,
+            decompose_blobs: true,
             min_area_px: 64,
             open_px: 3,
             close_px: 3,
@@ -264,6 +269,7 @@ pub struct BackgroundModel {
     /// The background image is to be refreshed in the next pass.
     background_due: bool,
     prior: Option<AreaPrior>,
+    decomposer: Option<Decomposer>,
     /// Full and processing sizes.
     size: (u32, u32),
     proc: (u32, u32),
@@ -390,6 +396,9 @@ impl BackgroundModel {
         let (open, close) = (opts.open_px as i32, opts.close_px as i32);
         Ok(BackgroundModel {
             prior: calibration.map(AreaPrior::from_calibration),
+            decomposer: calibration
+                .filter(|_| opts.decompose_blobs)
+                .map(|c| Decomposer::new(c, f, DecomposeOptions::default())),
             size: (width, height),
             proc,
             frames: 0,
@@ -549,6 +558,9 @@ impl BackgroundModel {
 
     /// Blobs of the cleaned foreground as processing-resolution pixel lists, split and checked.
     fn blobs(&mut self, bin: &Mat) -> Result<Vec<Blob>, MaskError> {
+        if let Some(d) = &mut self.decomposer {
+            d.next_frame();
+        }
         let (labels, boxes) = components(bin)?;
         let (pw, ph) = self.proc;
         let lab: &[i32] = labels.data_typed().map_err(cv_err)?;
@@ -612,11 +624,26 @@ impl BackgroundModel {
                         .is_some_and(|p| a as f64 * s2 >= 0.8 * p[0].max(0.1 * p[1]))
                 };
                 // A convex blob has no neck to split at.
-                let parts = if solidity < 0.9 {
+                let mut parts = if solidity < 0.9 {
                     blob.split(&plausible)
                 } else {
                     vec![blob.clone()]
                 };
+                // Road users that overlap in the image: by the boxes the calibration predicts.
+                if let Some(d) = &mut self.decomposer {
+                    parts = parts
+                        .into_iter()
+                        .flat_map(|part| {
+                            let b = part.bbox;
+                            match d.split(&part.pixels, [b.x0, b.y0, b.x1, b.y1], &plausible) {
+                                Some(pieces) => {
+                                    pieces.into_iter().map(|p| Blob::new(p, pw)).collect()
+                                }
+                                None => vec![part],
+                            }
+                        })
+                        .collect();
+                }
                 if parts.len() > 1 {
                     st.split += 1;
                     let k = parts.len() as u32;

@@ -19,6 +19,7 @@
 
 pub mod background;
 pub mod debug;
+pub mod decompose;
 pub mod files;
 pub mod mog2;
 pub mod onnx;

@@ -1,0 +1,911 @@
+//! Splitting a blob that holds several road users by the boxes the calibration predicts.
+//!
+//! A background model sees a queue at a red light, or two pedestrians walking abreast, as one
+//! blob: they overlap in the image, so there is no neck to split at (see [`super::background`]).
+//! What separates them is geometry. Each road user is roughly a box of its class's typical size
+//! ([`RoadUserClass::typical_size_m`]) standing on the ground, its long side along one of the
+//! road's directions (the calibration's traffic heading, the road across it, or a diagonal
+//! between: refining turns it further), and the calibration says exactly what silhouette such
+//! a box has at each ground position. The blob is explained by a few such silhouettes:
+//!
+//! 1. Candidate boxes: for each class shape and heading, boxes whose nearest point sits on the
+//!    ground where the blob's lower edge is (that pixel is where a road user meets the road), and
+//!    boxes centred under pixels of the blob on a coarse grid (for road users whose lower edge is
+//!    hidden by a nearer one).
+//! 2. A box's gain is the blob pixels its silhouette explains that no chosen silhouette explains
+//!    yet, less `outside_weight` times its silhouette's pixels outside the blob (a box too tall
+//!    or too long for what the camera sees), `area_cost` per silhouette pixel (the smallest box
+//!    that explains the pixels wins) and a size prior around the class's typical size (where the
+//!    blob does not tell: the boundary between a queued car and the one behind it lies inside
+//!    the blob). Per-row prefix sums make the pixel counts a few operations per silhouette row.
+//! 3. Boxes are added greedily, each refined by coordinate descent (position, heading, each
+//!    dimension within [`SIZE_RANGE`]) and kept while it explains a road user's worth of pixels
+//!    that nothing else did and its silhouette lies mostly in the blob. Candidates are scored
+//!    once per blob; later rounds re-score lazily (a gain only falls as more is explained).
+//!    Which box comes first decides the rest (a truck box over a bus and the car before it
+//!    leaves the car nothing to explain), so the greedy search starts from the best box of each
+//!    of the `beams` best class shapes, and from last frame's boxes that fall in the blob; the
+//!    set that explains the blob best wins, each box refined once more with the others fixed.
+//!    Last frame's boxes alone are the answer when they leave nothing unexplained that could be
+//!    a road user (most frames of a road user that is already known: no search).
+//! 4. With two or more boxes kept, each blob pixel goes to the nearest box (from the camera) whose
+//!    silhouette holds it (the nearer road user hides the farther one), and the rest to the
+//!    geodesically nearest part. Parts that end up too small for a road user are given back to
+//!    their neighbours.
+//!
+//! Boxes overestimate a road user's silhouette (a car's cabin is narrower than its body), so a
+//! nearer car's part can take some pixels of the bus behind it. A blob that one box explains is
+//! left whole. The search is greedy, so a queue of several vehicles of similar shapes can come
+//! out with two of them in one part (the default scene's first camera: see the masks test).
+
+use crate::calibration::{Calibration, GroundPlane};
+use crate::domain::RoadUserClass;
+use crate::geometry::camera::Camera;
+use crate::geometry::polygon::convex_hull;
+use nalgebra::{Point3, Vector2, Vector3};
+use std::collections::{BinaryHeap, VecDeque};
+
+/// Settings of the decomposition.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DecomposeOptions {
+    /// Weight of a silhouette's pixels outside the blob against the blob pixels it explains.
+    pub outside_weight: f64,
+    /// Cost of each pixel of a silhouette (the smallest box that explains the pixels wins).
+    pub area_cost: f64,
+    /// Weight of the size prior, per silhouette pixel and squared spread.
+    pub size_weight: f64,
+    /// At most this much of a kept box's silhouette lies outside the blob.
+    pub max_outside_fraction: f64,
+    /// Greedy searches from this many first boxes (the best of different class shapes).
+    pub beams: usize,
+    /// At most this many road users per blob.
+    pub max_parts: usize,
+    /// Grid step of the candidate centres inside the blob, processing pixels.
+    pub grid_px: u32,
+    /// Step between the lower-edge columns that anchor candidates, processing pixels.
+    pub edge_step_px: u32,
+}
+
+impl Default for DecomposeOptions {
+    fn default() -> Self {
+        DecomposeOptions {
+            outside_weight: 2.0,
+            area_cost: 0.1,
+            size_weight: 0.002,
+            beams: 3,
+            max_outside_fraction: 0.3,
+            max_parts: 8,
+            grid_px: 10,
+            edge_step_px: 4,
+        }
+    }
+}
+
+/// How far refining may stretch a class shape: length, width and height as fractions of the
+/// typical size (road users of one class differ: cars from 3.5 to 5.5 m long, trucks more).
+const SIZE_RANGE: [(f64, f64); 3] = [(0.7, 1.35), (0.85, 1.15), (0.8, 1.2)];
+
+/// Relative spreads of length, width and height within a class, for [`Decomposer::size_cost`].
+const SIZE_SPREAD: [f64; 3] = [0.15, 0.08, 0.1];
+
+/// A box standing on the ground.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Hypothesis {
+    /// Centre of the footprint on the ground, world x, y.
+    centre: [f64; 2],
+    heading_rad: f64,
+    /// Length, width, height, metres.
+    size_m: [f64; 3],
+    /// The class shape it was fitted from.
+    template_m: [f64; 3],
+}
+
+/// A convex silhouette as per-row inclusive pixel spans (processing pixels, frame coordinates).
+#[derive(Clone, Debug, Default)]
+struct Silhouette {
+    y0: i32,
+    spans: Vec<(i32, i32)>,
+}
+
+impl Silhouette {
+    fn contains(&self, x: i32, y: i32) -> bool {
+        let r = y - self.y0;
+        r >= 0
+            && (r as usize) < self.spans.len()
+            && (self.spans[r as usize].0..=self.spans[r as usize].1).contains(&x)
+    }
+}
+
+/// A blob's pixels in its box, with per-row prefix sums.
+#[derive(Clone, Debug)]
+struct Raster {
+    x0: i32,
+    y0: i32,
+    w: usize,
+    h: usize,
+    on: Vec<bool>,
+    /// `prefix[r * (w + 1) + c]`: pixels on in row `r` left of column `c`.
+    prefix: Vec<u32>,
+}
+
+impl Raster {
+    fn new(x0: i32, y0: i32, w: usize, h: usize, on: Vec<bool>) -> Raster {
+        let mut prefix = vec![0u32; h * (w + 1)];
+        for r in 0..h {
+            for c in 0..w {
+                prefix[r * (w + 1) + c + 1] = prefix[r * (w + 1) + c] + on[r * w + c] as u32;
+            }
+        }
+        Raster {
+            x0,
+            y0,
+            w,
+            h,
+            on,
+            prefix,
+        }
+    }
+
+    /// Pixels in the largest 4-connected group of pixels on.
+    fn largest_group(&self) -> usize {
+        let mut seen = vec![false; self.on.len()];
+        let mut best = 0;
+        let mut stack = Vec::new();
+        for s in 0..self.on.len() {
+            if !self.on[s] || seen[s] {
+                continue;
+            }
+            seen[s] = true;
+            stack.push(s);
+            let mut n = 0;
+            while let Some(i) = stack.pop() {
+                n += 1;
+                let (r, c) = (i / self.w, i % self.w);
+                let mut visit = |j: usize| {
+                    if self.on[j] && !seen[j] {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                };
+                if c > 0 {
+                    visit(i - 1);
+                }
+                if c + 1 < self.w {
+                    visit(i + 1);
+                }
+                if r > 0 {
+                    visit(i - self.w);
+                }
+                if r + 1 < self.h {
+                    visit(i + self.w);
+                }
+            }
+            best = best.max(n);
+        }
+        best
+    }
+
+    fn count(&self) -> u64 {
+        (0..self.h)
+            .map(|r| self.prefix[r * (self.w + 1) + self.w] as u64)
+            .sum()
+    }
+
+    /// Pixels on within columns `a..=b` (frame coordinates) of frame row `y`.
+    fn in_span(&self, y: i32, a: i32, b: i32) -> u32 {
+        let r = y - self.y0;
+        if r < 0 || r as usize >= self.h {
+            return 0;
+        }
+        let a = (a - self.x0).max(0);
+        let b = (b - self.x0).min(self.w as i32 - 1);
+        if a > b {
+            return 0;
+        }
+        let row = r as usize * (self.w + 1);
+        self.prefix[row + b as usize + 1] - self.prefix[row + a as usize]
+    }
+}
+
+/// How well a silhouette explains a blob.
+#[derive(Clone, Copy, Debug, Default)]
+struct Fit {
+    /// Blob pixels not yet explained that it covers.
+    new_px: f64,
+    /// Its pixels outside the blob.
+    outside_px: f64,
+    area_px: f64,
+}
+
+/// Splits blobs of several road users by box silhouettes (see the module comment); one per
+/// camera.
+pub struct Decomposer {
+    camera: Camera,
+    plane: GroundPlane,
+    /// Full-resolution pixels per processing pixel.
+    scale: f64,
+    proc: (u32, u32),
+    /// Ground x, y under each processing pixel (NaN where it does not see the ground).
+    ground: Vec<[f32; 2]>,
+    camera_xy: [f64; 2],
+    /// The road's directions (the traffic heading and across it) and the diagonals between.
+    headings_rad: [f64; 4],
+    /// Class shapes tried: (size, whether the heading matters).
+    shapes: Vec<([f64; 3], bool)>,
+    opts: DecomposeOptions,
+    /// The boxes of the last frame and of this one so far.
+    previous: Vec<Hypothesis>,
+    current: Vec<Hypothesis>,
+}
+
+impl Decomposer {
+    /// A decomposer for frames processed at `1 / scale` of the calibration's size.
+    pub fn new(cal: &Calibration, scale: u32, opts: DecomposeOptions) -> Decomposer {
+        let k = &cal.camera.intrinsics;
+        let f = scale.max(1);
+        let proc = (k.width_px / f, k.height_px / f);
+        let hi = cal.image_from_ground.try_inverse();
+        let mut ground = vec![[f32::NAN; 2]; (proc.0 * proc.1) as usize];
+        if let Some(hi) = hi {
+            let cam = cal.camera.camera_from_world();
+            for y in 0..proc.1 {
+                for x in 0..proc.0 {
+                    let px = Vector2::new(
+                        (x as f64 + 0.5) * f as f64 - 0.5,
+                        (y as f64 + 0.5) * f as f64 - 0.5,
+                    );
+                    let Ok(ideal) = k.ideal_from_px(px) else {
+                        continue;
+                    };
+                    let g = hi * Vector3::new(ideal.x, ideal.y, 1.0);
+                    if g.z.abs() < 1e-12 {
+                        continue;
+                    }
+                    let (gx, gy) = (g.x / g.z, g.y / g.z);
+                    let p = Point3::new(gx, gy, cal.plane.z_at(gx, gy));
+                    if (cam * p).z > 0.0 {
+                        ground[(y * proc.0 + x) as usize] = [gx as f32, gy as f32];
+                    }
+                }
+            }
+        }
+        let c = cal.camera.center_in_world();
+        let h = cal.traffic_heading_rad;
+        let mut shapes: Vec<([f64; 3], bool)> = Vec::new();
+        for class in RoadUserClass::ALL {
+            let size = class.typical_size_m();
+            if !shapes.iter().any(|s| s.0 == size) {
+                shapes.push((size, class != RoadUserClass::Pedestrian));
+            }
+        }
+        Decomposer {
+            camera: cal.camera.clone(),
+            plane: cal.plane,
+            scale: f as f64,
+            proc,
+            ground,
+            camera_xy: [c.x, c.y],
+            headings_rad: [0.0, 1.0, 2.0, 3.0].map(|k| h + k * std::f64::consts::FRAC_PI_4),
+            shapes,
+            opts,
+            previous: Vec::new(),
+            current: Vec::new(),
+        }
+    }
+
+    /// The box's silhouette in processing pixels; `None` when a corner is behind the camera.
+    fn silhouette(&self, h: &Hypothesis) -> Option<Silhouette> {
+        let (s, c) = h.heading_rad.sin_cos();
+        let (ax, ay) = (Vector2::new(c, s), Vector2::new(-s, c));
+        let z0 = self.plane.z_at(h.centre[0], h.centre[1]);
+        let mut pts = Vec::with_capacity(8);
+        for (i, j) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+            let g = Vector2::new(h.centre[0], h.centre[1])
+                + ax * (i * h.size_m[0] / 2.0)
+                + ay * (j * h.size_m[1] / 2.0);
+            for dz in [0.0, h.size_m[2]] {
+                let px = self.camera.project(&Point3::new(g.x, g.y, z0 + dz))?;
+                pts.push(Vector2::new(
+                    (px.x + 0.5) / self.scale - 0.5,
+                    (px.y + 0.5) / self.scale - 0.5,
+                ));
+            }
+        }
+        let hull = convex_hull(&pts);
+        if hull.len() < 3 {
+            return None;
+        }
+        let ymin = hull.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        let ymax = hull.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max);
+        let (y0, y1) = (ymin.ceil() as i32, ymax.floor() as i32);
+        if y1 < y0 || y1 - y0 > 4 * self.proc.1 as i32 {
+            return None;
+        }
+        let n = hull.len();
+        let spans = (y0..=y1)
+            .map(|y| {
+                let yf = y as f64;
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for e in 0..n {
+                    let (p, q) = (hull[e], hull[(e + 1) % n]);
+                    if (p.y <= yf && yf <= q.y) || (q.y <= yf && yf <= p.y) {
+                        let x = if (q.y - p.y).abs() < 1e-12 {
+                            lo = lo.min(p.x.min(q.x));
+                            hi = hi.max(p.x.max(q.x));
+                            continue;
+                        } else {
+                            p.x + (yf - p.y) / (q.y - p.y) * (q.x - p.x)
+                        };
+                        lo = lo.min(x);
+                        hi = hi.max(x);
+                    }
+                }
+                if lo > hi {
+                    (1, 0)
+                } else {
+                    (lo.ceil() as i32, hi.floor() as i32)
+                }
+            })
+            .collect();
+        Some(Silhouette { y0, spans })
+    }
+
+    fn fit(&self, sil: &Silhouette, blob: &Raster, left: &Raster) -> Fit {
+        let mut f = Fit::default();
+        for (r, &(a, b)) in sil.spans.iter().enumerate() {
+            if a > b {
+                continue;
+            }
+            let y = sil.y0 + r as i32;
+            let len = (b - a + 1) as f64;
+            f.area_px += len;
+            f.outside_px += len - blob.in_span(y, a, b) as f64;
+            f.new_px += left.in_span(y, a, b) as f64;
+        }
+        f
+    }
+
+    fn gain(&self, f: &Fit) -> f64 {
+        f.new_px - self.opts.outside_weight * f.outside_px - self.opts.area_cost * f.area_px
+    }
+
+    fn score(&self, h: &Hypothesis, blob: &Raster, left: &Raster) -> Option<(f64, Silhouette)> {
+        let sil = self.silhouette(h)?;
+        let fit = self.fit(&sil, blob, left);
+        Some((self.gain(&fit) - self.size_cost(h, &fit), sil))
+    }
+
+    /// The size prior: where the blob does not tell (the boundary between a queued car and the
+    /// one behind it lies inside the blob), the class's typical size decides.
+    fn size_cost(&self, h: &Hypothesis, fit: &Fit) -> f64 {
+        let z: f64 = (0..3)
+            .map(|d| ((h.size_m[d] / h.template_m[d] - 1.0) / SIZE_SPREAD[d]).powi(2))
+            .sum();
+        self.opts.size_weight * fit.area_px * z
+    }
+
+    fn ground_at(&self, x: i32, y: i32) -> Option<[f64; 2]> {
+        if x < 0 || y < 0 || x as u32 >= self.proc.0 || y as u32 >= self.proc.1 {
+            return None;
+        }
+        let g = self.ground[(y as u32 * self.proc.0 + x as u32) as usize];
+        (!g[0].is_nan()).then(|| [g[0] as f64, g[1] as f64])
+    }
+
+    /// Candidate boxes for what `left` (the blob pixels nothing explains yet) still holds.
+    fn candidates(&self, blob: &Raster, left: &Raster) -> Vec<Hypothesis> {
+        let mut out = Vec::new();
+        let mut push = |centre: [f64; 2], toward: Option<Vector2<f64>>| {
+            for &(size, headed) in &self.shapes {
+                let headings: &[f64] = if headed {
+                    &self.headings_rad
+                } else {
+                    &self.headings_rad[..1]
+                };
+                for &heading_rad in headings {
+                    // From a point of the lower edge, the box lies beyond it by its half extent
+                    // along the view.
+                    let c = match toward {
+                        Some(v) => {
+                            let (s, co) = heading_rad.sin_cos();
+                            let e = 0.5 * size[0] * (v.x * co + v.y * s).abs()
+                                + 0.5 * size[1] * (-v.x * s + v.y * co).abs();
+                            [centre[0] + v.x * e, centre[1] + v.y * e]
+                        }
+                        None => centre,
+                    };
+                    out.push(Hypothesis {
+                        centre: c,
+                        heading_rad,
+                        size_m: size,
+                        template_m: size,
+                    });
+                }
+            }
+        };
+        // Lower edges: a pixel of `left` whose pixel below is not in the blob.
+        let step = self.opts.edge_step_px.max(1) as usize;
+        for c in (step / 2..blob.w).step_by(step) {
+            for r in 0..blob.h {
+                let i = r * blob.w + c;
+                if left.on[i] && (r + 1 == blob.h || !blob.on[i + blob.w]) {
+                    let (x, y) = (blob.x0 + c as i32, blob.y0 + r as i32);
+                    if let Some(g) = self.ground_at(x, y) {
+                        let v = Vector2::new(g[0] - self.camera_xy[0], g[1] - self.camera_xy[1]);
+                        if v.norm() > 1e-6 {
+                            push(g, Some(v.normalize()));
+                        }
+                    }
+                }
+            }
+        }
+        let grid = self.opts.grid_px.max(1) as usize;
+        for r in (grid / 2..blob.h).step_by(grid) {
+            for c in (grid / 2..blob.w).step_by(grid) {
+                if left.on[r * blob.w + c] {
+                    if let Some(g) = self.ground_at(blob.x0 + c as i32, blob.y0 + r as i32) {
+                        push(g, None);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Coordinate descent on position, heading and size (each within [`SIZE_RANGE`] of its
+    /// class shape), from steps of `steps[0]` down.
+    fn refine(
+        &self,
+        mut h: Hypothesis,
+        blob: &Raster,
+        left: &Raster,
+        mut best: f64,
+        steps: &[f64],
+    ) -> Hypothesis {
+        for &step in steps {
+            let mut improved = true;
+            let mut rounds = 0;
+            while improved && rounds < 3 {
+                improved = false;
+                rounds += 1;
+                let (s, c) = h.heading_rad.sin_cos();
+                let mut tries: Vec<Hypothesis> = Vec::with_capacity(12);
+                for (d, (dx, dy)) in [(0.6 * step, (c, s)), (0.3 * step, (-s, c))] {
+                    for sign in [-1.0, 1.0] {
+                        let mut t = h;
+                        t.centre[0] += sign * d * dx;
+                        t.centre[1] += sign * d * dy;
+                        tries.push(t);
+                    }
+                }
+                if h.template_m[0] > h.template_m[1] {
+                    for sign in [-1.0, 1.0] {
+                        let mut t = h;
+                        t.heading_rad += sign * step * 0.1;
+                        tries.push(t);
+                    }
+                }
+                for (dim, &(lo, hi)) in SIZE_RANGE.iter().enumerate() {
+                    for factor in [1.0 - 0.1 * step, 1.0 + 0.1 * step] {
+                        let mut t = h;
+                        t.size_m[dim] *= factor;
+                        let r = t.size_m[dim] / t.template_m[dim];
+                        if (lo..=hi).contains(&r) {
+                            tries.push(t);
+                        }
+                    }
+                }
+                for t in tries {
+                    if let Some((g, _)) = self.score(&t, blob, left) {
+                        if g > best + 1e-9 {
+                            best = g;
+                            h = t;
+                            improved = true;
+                        }
+                    }
+                }
+            }
+        }
+        h
+    }
+
+    /// Blob pixels outside every silhouette of `kept` but `skip`.
+    fn left_without(
+        blob: &Raster,
+        kept: &[(Hypothesis, Silhouette)],
+        skip: Option<usize>,
+    ) -> Raster {
+        let mut on = blob.on.clone();
+        for (k, (_, sil)) in kept.iter().enumerate() {
+            if Some(k) == skip {
+                continue;
+            }
+            for (r, &(a, b)) in sil.spans.iter().enumerate() {
+                let y = sil.y0 + r as i32 - blob.y0;
+                if y < 0 || y as usize >= blob.h || a > b {
+                    continue;
+                }
+                for x in a.max(blob.x0)..=b.min(blob.x0 + blob.w as i32 - 1) {
+                    on[y as usize * blob.w + (x - blob.x0) as usize] = false;
+                }
+            }
+        }
+        Raster::new(blob.x0, blob.y0, blob.w, blob.h, on)
+    }
+
+    /// Call once per frame before its blobs: the boxes found in the last frame become the
+    /// starting points of this frame's (a queue that waits keeps its boxes).
+    pub fn next_frame(&mut self) {
+        self.previous = std::mem::take(&mut self.current);
+    }
+
+    /// Splits a blob (processing-pixel linear indices `y * width + x`, its box `x0, y0, x1, y1`)
+    /// into road users; `plausible(area, x, y)` says whether a part of `area` processing pixels
+    /// based at processing pixel `(x, y)` can be one road user. `None` when one box explains
+    /// the blob (or none does).
+    pub fn split(
+        &mut self,
+        pixels: &[u32],
+        bbox: [u32; 4],
+        plausible: &impl Fn(usize, f64, f64) -> bool,
+    ) -> Option<Vec<Vec<u32>>> {
+        let width = self.proc.0;
+        let [bx0, by0, bx1, by1] = bbox;
+        let (w, h) = ((bx1 - bx0 + 1) as usize, (by1 - by0 + 1) as usize);
+        let mut on = vec![false; w * h];
+        for &p in pixels {
+            let (x, y) = (p % width, p / width);
+            on[(y - by0) as usize * w + (x - bx0) as usize] = true;
+        }
+        let blob = Raster::new(bx0 as i32, by0 as i32, w, h, on);
+        let kept = self.explain(&blob, plausible);
+        self.current.extend(kept.iter().map(|k| k.0));
+        if kept.len() < 2 {
+            return None;
+        }
+        self.parts(&blob, kept, pixels.len(), plausible)
+    }
+
+    /// Whether a box is worth keeping: its silhouette mostly in the blob, and what it explains
+    /// alone a road user's worth of pixels at its base.
+    fn worth(
+        &self,
+        fit: &Fit,
+        sil: &Silhouette,
+        plausible: &impl Fn(usize, f64, f64) -> bool,
+    ) -> bool {
+        let base = sil.y0 + sil.spans.len() as i32 - 1;
+        let base_x = sil.spans.last().map_or(0.0, |&(a, b)| (a + b) as f64 / 2.0);
+        fit.outside_px <= self.opts.max_outside_fraction * fit.area_px
+            && plausible(fit.new_px as usize, base_x, base as f64)
+    }
+
+    /// Lazy greedy: adds the best of `queue` (by gain, stale gains being upper bounds: a candidate's gain only falls as more of the blob is explained) while each is
+    /// worth a road user.
+    fn grow(
+        &self,
+        blob: &Raster,
+        kept: &mut Vec<(Hypothesis, Silhouette)>,
+        mut queue: BinaryHeap<Ranked>,
+        plausible: &impl Fn(usize, f64, f64) -> bool,
+    ) {
+        let mut left = Self::left_without(blob, kept, None);
+        let base = (
+            blob.x0 as f64 + blob.w as f64 / 2.0,
+            (blob.y0 + blob.h as i32 - 1) as f64,
+        );
+        while kept.len() < self.opts.max_parts
+            && (kept.is_empty() || plausible(left.largest_group(), base.0, base.1))
+        {
+            let mut best: Option<(f64, Hypothesis)> = None;
+            while let Some(Ranked(_, c)) = queue.pop() {
+                let Some((g, _)) = self.score(&c, blob, &left) else {
+                    continue;
+                };
+                if best.as_ref().is_none_or(|b| g > b.0) {
+                    if let Some(b) = best.take() {
+                        queue.push(Ranked(b.0, b.1));
+                    }
+                    best = Some((g, c));
+                } else {
+                    queue.push(Ranked(g, c));
+                }
+                if queue
+                    .peek()
+                    .is_none_or(|n| best.as_ref().is_some_and(|b| b.0 >= n.0))
+                {
+                    break;
+                }
+            }
+            let Some((g, c)) = best else {
+                break;
+            };
+            if g <= 0.0 {
+                break;
+            }
+            let hyp = self.refine(c, blob, &left, g, &[1.0, 0.5, 0.25]);
+            let Some(sil) = self.silhouette(&hyp) else {
+                break;
+            };
+            if !self.worth(&self.fit(&sil, blob, &left), &sil, plausible) {
+                break;
+            }
+            kept.push((hyp, sil));
+            left = Self::left_without(blob, kept, None);
+        }
+    }
+
+    /// Each box refined again with the others fixed: a box found first no longer claims what a
+    /// later one explains.
+    fn polish(&self, blob: &Raster, kept: &mut [(Hypothesis, Silhouette)]) {
+        if kept.len() < 2 {
+            return;
+        }
+        for k in 0..kept.len() {
+            let others = Self::left_without(blob, kept, Some(k));
+            let Some((g, _)) = self.score(&kept[k].0, blob, &others) else {
+                continue;
+            };
+            let hyp = self.refine(kept[k].0, blob, &others, g, &[0.5, 0.25]);
+            if let Some(sil) = self.silhouette(&hyp) {
+                kept[k] = (hyp, sil);
+            }
+        }
+    }
+
+    /// How well a set of boxes explains the blob: the pixels they cover, less the weighted
+    /// pixels of their silhouettes outside it and the cost of their areas.
+    fn objective(&self, blob: &Raster, kept: &[(Hypothesis, Silhouette)]) -> f64 {
+        let left = Self::left_without(blob, kept, None);
+        let covered = (blob.count() - left.count()) as f64;
+        kept.iter()
+            .map(|(_, sil)| {
+                let f = self.fit(sil, blob, blob);
+                self.opts.outside_weight * f.outside_px + self.opts.area_cost * f.area_px
+            })
+            .fold(covered, |j, c| j - c)
+    }
+
+    /// The boxes that explain a blob. Last frame's boxes that fall in it are refined first;
+    /// when they leave no road user's worth of the blob unexplained, that is the answer.
+    /// Otherwise the candidates are scored once, and a greedy search runs from the best box of
+    /// each class shape (and from the refined seeds): the first box decides the rest (a truck
+    /// box over a bus and the car before it would leave the car nothing to explain), so the
+    /// search keeps the set that explains the blob best ([`Decomposer::objective`]).
+    fn explain(
+        &self,
+        blob: &Raster,
+        plausible: &impl Fn(usize, f64, f64) -> bool,
+    ) -> Vec<(Hypothesis, Silhouette)> {
+        let full = Raster::new(blob.x0, blob.y0, blob.w, blob.h, blob.on.clone());
+        // Last frame's boxes whose silhouettes lie mostly in this blob, best first.
+        let mut seeds: Vec<(f64, Hypothesis)> = self
+            .previous
+            .iter()
+            .filter_map(|p| {
+                let sil = self.silhouette(p)?;
+                let f = self.fit(&sil, blob, &full);
+                (f.new_px >= 0.5 * f.area_px).then(|| (self.gain(&f), *p))
+            })
+            .collect();
+        seeds.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut seeded: Vec<(Hypothesis, Silhouette)> = Vec::new();
+        for (_, seed) in seeds {
+            if seeded.len() >= self.opts.max_parts {
+                break;
+            }
+            let left = Self::left_without(blob, &seeded, None);
+            let Some((g, _)) = self.score(&seed, blob, &left) else {
+                continue;
+            };
+            let hyp = self.refine(seed, blob, &left, g, &[0.5, 0.25]);
+            let Some(sil) = self.silhouette(&hyp) else {
+                continue;
+            };
+            let fit = self.fit(&sil, blob, &left);
+            if self.gain(&fit) > 0.0 && self.worth(&fit, &sil, plausible) {
+                seeded.push((hyp, sil));
+            }
+        }
+        let base = (
+            blob.x0 as f64 + blob.w as f64 / 2.0,
+            (blob.y0 + blob.h as i32 - 1) as f64,
+        );
+        if !seeded.is_empty() {
+            let left = Self::left_without(blob, &seeded, None).largest_group();
+            if !plausible(left, base.0, base.1) {
+                self.polish(blob, &mut seeded);
+                return seeded;
+            }
+        }
+        let scored: Vec<Ranked> = self
+            .candidates(blob, &full)
+            .into_iter()
+            .filter_map(|c| Some(Ranked(self.score(&c, blob, &full)?.0, c)))
+            .collect();
+        let mut starts: Vec<Vec<(Hypothesis, Silhouette)>> = Vec::new();
+        if !seeded.is_empty() {
+            starts.push(seeded);
+        }
+        // The best first box of each class shape, the most promising few.
+        let mut firsts: Vec<(f64, Hypothesis)> = self
+            .shapes
+            .iter()
+            .filter_map(|&(shape, _)| {
+                scored
+                    .iter()
+                    .filter(|q| q.1.template_m == shape)
+                    .max_by(|a, b| a.0.total_cmp(&b.0))
+                    .map(|q| (q.0, q.1))
+            })
+            .filter(|f| f.0 > 0.0)
+            .collect();
+        firsts.sort_by(|a, b| b.0.total_cmp(&a.0));
+        firsts.truncate(self.opts.beams);
+        for (g, c) in firsts {
+            let hyp = self.refine(c, blob, &full, g, &[1.0, 0.5, 0.25]);
+            let Some(sil) = self.silhouette(&hyp) else {
+                continue;
+            };
+            if self.worth(&self.fit(&sil, blob, &full), &sil, plausible) {
+                starts.push(vec![(hyp, sil)]);
+            }
+        }
+        let mut best: Option<(f64, Vec<(Hypothesis, Silhouette)>)> = None;
+        let queue = BinaryHeap::from(scored);
+        for mut kept in starts {
+            self.grow(blob, &mut kept, queue.clone(), plausible);
+            self.polish(blob, &mut kept);
+            let j = self.objective(blob, &kept);
+            if best.as_ref().is_none_or(|b| j > b.0) {
+                best = Some((j, kept));
+            }
+        }
+        best.map(|b| b.1).unwrap_or_default()
+    }
+
+    /// The blob's pixels split among the boxes (nearest first), implausible parts given back.
+    fn parts(
+        &self,
+        blob: &Raster,
+        mut kept: Vec<(Hypothesis, Silhouette)>,
+        n_pixels: usize,
+        plausible: &impl Fn(usize, f64, f64) -> bool,
+    ) -> Option<Vec<Vec<u32>>> {
+        let width = self.proc.0;
+        let (bx0, by0, w) = (blob.x0 as u32, blob.y0 as u32, blob.w);
+        // Nearest first: a pixel goes to the nearest box whose silhouette holds it.
+        let range = |hyp: &Hypothesis| {
+            (hyp.centre[0] - self.camera_xy[0]).hypot(hyp.centre[1] - self.camera_xy[1])
+        };
+        kept.sort_by(|a, b| range(&a.0).total_cmp(&range(&b.0)));
+        let mut alive: Vec<bool> = vec![true; kept.len()];
+        loop {
+            let owner = self.assign(blob, &kept, &alive);
+            let mut parts: Vec<Vec<u32>> = vec![Vec::new(); kept.len()];
+            for (i, &o) in owner.iter().enumerate() {
+                if o != u32::MAX {
+                    let (c, r) = (i % w, i / w);
+                    parts[o as usize].push((by0 + r as u32) * width + bx0 + c as u32);
+                }
+            }
+            // The smallest implausible part goes back to its neighbours.
+            let weak = (0..kept.len())
+                .filter(|&k| alive[k])
+                .filter(|&k| {
+                    let p = &parts[k];
+                    if p.is_empty() {
+                        return true;
+                    }
+                    let ymax = p.iter().map(|&q| q / width).max().unwrap_or(0);
+                    let base: Vec<f64> = p
+                        .iter()
+                        .filter(|&&q| q / width == ymax)
+                        .map(|&q| (q % width) as f64)
+                        .collect();
+                    let bx = base.iter().sum::<f64>() / base.len().max(1) as f64;
+                    !plausible(p.len(), bx, ymax as f64) || p.len() * 12 < n_pixels
+                })
+                .min_by_key(|&k| parts[k].len());
+            match weak {
+                Some(k) => {
+                    alive[k] = false;
+                    if alive.iter().filter(|&&a| a).count() < 2 {
+                        return None;
+                    }
+                }
+                None => {
+                    let mut out: Vec<Vec<u32>> =
+                        parts.into_iter().filter(|p| !p.is_empty()).collect();
+                    for p in &mut out {
+                        p.sort_unstable();
+                    }
+                    return (out.len() >= 2).then_some(out);
+                }
+            }
+        }
+    }
+
+    /// Each blob pixel's part (index into `kept`): the first live silhouette holding it, else
+    /// the geodesically nearest part.
+    fn assign(&self, blob: &Raster, kept: &[(Hypothesis, Silhouette)], alive: &[bool]) -> Vec<u32> {
+        let (w, h) = (blob.w, blob.h);
+        let mut owner = vec![u32::MAX; w * h];
+        let mut queue = VecDeque::new();
+        for r in 0..h {
+            for c in 0..w {
+                let i = r * w + c;
+                if !blob.on[i] {
+                    continue;
+                }
+                let (x, y) = (blob.x0 + c as i32, blob.y0 + r as i32);
+                if let Some(k) = (0..kept.len()).find(|&k| alive[k] && kept[k].1.contains(x, y)) {
+                    owner[i] = k as u32;
+                    queue.push_back(i);
+                }
+            }
+        }
+        while let Some(i) = queue.pop_front() {
+            let (r, c) = ((i / w) as i64, (i % w) as i64);
+            for (dr, dc) in [
+                (-1, 0),
+                (1, 0),
+                (0, -1),
+                (0, 1),
+                (-1, -1),
+                (-1, 1),
+                (1, -1),
+                (1, 1),
+            ] {
+                let (rr, cc) = (r + dr, c + dc);
+                if rr < 0 || cc < 0 || rr >= h as i64 || cc >= w as i64 {
+                    continue;
+                }
+                let j = rr as usize * w + cc as usize;
+                if blob.on[j] && owner[j] == u32::MAX {
+                    owner[j] = owner[i];
+                    queue.push_back(j);
+                }
+            }
+        }
+        owner
+    }
+}
+
+/// A candidate box ranked by its gain (a stale one: an upper bound).
+#[derive(Clone, Copy, Debug)]
+struct Ranked(f64, Hypothesis);
+
+impl PartialEq for Ranked {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.total_cmp(&other.0).is_eq()
+    }
+}
+
+impl Eq for Ranked {}
+
+impl PartialOrd for Ranked {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Ranked {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn silhouette_spans_cover_a_square() {
+        let s = Silhouette {
+            y0: 2,
+            spans: vec![(1, 3), (1, 3)],
+        };
+        assert!(s.contains(2, 3) && !s.contains(0, 2) && !s.contains(2, 4));
+    }
+}
