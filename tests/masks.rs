@@ -232,21 +232,25 @@ impl Score {
     }
 }
 
+/// The bundle's cameras calibrated from their GCPs alone (no video), traffic along +x.
+fn calibrate_from_gcps(
+    bundle: &SceneBundle,
+    camera: Option<&str>,
+) -> Vec<roadtwin::calibration::pipeline::CameraResult> {
+    let opts = PipelineOptions {
+        use_video: false,
+        traffic_heading_rad: Some(0.0),
+        ..Default::default()
+    };
+    calibrate(bundle, camera, &opts).expect("calibrate")
+}
+
 /// Runs the background model (calibrated area prior, seeded from the reference frame) over
 /// every camera of a simulated bundle and scores it; the first second is skipped (MOG2
 /// settles).
 fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)> {
     let bundle = SceneBundle::open(dir).unwrap();
-    let cal = calibrate(
-        &bundle,
-        None,
-        &PipelineOptions {
-            use_video: false,
-            traffic_heading_rad: Some(0.0),
-            ..Default::default()
-        },
-    )
-    .expect("calibrate");
+    let cal = calibrate_from_gcps(&bundle, None);
     let mut out = Vec::new();
     for (cam, c) in bundle.config.cameras.iter().zip(&cal) {
         let k = &c.calibration.camera.intrinsics;
@@ -559,18 +563,9 @@ fn default_calibration() -> roadtwin::calibration::Calibration {
         &dir,
     );
     let bundle = SceneBundle::open(&dir).unwrap();
-    let cal = calibrate(
-        &bundle,
-        Some("cam1"),
-        &PipelineOptions {
-            use_video: false,
-            traffic_heading_rad: Some(0.0),
-            ..Default::default()
-        },
-    )
-    .expect("calibrate")
-    .remove(0)
-    .calibration;
+    let cal = calibrate_from_gcps(&bundle, Some("cam1"))
+        .remove(0)
+        .calibration;
     let _ = std::fs::remove_dir_all(&dir);
     cal
 }
