@@ -588,16 +588,9 @@ fn box_pixels(
             pts.push(cal.camera.project(&Point3::new(g.x, g.y, z)).unwrap());
         }
     }
+    // Counter-clockwise, as convex_contains wants it.
     let hull = roadtwin::geometry::polygon::convex_hull(&pts);
-    let inside = |p: Vector2<f64>| {
-        (0..hull.len()).all(|k| {
-            let (a, b) = (hull[k], hull[(k + 1) % hull.len()]);
-            (b - a).perp(&(p - a)) >= 0.0
-        }) || (0..hull.len()).all(|k| {
-            let (a, b) = (hull[k], hull[(k + 1) % hull.len()]);
-            (b - a).perp(&(p - a)) <= 0.0
-        })
-    };
+    let inside = |p: Vector2<f64>| roadtwin::geometry::polygon::convex_contains(&hull, p);
     let (w, h) = (960u32, 540u32);
     let mut out = std::collections::BTreeSet::new();
     for y in 0..h {

@@ -1043,7 +1043,7 @@ struct Blob {
 
 /// Calls `f(x, y)` for each of `pixels` (linear indices `y * width + x`) with one division per
 /// row instead of one per pixel when they come in raster order (any order works).
-fn for_each_xy(pixels: &[u32], width: u32, mut f: impl FnMut(u32, u32)) {
+pub(super) fn for_each_xy(pixels: &[u32], width: u32, mut f: impl FnMut(u32, u32)) {
     let (mut y, mut row_start) = (0u32, 0u32);
     for &p in pixels {
         if p < row_start || p - row_start >= width {

@@ -38,11 +38,12 @@
 //! left whole. The search is greedy, so a queue of several vehicles of similar shapes can come
 //! out with two of them in one part (the default scene's first camera: see the masks test).
 
+use super::background::for_each_xy;
 use crate::calibration::{Calibration, GroundPlane};
 use crate::domain::RoadUserClass;
 use crate::geometry::camera::Camera;
 use crate::geometry::polygon::convex_hull;
-use nalgebra::{Point3, Vector2, Vector3};
+use nalgebra::{Point3, Vector2};
 use std::collections::{BinaryHeap, VecDeque};
 
 /// Settings of the decomposition.
@@ -101,7 +102,7 @@ struct Hypothesis {
 }
 
 /// A convex silhouette as per-row inclusive pixel spans (processing pixels, frame coordinates).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 struct Silhouette {
     y0: i32,
     spans: Vec<(i32, i32)>,
@@ -244,28 +245,19 @@ impl Decomposer {
         let k = &cal.camera.intrinsics;
         let f = scale.max(1);
         let proc = (k.width_px / f, k.height_px / f);
-        let hi = cal.image_from_ground.try_inverse();
         let mut ground = vec![[f32::NAN; 2]; (proc.0 * proc.1) as usize];
-        if let Some(hi) = hi {
-            let cam = cal.camera.camera_from_world();
-            for y in 0..proc.1 {
-                for x in 0..proc.0 {
-                    let px = Vector2::new(
-                        (x as f64 + 0.5) * f as f64 - 0.5,
-                        (y as f64 + 0.5) * f as f64 - 0.5,
-                    );
-                    let Ok(ideal) = k.ideal_from_px(px) else {
-                        continue;
-                    };
-                    let g = hi * Vector3::new(ideal.x, ideal.y, 1.0);
-                    if g.z.abs() < 1e-12 {
-                        continue;
-                    }
-                    let (gx, gy) = (g.x / g.z, g.y / g.z);
-                    let p = Point3::new(gx, gy, cal.plane.z_at(gx, gy));
-                    if (cam * p).z > 0.0 {
-                        ground[(y * proc.0 + x) as usize] = [gx as f32, gy as f32];
-                    }
+        for y in 0..proc.1 {
+            for x in 0..proc.0 {
+                let px = Vector2::new(
+                    (x as f64 + 0.5) * f as f64 - 0.5,
+                    (y as f64 + 0.5) * f as f64 - 0.5,
+                );
+                let g = k
+                    .ideal_from_px(px)
+                    .ok()
+                    .and_then(|i| cal.ground_from_ideal_px(i));
+                if let Some(g) = g {
+                    ground[(y * proc.0 + x) as usize] = [g.x as f32, g.y as f32];
                 }
             }
         }
@@ -553,10 +545,9 @@ impl Decomposer {
         let [bx0, by0, bx1, by1] = bbox;
         let (w, h) = ((bx1 - bx0 + 1) as usize, (by1 - by0 + 1) as usize);
         let mut on = vec![false; w * h];
-        for &p in pixels {
-            let (x, y) = (p % width, p / width);
+        for_each_xy(pixels, width, |x, y| {
             on[(y - by0) as usize * w + (x - bx0) as usize] = true;
-        }
+        });
         let blob = Raster::new(bx0 as i32, by0 as i32, w, h, on);
         let kept = self.explain(&blob, plausible);
         self.current.extend(kept.iter().map(|k| k.0));
@@ -580,8 +571,9 @@ impl Decomposer {
             && plausible(fit.new_px as usize, base_x, base as f64)
     }
 
-    /// Lazy greedy: adds the best of `queue` (by gain, stale gains being upper bounds: a candidate's gain only falls as more of the blob is explained) while each is
-    /// worth a road user.
+    /// Lazy greedy: adds the best of `queue` (by gain; stale gains are upper bounds, since a
+    /// candidate's gain only falls as more of the blob is explained) while each is worth a road
+    /// user.
     fn grow(
         &self,
         blob: &Raster,
@@ -677,14 +669,13 @@ impl Decomposer {
         blob: &Raster,
         plausible: &impl Fn(usize, f64, f64) -> bool,
     ) -> Vec<(Hypothesis, Silhouette)> {
-        let full = Raster::new(blob.x0, blob.y0, blob.w, blob.h, blob.on.clone());
         // Last frame's boxes whose silhouettes lie mostly in this blob, best first.
         let mut seeds: Vec<(f64, Hypothesis)> = self
             .previous
             .iter()
             .filter_map(|p| {
                 let sil = self.silhouette(p)?;
-                let f = self.fit(&sil, blob, &full);
+                let f = self.fit(&sil, blob, blob);
                 (f.new_px >= 0.5 * f.area_px).then(|| (self.gain(&f), *p))
             })
             .collect();
@@ -719,9 +710,9 @@ impl Decomposer {
             }
         }
         let scored: Vec<Ranked> = self
-            .candidates(blob, &full)
+            .candidates(blob, blob)
             .into_iter()
-            .filter_map(|c| Some(Ranked(self.score(&c, blob, &full)?.0, c)))
+            .filter_map(|c| Some(Ranked(self.score(&c, blob, blob)?.0, c)))
             .collect();
         let mut starts: Vec<Vec<(Hypothesis, Silhouette)>> = Vec::new();
         if !seeded.is_empty() {
@@ -743,11 +734,11 @@ impl Decomposer {
         firsts.sort_by(|a, b| b.0.total_cmp(&a.0));
         firsts.truncate(self.opts.beams);
         for (g, c) in firsts {
-            let hyp = self.refine(c, blob, &full, g, &[1.0, 0.5, 0.25]);
+            let hyp = self.refine(c, blob, blob, g, &[1.0, 0.5, 0.25]);
             let Some(sil) = self.silhouette(&hyp) else {
                 continue;
             };
-            if self.worth(&self.fit(&sil, blob, &full), &sil, plausible) {
+            if self.worth(&self.fit(&sil, blob, blob), &sil, plausible) {
                 starts.push(vec![(hyp, sil)]);
             }
         }
