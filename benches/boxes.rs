@@ -167,7 +167,7 @@ fn whole_stage(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % cases.len();
             let (inst, i, h) = &cases[k];
-            box_of(inst, *i, &cal, Some(*h), GroundHeight::Plane, &opts).unwrap()
+            box_of(inst, *i, &cal, None, Some(*h), GroundHeight::Plane, &opts).unwrap()
         })
     });
     let unknown: Cases = cases
@@ -184,7 +184,7 @@ fn whole_stage(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % unknown.len();
             let (inst, i, h) = &unknown[k];
-            box_of(inst, *i, &cal, Some(*h), GroundHeight::Plane, &opts).unwrap()
+            box_of(inst, *i, &cal, None, Some(*h), GroundHeight::Plane, &opts).unwrap()
         })
     });
     let mut forced = opts.clone();
@@ -194,7 +194,7 @@ fn whole_stage(c: &mut Criterion) {
         b.iter(|| {
             k = (k + 1) % cases.len();
             let (inst, i, _) = &cases[k];
-            box_of(inst, *i, &cal, None, GroundHeight::Plane, &forced).unwrap()
+            box_of(inst, *i, &cal, None, None, GroundHeight::Plane, &forced).unwrap()
         })
     });
 }

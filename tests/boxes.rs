@@ -324,3 +324,115 @@ fn boxes_of_simulated_road_users_per_class() {
     );
     assert!(all_straight.mean_cm() <= 2.0 * car.mean_cm());
 }
+
+/// The site's structures cut silhouettes as nearer road users do: on both presets' seed-1
+/// scenes, every instance whose box the structures (the static stage's cloud above the ground,
+/// [`roadtwin::boxes::Scenery`]) mark partly hidden is boxed nearer its truth than without them.
+/// The highway's pedestrian waiting behind a sign plate (its legs hidden) was boxed 0.9 m tall
+/// and 5 m beyond where it stood.
+#[test]
+fn structures_cut_silhouettes_like_nearer_road_users() {
+    use roadtwin::boxes::{box_of, BoxFlag, GroundHeight, Scenery};
+    use roadtwin::masks::files::CocoSource;
+    use roadtwin::masks::{ClassMap, FrameRef, MaskSource};
+    let opts = BoxOptions::default();
+    // (class, footprint centre error with the structures, without), m.
+    let mut cut: Vec<(roadtwin::domain::RoadUserClass, f64, f64)> = Vec::new();
+    for preset in [Preset::Intersection, Preset::Highway] {
+        let sim = common::Simulated::accuracy_scene("scenery", preset, 1, 2.0, 15.0);
+        let field = |x: f64, y: f64| sim.static_result.ground_height_in_crs(x, y);
+        let structures = sim
+            .static_result
+            .structure_points_in_crs(roadtwin::boxes::scenery::MIN_HEIGHT_M);
+        assert!(
+            structures.len() > 1000,
+            "{} structure points",
+            structures.len()
+        );
+        for (ci, cam) in sim.bundle.config.cameras.iter().enumerate() {
+            let cal = &sim.cals[ci].calibration;
+            let scenery = Scenery::from_points_in_crs(cal, &structures);
+            let mut source = CocoSource::open(
+                &sim.bundle.resolve(cam.masks.as_ref().unwrap()),
+                ClassMap::default(),
+            )
+            .unwrap();
+            let fps = cam.fps.unwrap();
+            for f in 0..sim.scene.cameras[ci].frame_count {
+                let k = &cal.camera.intrinsics;
+                let instances = source
+                    .instances(&FrameRef {
+                        index: roadtwin::domain::FrameIdx(f),
+                        width: k.width_px,
+                        height: k.height_px,
+                        bgr: &[],
+                        half_bgr: None,
+                    })
+                    .unwrap();
+                if f % 3 != 0 {
+                    continue;
+                }
+                let t = cam.start_s + f as f64 / fps;
+                for (i, inst) in instances.iter().enumerate() {
+                    let Some(truth) = inst.track_id.and_then(|id| sim.truth.at(id, t)) else {
+                        continue;
+                    };
+                    let g = GroundHeight::Field(&field);
+                    let (Ok(with), Ok(without)) = (
+                        box_of(&instances, i, cal, Some(&scenery), None, g, &opts),
+                        box_of(&instances, i, cal, None, None, g, &opts),
+                    ) else {
+                        continue;
+                    };
+                    let occluded =
+                        |b: &roadtwin::boxes::RoadUserBox| b.flags.contains(&BoxFlag::Occluded);
+                    if occluded(&with) && !occluded(&without) {
+                        let err = |b: &roadtwin::boxes::RoadUserBox| {
+                            let c = b
+                                .footprint_world
+                                .iter()
+                                .fold([0.0, 0.0], |a, p| [a[0] + p[0] / 4.0, a[1] + p[1] / 4.0]);
+                            let tc = truth.center_xy();
+                            (c[0] - tc[0]).hypot(c[1] - tc[1])
+                        };
+                        cut.push((with.class, err(&with), err(&without)));
+                    }
+                }
+            }
+        }
+    }
+    let mean = |k: usize, ped: bool| {
+        let v: Vec<f64> = cut
+            .iter()
+            .filter(|c| !ped || c.0 == roadtwin::domain::RoadUserClass::Pedestrian)
+            .map(|c| if k == 1 { c.1 } else { c.2 })
+            .collect();
+        (v.iter().sum::<f64>() / v.len().max(1) as f64, v.len())
+    };
+    let ((with, n), (without, _)) = (mean(1, false), mean(2, false));
+    let ((ped_with, n_ped), (ped_without, _)) = (mean(1, true), mean(2, true));
+    println!(
+        "cut by structures: {n} boxes, footprint centre error {with:.2} m (without the structures {without:.2} m); pedestrians {n_ped}: {ped_with:.2} m ({ped_without:.2} m)"
+    );
+    for class in roadtwin::domain::RoadUserClass::ALL {
+        let v: Vec<_> = cut.iter().filter(|c| c.0 == class).collect();
+        if !v.is_empty() {
+            println!(
+                "  {:<12} {:3}: {:.2} m ({:.2} m)",
+                class.name(),
+                v.len(),
+                v.iter().map(|c| c.1).sum::<f64>() / v.len() as f64,
+                v.iter().map(|c| c.2).sum::<f64>() / v.len() as f64
+            );
+        }
+    }
+    assert!(n >= 20 && n_ped >= 5, "{n} boxes cut, {n_ped} pedestrians");
+    assert!(
+        with < without,
+        "{with:.2} m with the structures, {without:.2} m without"
+    );
+    assert!(
+        ped_with < 0.5 * ped_without,
+        "pedestrians {ped_with:.2} m with the structures, {ped_without:.2} m without"
+    );
+}

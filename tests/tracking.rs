@@ -14,13 +14,19 @@
 //! the frame's time (interpolated between their points, which interleave the cameras'). A
 //! track matches a road user within 2 m (nuScenes' centre-distance threshold) of its footprint
 //! centre. Each scene's line is followed by where its misses and false positives come from.
+//! The site's structures (the static stage's cloud above the ground) cut silhouettes as nearer
+//! road users do ([`roadtwin::boxes::scenery`]).
 //!
 //!     cargo test --release --test tracking -- --nocapture
+//!
+//! For a look at one scene: `ROADTWIN_TRACKING_ONLY=highway:1` runs that one (and asserts
+//! nothing), `ROADTWIN_TRACKING_DEBUG=1` prints every miss, far false positive and trajectory
+//! with the road users that fed it, `ROADTWIN_NO_SCENERY=1` leaves the structures out.
 
 mod common;
 
 use roadtwin::boxes::truth::Truth;
-use roadtwin::boxes::{BoxOptions, GroundHeight};
+use roadtwin::boxes::{BoxOptions, GroundHeight, Scenery};
 use roadtwin::domain::TrackId;
 use roadtwin::eval::mot::{evaluate_with_matches, MotFrame, MotObject, MotSummary};
 use roadtwin::eval::{agreement, Agreement};
@@ -59,6 +65,8 @@ struct InstanceRecord {
     track: Option<u32>,
     /// Partly hidden or truncated beyond the tracker's `max_partial_sigma_m`.
     beyond_partial_range: bool,
+    /// The box's flags and contact, for ROADTWIN_TRACKING_DEBUG.
+    what: String,
 }
 
 fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResult {
@@ -68,6 +76,14 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
     let field = |x: f64, y: f64| sim.static_result.ground_height_in_crs(x, y);
 
     let topts = TrackerOptions::default();
+    let structures = sim
+        .static_result
+        .structure_points_in_crs(roadtwin::boxes::scenery::MIN_HEIGHT_M);
+    let scenery: Vec<Scenery> = cals
+        .iter()
+        .map(|c| Scenery::from_points_in_crs(&c.calibration, &structures))
+        .collect();
+    let use_scenery = std::env::var_os("ROADTWIN_NO_SCENERY").is_none();
     let mut feeds = Vec::new();
     let mut gt_frames: Vec<(usize, u32, f64, Vec<MotObject>)> = Vec::new();
     for (ci, cam) in bundle.config.cameras.iter().enumerate() {
@@ -132,6 +148,7 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
         }
         feeds.push(CameraFeed {
             calibration: cal,
+            scenery: use_scenery.then_some(&scenery[ci]),
             start_s: cam.start_s,
             fps,
             frame_count,
@@ -161,10 +178,24 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
                         center_xy: det.as_ref().map(|d| [d.center_xy.x, d.center_xy.y]),
                         assigned: assignment.is_some(),
                         track: assignment.and_then(|a| a.track).map(|t| t.0),
-                        beyond_partial_range: det.is_some_and(|d| {
+                        beyond_partial_range: det.as_ref().is_some_and(|d| {
                             d.quality != DetectionQuality::Clean
                                 && largest_sigma_m(&d.position_cov) > topts.max_partial_sigma_m
                         }),
+                        what: match b {
+                            Ok(b) => format!(
+                                "{:?} {:.1}x{:.1}x{:.1} {:?} hidden {} sigma {:.2}",
+                                b.class,
+                                b.ground_box.length_m,
+                                b.ground_box.width_m,
+                                b.ground_box.height_m,
+                                b.flags,
+                                b.ground_contact_hidden,
+                                det.as_ref()
+                                    .map_or(0.0, |d| largest_sigma_m(&d.position_cov))
+                            ),
+                            Err(e) => e.to_string(),
+                        },
                     },
                 );
             }
@@ -217,6 +248,7 @@ fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
 /// positive by its distance to the nearest road user (within 2 m: a second track on one).
 fn error_breakdown(r: &SceneResult, matches: &[Vec<(u64, u64)>]) -> String {
     let kept = roadtwin::eval::mot::remove_ignored(&r.frames, MAX_DISTANCE_M);
+    let debug = std::env::var_os("ROADTWIN_TRACKING_DEBUG").is_some();
     let mut misses = [0usize; 5];
     let mut fps = [0usize; 3];
     for (k, f) in kept.iter().enumerate() {
@@ -235,6 +267,16 @@ fn error_breakdown(r: &SceneResult, matches: &[Vec<(u64, u64)>]) -> String {
                 Some(i) if i.track.is_none() => 3,
                 Some(_) => 4,
             };
+            if debug && cause > 0 {
+                let i = &r.instances[&(camera, frame, g.id)];
+                let c = i.center_xy.unwrap();
+                println!(
+                    "    miss {cause}: cam {camera} frame {frame} road user {} by {:.1} m: {}",
+                    g.id,
+                    distance(c, g.xy),
+                    i.what
+                );
+            }
             misses[cause] += 1;
         }
         for h in f
@@ -247,6 +289,12 @@ fn error_breakdown(r: &SceneResult, matches: &[Vec<(u64, u64)>]) -> String {
                 .iter()
                 .map(|o| distance(o.xy, h.xy))
                 .fold(f64::INFINITY, f64::min);
+            if debug && d > 5.0 {
+                println!(
+                    "    fp far: cam {camera} frame {frame} track {} at ({:.1}, {:.1}), nearest road user {d:.1} m",
+                    h.id, h.xy[0], h.xy[1]
+                );
+            }
             fps[if d <= MAX_DISTANCE_M {
                 0
             } else if d <= 5.0 {
@@ -254,6 +302,28 @@ fn error_breakdown(r: &SceneResult, matches: &[Vec<(u64, u64)>]) -> String {
             } else {
                 2
             }] += 1;
+        }
+    }
+    if debug {
+        let mut fed: std::collections::BTreeMap<u32, std::collections::BTreeMap<u64, usize>> =
+            Default::default();
+        for ((_, _, id), i) in &r.instances {
+            if let Some(t) = i.track {
+                *fed.entry(t).or_default().entry(*id).or_default() += 1;
+            }
+        }
+        for tr in &r.trajectories {
+            println!(
+                "    track {} {:?} size {:.1?} cams {:?} points {} t {:.2}-{:.2} fed by {:?}",
+                tr.id.0,
+                tr.class,
+                tr.size_m,
+                tr.cameras,
+                tr.points.len(),
+                tr.points.first().map_or(0.0, |p| p.time_s),
+                tr.points.last().map_or(0.0, |p| p.time_s),
+                fed.get(&tr.id.0)
+            );
         }
     }
     format!(
@@ -343,6 +413,11 @@ fn tracking_on_simulated_scenes() {
     let mut totals = (0usize, 0usize, 0usize, Vec::new());
     for preset in [Preset::Intersection, Preset::Highway] {
         for seed in 1..=3 {
+            if let Ok(only) = std::env::var("ROADTWIN_TRACKING_ONLY") {
+                if only != format!("{}:{seed}", preset.name()) {
+                    continue;
+                }
+            }
             let r = run_scene(preset, seed, 6.0, 15.0);
             let s = score(&r);
             let sp = agreement(&s.speeds_kmh);
@@ -380,13 +455,16 @@ fn tracking_on_simulated_scenes() {
         100.0 * hota.loca
     );
     common::cross_check_with_motmetrics(&all_frames, &pooled, &hota, MAX_DISTANCE_M);
+    if std::env::var_os("ROADTWIN_TRACKING_ONLY").is_some() {
+        return;
+    }
     // Issue 7's targets are MOTA and IDF1 >= 95 %, <= 1 switch per 100 road users, one
     // identity across cameras for every road user, speed RMSE <= 0.5 km/h and r >= 0.99; they
     // are not met yet (each scene's breakdown above: partial views beyond the tracker's range
     // for them, boxes of partly hidden road users metres off, and the tracks those start).
     // These floors sit just under what is measured now, so that a regression fails.
-    assert!(pooled.mota >= 0.84, "MOTA {}", pooled.mota);
-    assert!(pooled.idf1 >= 0.91, "IDF1 {}", pooled.idf1);
+    assert!(pooled.mota >= 0.86, "MOTA {}", pooled.mota);
+    assert!(pooled.idf1 >= 0.92, "IDF1 {}", pooled.idf1);
     assert!(
         pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.03,
         "{} switches over {} road users",
@@ -399,6 +477,6 @@ fn tracking_on_simulated_scenes() {
         totals.1,
         totals.0
     );
-    assert!(sp.rmse <= 1.6, "speed RMSE {} km/h", sp.rmse);
-    assert!(sp.pearson_r >= 0.993, "speed r {}", sp.pearson_r);
+    assert!(sp.rmse <= 1.3, "speed RMSE {} km/h", sp.rmse);
+    assert!(sp.pearson_r >= 0.995, "speed r {}", sp.pearson_r);
 }

@@ -35,7 +35,10 @@ use crate::geometry::polygon::{convex_hull, convex_hull_sorted};
 use crate::masks::{Instance, Provenance};
 use nalgebra::{Matrix4, Vector2};
 
+pub mod scenery;
 pub mod truth;
+
+pub use scenery::Scenery;
 
 /// The height of the ground under a road user (world CRS).
 #[derive(Clone, Copy)]
@@ -226,6 +229,16 @@ pub struct BoxOptions {
     /// On a height field, heights within this of the calibration's ground plane are taken as
     /// the plane (metres): the plane comes from surveyed GCPs, the field from a noisier cloud.
     pub field_plane_tolerance_m: f64,
+    /// The height prior's sigma (m) for a partly hidden silhouette, where the class's own is
+    /// looser (pedestrians', two-wheelers': a whole silhouette measures their height, and a
+    /// prior would pull children and tall riders to the mean). With the bottom cut (a pedestrian
+    /// behind a sign plate or a car's bonnet) the height and the range trade off along the
+    /// view ray through the top of the head, and without a height prior only the breadth prior
+    /// (0.55 +- 0.1 m) placed it: the tracking test's pedestrian behind a sign was boxed 0.9 m
+    /// tall and 5 m beyond where it stood. 0.3 m, three times adults' spread: a vertex marked
+    /// hidden where nothing was cut keeps its measured height (0.1 m gave the tracking test
+    /// 8 identity switches against 3, 0.2 m MOTA 87.3 against 87.5 %).
+    pub partial_height_sigma_m: f64,
 }
 
 impl Default for BoxOptions {
@@ -242,6 +255,7 @@ impl Default for BoxOptions {
             max_outline_rel: 0.06,
             search_outline_rel: 0.02,
             field_plane_tolerance_m: 0.05,
+            partial_height_sigma_m: 0.3,
         }
     }
 }
@@ -254,6 +268,17 @@ impl BoxOptions {
             models: RoadUserClass::ALL.map(|_| BoxModel::cuboid(&TEMPLATES)),
             ..BoxOptions::default()
         }
+    }
+
+    /// The size prior class `class` is fitted with; `partly_hidden`: for a silhouette with a
+    /// hidden vertex, whose height prior is at most `partial_height_sigma_m` (a model without a
+    /// prior keeps none).
+    pub fn prior_of(&self, class: RoadUserClass, partly_hidden: bool) -> Option<SizePrior> {
+        let mut prior = self.models[class.index()].prior?;
+        if partly_hidden {
+            prior.sigma_m[2] = prior.sigma_m[2].min(self.partial_height_sigma_m);
+        }
+        Some(prior)
     }
 
     /// These options with the scene's `[boxes.scales]` (from `roadtwin fit-scales`) in place of
@@ -278,7 +303,8 @@ pub enum BoxFlag {
     /// The mask touches the image border (the road user is truncated).
     TouchesBorder,
     /// The mask touches the mask of a road user nearer the camera (one reaching lower in the
-    /// image), which may hide part of it, or is a blob that may hold several.
+    /// image), which may hide part of it, is cut by a structure of the site nearer the camera
+    /// ([`Scenery`]), or is a blob that may hold several.
     Occluded,
     /// No box explains the silhouette (outline distance in pixels).
     PoorFit { outline_px: f64 },
@@ -306,10 +332,13 @@ pub struct RoadUserBox {
     pub fit_rms_px: f64,
     pub outline_px: f64,
     pub heading_searched: bool,
-    /// The silhouette's lowest point is hidden (cut by a nearer road user or the image
-    /// border): where the road user meets the ground is not seen, and the box's position
+    /// The silhouette's lowest point is hidden (cut by a nearer road user, a structure or the
+    /// image border): where the road user meets the ground is not seen, and the box's position
     /// along the view comes from its size prior (its height, mostly).
     pub ground_contact_hidden: bool,
+    /// The box was fitted with [`BoxOptions::prior_of`]'s partial-view prior (a silhouette of
+    /// known class with a hidden vertex).
+    pub partial_prior: bool,
     pub flags: Vec<BoxFlag>,
 }
 
@@ -375,7 +404,13 @@ pub fn silhouette(
     index: usize,
     cal: &Calibration,
 ) -> Option<(Vec<Vector2<f64>>, Vec<bool>)> {
-    silhouette_cut(&instances[index], &nearer_touching(instances, index), cal)
+    silhouette_cut(
+        &instances[index],
+        &nearer_touching(instances, index),
+        None,
+        cal,
+    )
+    .map(|(hull, hidden, _)| (hull, hidden))
 }
 
 /// The masks that touch instance `index`'s and belong to road users nearer the camera (their
@@ -392,12 +427,18 @@ fn nearer_touching(instances: &[Instance], index: usize) -> Vec<&Instance> {
         .collect()
 }
 
-/// [`silhouette`] with its occluders found.
+/// A structure this much nearer the camera than the ground under a silhouette's lowest point
+/// cuts it, m (a pole beside a pedestrian is not in front of it).
+const SCENERY_MARGIN_M: f64 = 0.2;
+
+/// [`silhouette`] with its occluders found, and whether the site's structures (`scenery`) cut
+/// it.
 fn silhouette_cut(
     inst: &Instance,
     occluders: &[&Instance],
+    scenery: Option<&Scenery>,
     cal: &Calibration,
-) -> Option<(Vec<Vector2<f64>>, Vec<bool>)> {
+) -> Option<(Vec<Vector2<f64>>, Vec<bool>, bool)> {
     let hull = silhouette_hull(inst, cal)?;
     let k = &cal.camera.intrinsics;
     let (w, h) = (k.width_px as f64, k.height_px as f64);
@@ -411,6 +452,16 @@ fn silhouette_cut(
             crate::geometry::polygon::cross3(a, b, p) < -0.5 * (b - a).norm()
         })
     };
+    // A structure hides the road user when it is nearer than the ground under the
+    // silhouette's lowest point (the road user's near end, or beyond it when that point is
+    // itself cut).
+    let reach_m = scenery.and_then(|_| {
+        let low = hull.iter().max_by(|a, b| a.y.total_cmp(&b.y))?;
+        let g = cal.ground_from_ideal_px(*low)?;
+        let c = cal.camera.center_in_world();
+        Some((g.x - c.x).hypot(g.y - c.y) - SCENERY_MARGIN_M)
+    });
+    let mut by_scenery = false;
     let hidden = image_hull
         .iter()
         .map(|p| {
@@ -418,19 +469,26 @@ fn silhouette_cut(
                 return true;
             }
             let (cx, cy) = (p.x.round() as i64, p.y.round() as i64);
-            occluders.iter().any(|o| {
-                (cy - 2..=cy + 2).any(|y| {
-                    (cx - 2..=cx + 2).any(|x| {
-                        x >= 0
-                            && y >= 0
-                            && o.mask.get(x as u32, y as u32)
-                            && outside(Vector2::new(x as f64, y as f64))
-                    })
-                })
-            })
+            for y in cy - 2..=cy + 2 {
+                for x in cx - 2..=cx + 2 {
+                    let by_road_user = x >= 0
+                        && y >= 0
+                        && occluders.iter().any(|o| o.mask.get(x as u32, y as u32));
+                    let by_structure = !by_road_user
+                        && matches!(
+                            (scenery, reach_m),
+                            (Some(s), Some(r)) if s.distance_at(x, y).is_some_and(|d| d < r)
+                        );
+                    if (by_road_user || by_structure) && outside(Vector2::new(x as f64, y as f64)) {
+                        by_scenery |= by_structure;
+                        return true;
+                    }
+                }
+            }
+            false
         })
         .collect();
-    Some((hull, hidden))
+    Some((hull, hidden, by_scenery))
 }
 
 /// The camera as the box geometry wants it: ideal pixels from a frame whose ground is `z = 0`
@@ -510,13 +568,15 @@ pub fn box_of(
     instances: &[Instance],
     index: usize,
     cal: &Calibration,
+    scenery: Option<&Scenery>,
     heading_rad: Option<f64>,
     ground: GroundHeight,
     opts: &BoxOptions,
 ) -> Result<RoadUserBox, BoxError> {
     let inst = &instances[index];
     let occluders = nearer_touching(instances, index);
-    let (hull, hidden) = silhouette_cut(inst, &occluders, cal).ok_or(BoxError::TooFewPoints)?;
+    let (hull, hidden, by_scenery) =
+        silhouette_cut(inst, &occluders, scenery, cal).ok_or(BoxError::TooFewPoints)?;
     let mut b = box_from_hull(&hull, &hidden, inst.class, cal, heading_rad, ground, opts)?;
     let (w, h) = (
         cal.camera.intrinsics.width_px,
@@ -528,7 +588,7 @@ pub fn box_of(
     }
     // Touching masks: the road user nearer the camera hides the other; its own silhouette is
     // whole.
-    if inst.provenance == Provenance::Unsplit || !occluders.is_empty() {
+    if inst.provenance == Provenance::Unsplit || !occluders.is_empty() || by_scenery {
         b.flags.push(BoxFlag::Occluded);
     }
     Ok(b)
@@ -573,9 +633,25 @@ pub fn box_from_hull(
     };
     let limit = opts.max_outline_px + opts.max_outline_rel * diag;
     let search_limit = opts.max_outline_px + opts.search_outline_rel * diag;
-    let model_of = |class: Option<RoadUserClass>| match class {
-        Some(c) => &opts.models[c.index()],
-        None => &opts.unknown,
+    // A partly hidden silhouette does not show the whole height: the classes whose height
+    // prior is loose (the silhouette measures it when whole) take `partial_height_sigma_m`,
+    // when the class is known (a class guessed from the cut silhouette's own size is no
+    // evidence for a person's height: on the background model's blobs this gave the demo
+    // MOTA -8.2 % against -4.2 %).
+    let partly_hidden = given_class.is_some() && sil.any_hidden();
+    let partial_models: Option<Vec<BoxModel>> = partly_hidden.then(|| {
+        RoadUserClass::ALL
+            .iter()
+            .map(|c| BoxModel {
+                prior: opts.prior_of(*c, true),
+                ..opts.models[c.index()].clone()
+            })
+            .collect()
+    });
+    let model_of = |class: Option<RoadUserClass>| match (class, &partial_models) {
+        (Some(c), Some(m)) => &m[c.index()],
+        (Some(c), None) => &opts.models[c.index()],
+        (None, _) => &opts.unknown,
     };
     // `start`: a box to refine (the first fit's, warm) instead of constructing from the
     // templates.
@@ -715,6 +791,7 @@ pub fn box_from_hull(
         outline_px,
         heading_searched: searched,
         ground_contact_hidden: !low_visible,
+        partial_prior: partly_hidden,
         flags,
     })
 }

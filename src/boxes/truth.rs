@@ -227,7 +227,7 @@ pub fn measure_frame(
             GroundSource::Truth => GroundHeight::Fixed(t.z),
             GroundSource::Field(f) => GroundHeight::Field(f),
         };
-        let result = box_of(instances, i, cal, h, g, opts);
+        let result = box_of(instances, i, cal, None, h, g, opts);
         let cam = cal.camera.center_in_world();
         let c = t.center_xy();
         let off = cal.world_offset;

@@ -32,6 +32,10 @@ pub struct Args {
     /// Stop each camera after this many frames.
     #[arg(long)]
     pub max_frames: Option<u32>,
+    /// Leave the site's structures out of the box stage: silhouettes that poles and signs
+    /// (the cloud's points above the ground) cut are then taken whole.
+    #[arg(long)]
+    pub no_scenery: bool,
     /// Trajectories as a live system has them (the causal filter) instead of smoothed.
     #[arg(long)]
     pub causal: bool,
@@ -91,6 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let opts = TwinOptions {
         masks: args.source.spec()?,
         seed_from_reference: !args.no_seed,
+        scenery: !args.no_scenery,
         max_frames: args.max_frames,
         smoothing: if args.causal {
             Smoothing::Causal

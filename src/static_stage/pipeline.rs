@@ -65,6 +65,24 @@ pub struct StaticResult {
 }
 
 impl StaticResult {
+    /// The registered cloud's points standing more than `min_height_m` above the ground
+    /// model (the site's structures: poles, signs, signal heads, walls), in the scene CRS; the
+    /// box stage's [`crate::boxes::Scenery`] is made of them. Points whose conversion fails are
+    /// left out.
+    pub fn structure_points_in_crs(&self, min_height_m: f64) -> Vec<nalgebra::Vector3<f64>> {
+        self.cloud_enu
+            .positions
+            .iter()
+            .filter(|p| p[2] - self.ground.height_at(p[0], p[1]) > min_height_m)
+            .filter_map(|p| {
+                self.frame
+                    .crs_from_enu(&nalgebra::Vector3::from(*p))
+                    .ok()
+                    .map(nalgebra::Vector3::from)
+            })
+            .collect()
+    }
+
     /// The modelled ground's height (scene CRS) at scene-CRS (x, y) where the height field
     /// covers it or a cell within 2 m does, `None` elsewhere (outside the cloud, or a failed
     /// conversion): what the box

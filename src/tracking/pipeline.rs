@@ -5,7 +5,7 @@ use super::kinematics::{trajectory, Smoothing, Trajectory};
 use super::{
     position_covariance, Assignment, Detection, DetectionQuality, Tracker, TrackerOptions,
 };
-use crate::boxes::{box_of, BoxFlag, BoxOptions, ClassSource, GroundHeight, RoadUserBox};
+use crate::boxes::{box_of, BoxFlag, BoxOptions, ClassSource, GroundHeight, RoadUserBox, Scenery};
 use crate::calibration::Calibration;
 use crate::domain::RoadUserClass;
 use crate::masks::{FrameRef, Instance, MaskError, MaskSource};
@@ -43,8 +43,8 @@ pub fn detection_of(
     };
     let g = &b.ground_box;
     let size_m = [g.length_m, g.width_m, g.height_m];
-    let prior = &box_options.models[b.class.index()].prior;
-    let hidden_contact_cov = match (b.ground_contact_hidden, prior) {
+    let prior = box_options.prior_of(b.class, b.partial_prior);
+    let hidden_contact_cov = match (b.ground_contact_hidden, &prior) {
         (true, Some(prior)) => {
             let cam = cal.camera.center_in_world();
             let off = &cal.world_offset;
@@ -132,6 +132,8 @@ pub struct FrameOutput {
 /// merges cameras for you).
 pub struct DynamicStage<'a> {
     cals: Vec<&'a Calibration>,
+    /// Per camera, the site's structures as it sees them (see [`DynamicStage::with_scenery`]).
+    scenery: Vec<Option<&'a Scenery>>,
     ground: GroundHeight<'a>,
     box_options: BoxOptions,
     pub tracker: Tracker,
@@ -161,12 +163,25 @@ impl<'a> DynamicStage<'a> {
         tracker_options: TrackerOptions,
     ) -> DynamicStage<'a> {
         DynamicStage {
+            scenery: vec![None; cals.len()],
             cals,
             ground,
             box_options,
             tracker: Tracker::new(tracker_options),
             stats: BoxStats::default(),
         }
+    }
+
+    /// The site's structures as each camera sees them (by camera index; `None`: none known):
+    /// silhouettes they cut are partly hidden ([`crate::boxes::scenery`]).
+    pub fn with_scenery(mut self, scenery: Vec<Option<&'a Scenery>>) -> DynamicStage<'a> {
+        assert_eq!(
+            scenery.len(),
+            self.cals.len(),
+            "one scenery entry per camera"
+        );
+        self.scenery = scenery;
+        self
     }
 
     /// Where the confirmed tracks are predicted at `time_s` (state only, no covariance), for
@@ -197,18 +212,35 @@ impl<'a> DynamicStage<'a> {
         instances: &[Instance],
     ) -> FrameOutput {
         let cal = self.cals[camera];
+        let scenery = self.scenery[camera];
         let tracks = self.predicted_tracks(time_s);
         let mut boxes = Vec::with_capacity(instances.len());
         let mut dets = Vec::with_capacity(instances.len());
         for i in 0..instances.len() {
             let heading = heading_hint(cal, &instances[i], &tracks);
-            let mut b = box_of(instances, i, cal, heading, self.ground, &self.box_options);
+            let mut b = box_of(
+                instances,
+                i,
+                cal,
+                scenery,
+                heading,
+                self.ground,
+                &self.box_options,
+            );
             self.stats.fits += 1;
             self.stats.hinted += heading.is_some() as u64;
             // A hint that does not explain the silhouette (a wrong neighbour's track, a road
             // user turning on the spot) gives way to the box stage's own heading.
             if heading.is_some() && b.as_ref().map_or(true, is_poor) {
-                b = box_of(instances, i, cal, None, self.ground, &self.box_options);
+                b = box_of(
+                    instances,
+                    i,
+                    cal,
+                    scenery,
+                    None,
+                    self.ground,
+                    &self.box_options,
+                );
                 self.stats.refits += 1;
             }
             self.stats.searched += b.as_ref().is_ok_and(|b| b.heading_searched) as u64;
@@ -251,6 +283,8 @@ impl<'a> DynamicStage<'a> {
 /// One camera's input.
 pub struct CameraFeed<'a> {
     pub calibration: &'a Calibration,
+    /// The site's structures as this camera sees them, when known.
+    pub scenery: Option<&'a Scenery>,
     /// Scene-clock time of frame 0, s.
     pub start_s: f64,
     pub fps: f64,
@@ -271,7 +305,9 @@ pub fn run(
     on_frame: &mut dyn FnMut(&FrameOutput),
 ) -> Result<Vec<Trajectory>, MaskError> {
     let cals: Vec<&Calibration> = feeds.iter().map(|f| f.calibration).collect();
-    let mut stage = DynamicStage::new(cals, ground, box_options, tracker_options);
+    let scenery = feeds.iter().map(|f| f.scenery).collect();
+    let mut stage =
+        DynamicStage::new(cals, ground, box_options, tracker_options).with_scenery(scenery);
     let mut feeds = feeds;
     let mut next = vec![0u32; feeds.len()];
     // The next frame on the scene clock, over every camera.

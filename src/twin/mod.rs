@@ -13,7 +13,7 @@
 //! leaves the previous outputs intact. A video that ends early or has an unreadable frame
 //! ends that camera with a warning; the scene is shorter, the run completes.
 
-use crate::boxes::{BoxOptions, GroundHeight};
+use crate::boxes::{BoxOptions, GroundHeight, Scenery};
 use crate::calibration::Calibration;
 use crate::export::{self, ExportError, SceneInfo};
 use crate::formats::video::VideoSource;
@@ -56,6 +56,9 @@ pub struct TwinOptions {
     /// The box stage's settings (absent: the defaults with the scene's `[boxes.scales]`).
     pub boxes: Option<BoxOptions>,
     pub tracker: TrackerOptions,
+    /// Silhouettes cut by the site's structures (the registered cloud's points above the
+    /// ground: poles, signs) are partly hidden ([`crate::boxes::scenery`]).
+    pub scenery: bool,
     pub smoothing: Smoothing,
     /// Stop each camera after this many frames.
     pub max_frames: Option<u32>,
@@ -79,6 +82,7 @@ impl Default for TwinOptions {
             seed_from_reference: true,
             boxes: None,
             tracker: TrackerOptions::default(),
+            scenery: true,
             smoothing: Smoothing::Rts,
             max_frames: None,
             static_stage: Default::default(),
@@ -114,6 +118,10 @@ pub struct CameraFigures {
     pub frames: u32,
     pub instances: u64,
     pub boxes: u64,
+    /// Pixels where the site's structures are seen (see [`TwinOptions::scenery`]), of the
+    /// image's.
+    pub scenery_px: usize,
+    pub image_px: usize,
     pub times: StageTimes,
     pub warnings: Vec<String>,
 }
@@ -178,11 +186,12 @@ impl TwinSummary {
             let t = &c.times;
             let _ = writeln!(
                 s,
-                "  {}: {} frames, {} instances, {} boxes; ms per frame: decode {:.1}, masks {:.1}, preview {:.1} (camera thread); boxes+tracking {:.1}, outputs {:.1} (main)",
+                "  {}: {} frames, {} instances, {} boxes, structures on {:.1} % of the image; ms per frame: decode {:.1}, masks {:.1}, preview {:.1} (camera thread); boxes+tracking {:.1}, outputs {:.1} (main)",
                 c.camera,
                 c.frames,
                 c.instances,
                 c.boxes,
+                100.0 * c.scenery_px as f64 / c.image_px.max(1) as f64,
                 1e3 * t.decode_s / n,
                 1e3 * t.masks_s / n,
                 1e3 * t.preview_s / n,
@@ -514,12 +523,27 @@ pub fn run(
         .boxes
         .clone()
         .unwrap_or_else(|| BoxOptions::default().with_scene(cfg));
+    let structures = if opts.scenery {
+        st.structure_points_in_crs(crate::boxes::scenery::MIN_HEIGHT_M)
+    } else {
+        Vec::new()
+    };
+    let scenery: Vec<Option<Scenery>> = cals
+        .iter()
+        .map(|cal| (!structures.is_empty()).then(|| Scenery::from_points_in_crs(cal, &structures)))
+        .collect();
+    for (figures, (s, cal)) in summary.cameras.iter_mut().zip(scenery.iter().zip(&cals)) {
+        let k = &cal.camera.intrinsics;
+        figures.image_px = k.width_px as usize * k.height_px as usize;
+        figures.scenery_px = s.as_ref().map_or(0, Scenery::covered_px);
+    }
     let mut stage = DynamicStage::new(
         cals.iter().collect(),
         GroundHeight::Field(&field),
         box_options,
         opts.tracker.clone(),
-    );
+    )
+    .with_scenery(scenery.iter().map(Option::as_ref).collect());
     let tracks_path = out.join("tracks.csv");
     let mut tracks = export::tracks::TracksWriter::create(&tracks_path)?;
     let mut trajectories: Vec<Trajectory> = Vec::new();
