@@ -289,9 +289,9 @@ fn error_breakdown(r: &SceneResult, matches: &[Vec<(u64, u64)>]) -> String {
                 .iter()
                 .map(|o| distance(o.xy, h.xy))
                 .fold(f64::INFINITY, f64::min);
-            if debug && d > 5.0 {
+            if debug && d > MAX_DISTANCE_M {
                 println!(
-                    "    fp far: cam {camera} frame {frame} track {} at ({:.1}, {:.1}), nearest road user {d:.1} m",
+                    "    fp: cam {camera} frame {frame} track {} at ({:.1}, {:.1}), nearest road user {d:.1} m",
                     h.id, h.xy[0], h.xy[1]
                 );
             }
@@ -388,7 +388,7 @@ fn score(r: &SceneResult) -> Scored {
 
 fn print_mot(name: &str, s: &MotSummary, sp: &Agreement, both: (usize, usize)) {
     println!(
-        "{name:<22} MOTA {:6.2} % IDF1 {:6.2} % IDsw {:3} / {:3} ids  FN {:4} FP {:4} of {:5}  MOTP {:4.2} m  MT {:3} ML {:2}  both cams {}/{}  speed RMSE {:.2} km/h r {:.4} (n {})",
+        "{name:<22} MOTA {:6.2} % IDF1 {:6.2} % IDsw {:3} / {:3} ids  FN {:4} FP {:4} of {:5}  MOTP {:4.2} m  MT {:3} ML {:2}  both cams {}/{}  speed RMSE {:.2} km/h (bias {:+.2}, MAE {:.2}) r {:.4} (n {})",
         s.mota * 100.0,
         s.idf1 * 100.0,
         s.id_switches,
@@ -402,6 +402,8 @@ fn print_mot(name: &str, s: &MotSummary, sp: &Agreement, both: (usize, usize)) {
         both.1,
         both.0,
         sp.rmse,
+        sp.bias,
+        sp.mae,
         sp.pearson_r,
         sp.n
     );
@@ -459,12 +461,13 @@ fn tracking_on_simulated_scenes() {
         return;
     }
     // Issue 7's targets are MOTA and IDF1 >= 95 %, <= 1 switch per 100 road users, one
-    // identity across cameras for every road user, speed RMSE <= 0.5 km/h and r >= 0.99; they
-    // are not met yet (each scene's breakdown above: partial views beyond the tracker's range
-    // for them, boxes of partly hidden road users metres off, and the tracks those start).
+    // identity across cameras for every road user, speed RMSE <= 0.5 km/h and r >= 0.99. IDF1,
+    // the one identity and r are met; MOTA, the switches and the speeds' RMSE are not yet (each
+    // scene's breakdown above: boxes of partly hidden road users metres off and the tracks
+    // they start, good boxes before their track is confirmed).
     // These floors sit just under what is measured now, so that a regression fails.
-    assert!(pooled.mota >= 0.86, "MOTA {}", pooled.mota);
-    assert!(pooled.idf1 >= 0.92, "IDF1 {}", pooled.idf1);
+    assert!(pooled.mota >= 0.90, "MOTA {}", pooled.mota);
+    assert!(pooled.idf1 >= 0.94, "IDF1 {}", pooled.idf1);
     assert!(
         pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.03,
         "{} switches over {} road users",
@@ -477,6 +480,6 @@ fn tracking_on_simulated_scenes() {
         totals.1,
         totals.0
     );
-    assert!(sp.rmse <= 1.3, "speed RMSE {} km/h", sp.rmse);
-    assert!(sp.pearson_r >= 0.995, "speed r {}", sp.pearson_r);
+    assert!(sp.rmse <= 1.1, "speed RMSE {} km/h", sp.rmse);
+    assert!(sp.pearson_r >= 0.997, "speed r {}", sp.pearson_r);
 }

@@ -28,10 +28,13 @@
 //! 2. The confident detections left against tracks lost for a while (DeepSORT's matching
 //!    cascade: their wide gates must not take a detection a recent track explains).
 //! 3. Low-confidence detections (a poor fit, or a partial view beyond `max_partial_sigma_m`)
-//!    against the recent confirmed tracks left, with a tighter gate, as ByteTrack's second
-//!    pass; they never start a track.
+//!    against the recent confirmed tracks left (and the tentative tracks such partial views
+//!    started), with a tighter gate, as ByteTrack's second pass.
 //! 4. A confident detection left over starts a tentative track unless it overlaps a live
-//!    track's predicted footprint.
+//!    track's predicted footprint; so does a partial view beyond the partial range whose
+//!    ground contact is seen, but its track is confirmed only once it has lasted
+//!    `far_partial_confirm_s` (a road user stopped behind another for the whole scene is
+//!    never seen whole).
 //! 5. Two confirmed tracks that move together for five steps (one's centre inside the other's
 //!    footprint grown by 0.6 m, speeds within 1.5 m/s) are one road user: the younger is
 //!    merged into the older (each camera may have started its own before they met). Not two
@@ -92,6 +95,8 @@ pub struct Detection {
     /// Covariance added along the view when the box's ground contact is hidden, m^2 (zero
     /// otherwise): see [`hidden_contact_covariance`].
     pub hidden_contact_cov: Matrix2<f64>,
+    /// The silhouette's lowest point was hidden ([`crate::boxes::RoadUserBox`]'s).
+    pub ground_contact_hidden: bool,
     /// How far the box can be trusted.
     pub quality: DetectionQuality,
     /// Index of the instance in its frame (for the caller's bookkeeping).
@@ -177,6 +182,16 @@ pub struct TrackerOptions {
     /// confirmed tracks only, as a poor fit does (left out altogether, the frames of a tracked
     /// road user seen partly hidden at range are lost).
     pub max_partial_sigma_m: f64,
+    /// Partial views beyond `max_partial_sigma_m` whose ground contact is seen may start a
+    /// track of their own when none explains them (a car stopped for the whole scene behind
+    /// another, a bus cut by the image's edge: boxed within a metre, but never whole), which
+    /// they then update while it is tentative; it is confirmed only after `confirm_hits`
+    /// measurements over at least this long, s (a metres-off box of a moment does not last
+    /// that long). `None`: they never start one. On the tracking test 1 s gave MOTA 91.3 %,
+    /// IDF1 95.1 %, 4 switches (without: 87.5 %, 93.2 %, 3); 0.5 s 90.3 %, 94.4 %, 7 switches;
+    /// 2 s 90.7 %, 94.9 %, 3 switches. Views whose contact is hidden, allowed too, started
+    /// tracks metres off barely visible road users (MOTA 88.2 %).
+    pub far_partial_confirm_s: Option<f64>,
     /// Floor of the footprint centre's noise on the ground, m.
     pub min_position_sigma_m: f64,
     /// Measurement noise multiplier of occluded detections (and of their heading's).
@@ -207,6 +222,7 @@ impl Default for TrackerOptions {
             max_age_s: 2.0,
             pixel_sigma_px: 1.5,
             min_position_sigma_m: 0.08,
+            far_partial_confirm_s: Some(1.0),
             max_position_sigma_m: 0.6,
             max_partial_sigma_m: 0.35,
             uncertain_noise_factor: 3.0,
@@ -369,6 +385,9 @@ pub struct Track {
     pub steps: Vec<TrackStep>,
     /// Cameras that measured the track, by index.
     pub cameras: Vec<usize>,
+    /// Started by a partial view beyond the partial range (see
+    /// [`TrackerOptions::far_partial_confirm_s`]).
+    far_start: bool,
 }
 
 impl Track {
@@ -548,8 +567,9 @@ impl Tracker {
         ];
         for (want_confident, want_recent, confirmed_only, gate) in passes {
             let track_ok = |t: usize| {
+                let tr = &self.live[t];
                 recent[t] == want_recent
-                    && (!confirmed_only || self.live[t].state == TrackState::Confirmed)
+                    && (!confirmed_only || tr.state == TrackState::Confirmed || tr.far_start)
             };
             let dets: Vec<usize> = (0..detections.len())
                 .filter(|&d| !det_taken[d] && confident[d] == want_confident)
@@ -604,12 +624,18 @@ impl Tracker {
         // A confident detection left over (in range, not a poor fit) starts a track unless it
         // overlaps a tracked road user's predicted footprint (a second detection of the same
         // road user).
+        let far_partial = |d: usize| {
+            opts.far_partial_confirm_s.is_some()
+                && !confident[d]
+                && detections[d].quality == DetectionQuality::Partial
+                && !detections[d].ground_contact_hidden
+        };
         let starts: Vec<bool> = detections
             .iter()
             .enumerate()
             .map(|(d, det)| {
                 !det_taken[d]
-                    && confident[d]
+                    && (confident[d] || far_partial(d))
                     && footprints
                         .iter()
                         .all(|f| convex_iou(f, &det.footprint_xy) <= opts.new_track_max_iou)
@@ -659,7 +685,11 @@ impl Tracker {
                         measured: true,
                         instance: Some(det.instance),
                     });
-                    if track.hits >= opts.confirm_hits {
+                    let lasted = match (track.far_start, opts.far_partial_confirm_s) {
+                        (true, Some(min_s)) => time_s - track.steps[0].time_s >= min_s,
+                        _ => true,
+                    };
+                    if track.hits >= opts.confirm_hits && lasted {
                         confirm(track, &mut self.next_id);
                     }
                     out.push(Assignment {
@@ -771,6 +801,7 @@ impl Tracker {
                     instance: Some(det.instance),
                 }],
                 cameras: vec![camera],
+                far_start: !confident[d],
             };
             track.add_size(det);
             if opts.confirm_hits <= 1 {
@@ -1061,6 +1092,7 @@ mod tracker_tests {
             class_weight: 1.0,
             position_cov: Matrix2::identity() * 0.05f64.powi(2),
             hidden_contact_cov: Matrix2::zeros(),
+            ground_contact_hidden: false,
             quality: DetectionQuality::Clean,
             instance,
         }
@@ -1111,6 +1143,54 @@ mod tracker_tests {
                 assert!(filter::wrap_angle(last.heading_rad - std::f64::consts::PI).abs() < 0.2);
             }
         }
+    }
+
+    #[test]
+    fn partial_views_at_range_start_tracks_confirmed_only_when_they_last() {
+        // A car stopped behind another at range, seen only partly hidden (noise beyond
+        // `max_partial_sigma_m`): its track is confirmed after `far_partial_confirm_s`, not
+        // after `confirm_hits` measurements; a view whose ground contact is hidden never
+        // starts one, nor does a partial view when the option is off.
+        let far = |hidden: bool| {
+            let mut d = det(40.0, 0.0, CAR, RoadUserClass::Car, 0);
+            d.position_cov = Matrix2::identity() * 0.45f64.powi(2);
+            d.quality = DetectionQuality::Partial;
+            d.ground_contact_hidden = hidden;
+            d
+        };
+        let opts = TrackerOptions::default();
+        let wait_s = opts.far_partial_confirm_s.unwrap();
+        let run_with = |opts: &TrackerOptions, hidden: bool| {
+            let mut tracker = Tracker::new(opts.clone());
+            let mut confirmed_at = None;
+            for f in 0..45u32 {
+                let t = f as f64 / 15.0;
+                tracker.step(0, f, t, &[far(hidden)], &|_| true);
+                if confirmed_at.is_none() && tracker.live().iter().any(|t| t.id.is_some()) {
+                    confirmed_at = Some(t);
+                }
+            }
+            confirmed_at
+        };
+        let at = run_with(&opts, false).expect("confirmed");
+        assert!(
+            at >= wait_s && at < wait_s + 0.1,
+            "confirmed at {at} s, not after {wait_s} s"
+        );
+        assert_eq!(run_with(&opts, true), None);
+        let off = TrackerOptions {
+            far_partial_confirm_s: None,
+            ..opts.clone()
+        };
+        assert_eq!(run_with(&off, false), None);
+        // A clean view there is confirmed after `confirm_hits` frames.
+        let mut tracker = Tracker::new(opts.clone());
+        for f in 0..opts.confirm_hits {
+            let mut d = far(false);
+            d.quality = DetectionQuality::Clean;
+            tracker.step(0, f, f as f64 / 15.0, &[d], &|_| true);
+        }
+        assert!(tracker.live().iter().any(|t| t.id.is_some()));
     }
 
     #[test]

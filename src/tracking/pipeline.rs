@@ -71,6 +71,7 @@ pub fn detection_of(
             opts.min_position_sigma_m,
         ),
         hidden_contact_cov,
+        ground_contact_hidden: b.ground_contact_hidden,
         quality,
         instance,
     }
