@@ -374,6 +374,18 @@ fn score(r: &SceneResult) -> Scored {
                 .truth
                 .path_length_m(TrackId(g as u32), s.start_s, s.start_s + 1.0)
             {
+                if std::env::var_os("ROADTWIN_TRACKING_DEBUG").is_some()
+                    && (s.speed_mps - len).abs() * 3.6 > 2.0
+                {
+                    println!(
+                        "    speed: track {} (road user {g}) {:.1}-{:.1} s: {:.1} km/h, truth {:.1}",
+                        tr.id.0,
+                        s.start_s,
+                        s.start_s + 1.0,
+                        s.speed_mps * 3.6,
+                        len * 3.6
+                    );
+                }
                 speeds.push((s.speed_mps * 3.6, len * 3.6));
             }
         }
