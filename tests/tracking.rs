@@ -168,10 +168,7 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
             for (i, b) in o.boxes.iter().enumerate() {
                 let Some(id) = o.source_ids[i] else { continue };
                 let assignment = o.assignments.iter().find(|a| a.instance == i);
-                let det = b
-                    .as_ref()
-                    .ok()
-                    .map(|b| detection_of(b, cal, i, &topts, &box_options));
+                let det = b.as_ref().ok().map(|b| detection_of(b, cal, i, &topts));
                 instances.insert(
                     (o.camera, o.frame, id.0 as u64),
                     InstanceRecord {

@@ -336,9 +336,10 @@ pub struct RoadUserBox {
     /// image border): where the road user meets the ground is not seen, and the box's position
     /// along the view comes from its size prior (its height, mostly).
     pub ground_contact_hidden: bool,
-    /// The box was fitted with [`BoxOptions::prior_of`]'s partial-view prior (a silhouette of
-    /// known class with a hidden vertex).
-    pub partial_prior: bool,
+    /// The size prior the box was fitted with ([`BoxOptions::prior_of`]: a partly hidden
+    /// silhouette of known class takes the partial-view one); what places a box whose ground
+    /// contact is hidden.
+    pub prior: Option<SizePrior>,
     pub flags: Vec<BoxFlag>,
 }
 
@@ -637,19 +638,14 @@ pub fn box_from_hull(
     // prior is loose (the silhouette measures it when whole) take `partial_height_sigma_m`,
     // when the class is known (a class guessed from the cut silhouette's own size is no
     // evidence for a person's height: on the background model's blobs this gave the demo
-    // MOTA -8.2 % against -4.2 %).
-    let partly_hidden = given_class.is_some() && sil.any_hidden();
-    let partial_models: Option<Vec<BoxModel>> = partly_hidden.then(|| {
-        RoadUserClass::ALL
-            .iter()
-            .map(|c| BoxModel {
-                prior: opts.prior_of(*c, true),
-                ..opts.models[c.index()].clone()
-            })
-            .collect()
-    });
-    let model_of = |class: Option<RoadUserClass>| match (class, &partial_models) {
-        (Some(c), Some(m)) => &m[c.index()],
+    // MOTA -8.2 % against -4.2 %). Only the given class's model is fitted then.
+    let partial_model: Option<BoxModel> =
+        given_class.filter(|_| sil.any_hidden()).map(|c| BoxModel {
+            prior: opts.prior_of(c, true),
+            ..opts.models[c.index()].clone()
+        });
+    let model_of = |class: Option<RoadUserClass>| match (class, &partial_model) {
+        (Some(_), Some(m)) => m,
         (Some(c), None) => &opts.models[c.index()],
         (None, _) => &opts.unknown,
     };
@@ -791,7 +787,7 @@ pub fn box_from_hull(
         outline_px,
         heading_searched: searched,
         ground_contact_hidden: !low_visible,
-        partial_prior: partly_hidden,
+        prior: model.prior,
         flags,
     })
 }

@@ -18,15 +18,13 @@ pub const HINT_MIN_SPEED_MPS: f64 = 1.5;
 /// instance's lowest point meets the ground, m.
 pub const HINT_MAX_DISTANCE_M: f64 = 4.0;
 
-/// The detection of a road user's box, with the camera's measurement noise; `box_options` are
-/// those the box was fitted with (its class's size prior places a box whose ground contact is
-/// hidden).
+/// The detection of a road user's box, with the camera's measurement noise (the size prior
+/// the box was fitted with places a box whose ground contact is hidden).
 pub fn detection_of(
     b: &RoadUserBox,
     cal: &Calibration,
     instance: usize,
     opts: &TrackerOptions,
-    box_options: &BoxOptions,
 ) -> Detection {
     let f = &b.footprint_world;
     let center = Vector2::new(
@@ -43,8 +41,7 @@ pub fn detection_of(
     };
     let g = &b.ground_box;
     let size_m = [g.length_m, g.width_m, g.height_m];
-    let prior = box_options.prior_of(b.class, b.partial_prior);
-    let hidden_contact_cov = match (b.ground_contact_hidden, &prior) {
+    let hidden_contact_cov = match (b.ground_contact_hidden, &b.prior) {
         (true, Some(prior)) => {
             let cam = cal.camera.center_in_world();
             let off = &cal.world_offset;
@@ -247,13 +244,7 @@ impl<'a> DynamicStage<'a> {
             self.stats.searched += b.as_ref().is_ok_and(|b| b.heading_searched) as u64;
             match b {
                 Ok(b) => {
-                    dets.push(detection_of(
-                        &b,
-                        cal,
-                        i,
-                        &self.tracker.options,
-                        &self.box_options,
-                    ));
+                    dets.push(detection_of(&b, cal, i, &self.tracker.options));
                     boxes.push(Ok(b));
                 }
                 Err(e) => boxes.push(Err(e.to_string())),
