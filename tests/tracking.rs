@@ -20,8 +20,9 @@
 //!     cargo test --release --test tracking -- --nocapture
 //!
 //! For a look at one scene: `ROADTWIN_TRACKING_ONLY=highway:1` runs that one (and asserts
-//! nothing), `ROADTWIN_TRACKING_DEBUG=1` prints every miss, far false positive and trajectory
-//! with the road users that fed it, `ROADTWIN_NO_SCENERY=1` leaves the structures out.
+//! nothing), `ROADTWIN_TRACKING_DEBUG=1` prints every miss (with its box's heading and the
+//! truth's), far false positive, identity switch and trajectory with the road users that fed
+//! it, `ROADTWIN_NO_SCENERY=1` leaves the structures out.
 
 mod common;
 
@@ -181,7 +182,7 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
                         }),
                         what: match b {
                             Ok(b) => format!(
-                                "{:?} {:.1}x{:.1}x{:.1} {:?} hidden {} sigma {:.2}",
+                                "{:?} {:.1}x{:.1}x{:.1} {:?} hidden {} sigma {:.2} heading {:.0} deg (truth {:.0})",
                                 b.class,
                                 b.ground_box.length_m,
                                 b.ground_box.width_m,
@@ -189,7 +190,12 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
                                 b.flags,
                                 b.ground_contact_hidden,
                                 det.as_ref()
-                                    .map_or(0.0, |d| largest_sigma_m(&d.position_cov))
+                                    .map_or(0.0, |d| largest_sigma_m(&d.position_cov)),
+                                b.ground_box.heading_rad.to_degrees(),
+                                truth.at(id, o.time_s).map_or(f64::NAN, |t| {
+                                    let c = t.corners_xy;
+                                    (c[0][1] - c[1][1]).atan2(c[0][0] - c[1][0]).to_degrees()
+                                })
                             ),
                             Err(e) => e.to_string(),
                         },
@@ -347,6 +353,18 @@ fn score(r: &SceneResult) -> Scored {
         for (g, h) in m {
             *ids.entry((*g, *cam)).or_default().entry(*h).or_default() += 1;
             *traj_gt.entry(*h).or_default().entry(*g).or_default() += 1;
+        }
+    }
+    if std::env::var_os("ROADTWIN_TRACKING_DEBUG").is_some() {
+        // The identity switches as the evaluation counts them: a road user matched to another
+        // track than its last.
+        let mut last: HashMap<u64, u64> = HashMap::new();
+        for (m, (cam, frame)) in matches.iter().zip(&r.keys) {
+            for (g, h) in m {
+                if let Some(p) = last.insert(*g, *h).filter(|p| p != h) {
+                    println!("    switch: road user {g} cam {cam} frame {frame}: track {p} -> {h}");
+                }
+            }
         }
     }
     let major = |m: &HashMap<u64, usize>| m.iter().max_by_key(|(_, n)| **n).map(|(h, _)| *h);

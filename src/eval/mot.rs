@@ -4,10 +4,12 @@
 //! on the same input (a test runs both).
 //!
 //! Objects and hypotheses are ground points (footprint centres, world x, y); a pair can match
-//! when their distance is at most `max_distance_m`. Per frame, as py-motmetrics does: pairs
-//! matched in the previous frame are kept while they stay within the distance; the rest are
-//! assigned by the Hungarian method on distance (most pairs first); an object matched to another
-//! hypothesis than its last one counts an identity switch. MOTA = 1 - (misses + false
+//! when their distance is at most `max_distance_m`. Per frame, as py-motmetrics does: each
+//! object's last pairing (from the last frame it was matched in, not only the previous frame:
+//! a road user seen by one camera is absent from the other camera's frames between) is kept
+//! while the pair stays within the distance; the rest are assigned by the Hungarian method on
+//! distance (most pairs first); an object matched to another hypothesis than its last one
+//! counts an identity switch. MOTA = 1 - (misses + false
 //! positives + switches) / objects; MOTP is the mean distance of the matches (m). IDF1 is the
 //! F1 score of the one-to-one global assignment of object identities to hypothesis identities
 //! that maximises the frames they share within the distance.
@@ -129,8 +131,8 @@ pub fn evaluate_kept(
         frames: frames.len(),
         ..Default::default()
     };
+    // Each object's last pairing (py-motmetrics' `m`).
     let mut last: HashMap<u64, u64> = HashMap::new();
-    let mut matched_prev: HashMap<u64, u64> = HashMap::new();
     let mut dist_sum = 0.0;
     // Per identity: frames present, frames matched; per (gt, hyp): frames within distance.
     let mut gt_frames: HashMap<u64, (usize, usize)> = HashMap::new();
@@ -154,9 +156,9 @@ pub fn evaluate_kept(
         let mut gt_done = vec![false; f.gt.len()];
         let mut hyp_done = vec![false; f.hyp.len()];
         let mut now: HashMap<u64, u64> = HashMap::new();
-        // 1. Keep last frame's matches that are still within the distance.
+        // 1. Keep the objects' last pairings that are still within the distance.
         for (i, g) in f.gt.iter().enumerate() {
-            let Some(hp) = matched_prev.get(&g.id) else {
+            let Some(hp) = last.get(&g.id) else {
                 continue;
             };
             if let Some(j) = f.hyp.iter().position(|h| h.id == *hp) {
@@ -199,7 +201,6 @@ pub fn evaluate_kept(
         per_frame.push(pairs);
         s.misses += gt_done.iter().filter(|d| !**d).count();
         s.false_positives += hyp_done.iter().filter(|d| !**d).count();
-        matched_prev = now;
     }
     s.mota = if s.objects > 0 {
         1.0 - (s.misses + s.false_positives + s.id_switches) as f64 / s.objects as f64
@@ -303,6 +304,35 @@ mod tests {
         // IDF1: object 1 (11 frames) best shares 5 frames with 7 or 8; 11 hypotheses.
         assert_eq!(s.idtp, 5);
         assert!((s.idf1 - 10.0 / 22.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_pairing_is_kept_across_frames_the_object_is_absent_from() {
+        // Object 1 is in every other frame (one camera's; the other camera's frames between
+        // do not see it). Hypothesis 7 follows it; from frame 2 on hypothesis 8 is nearer, but
+        // 7 stays within the distance: no switch, as py-motmetrics counts it.
+        let frames: Vec<MotFrame> = (0..6)
+            .map(|k| {
+                if k % 2 == 1 {
+                    return MotFrame {
+                        gt: vec![o(2, 50.0)],
+                        hyp: vec![o(9, 50.0)],
+                    };
+                }
+                let mut hyp = vec![o(7, k as f64 + 0.8)];
+                if k >= 2 {
+                    hyp.push(o(8, k as f64 + 0.1));
+                }
+                MotFrame {
+                    gt: vec![o(1, k as f64)],
+                    hyp,
+                }
+            })
+            .collect();
+        let (s, matches) = evaluate_with_matches(&frames, 1.0);
+        assert_eq!(s.id_switches, 0);
+        assert_eq!(matches[4], vec![(1, 7)]);
+        assert_eq!(s.false_positives, 2);
     }
 
     #[test]
