@@ -489,24 +489,23 @@ fn tracking_on_simulated_scenes() {
     }
     // Issue 7's targets are MOTA and IDF1 >= 95 %, <= 1 switch per 100 road users, one
     // identity across cameras for every road user, speed RMSE <= 0.5 km/h and r >= 0.99. IDF1,
-    // the one identity and r are met; MOTA, the switches and the speeds' RMSE are not yet (each
+    // the switches, the one identity and r are met; MOTA and the speeds' RMSE are not yet (each
     // scene's breakdown above: boxes of partly hidden road users metres off and the tracks
     // they start, good boxes before their track is confirmed).
-    // These floors sit just under what is measured now, so that a regression fails.
-    assert!(pooled.mota >= 0.90, "MOTA {}", pooled.mota);
-    assert!(pooled.idf1 >= 0.94, "IDF1 {}", pooled.idf1);
+    // The floors sit just under what is measured now, so that a regression fails, or at the
+    // target where that is stricter (the switches, the one identity).
+    assert!(pooled.mota >= 0.92, "MOTA {}", pooled.mota);
+    assert!(pooled.idf1 >= 0.96, "IDF1 {}", pooled.idf1);
     assert!(
-        pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.03,
+        pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.01,
         "{} switches over {} road users",
         pooled.id_switches,
         pooled.gt_ids
     );
-    assert!(
-        totals.1 as f64 >= 0.9 * totals.0 as f64,
-        "{} of {} road users seen by both cameras with one identity",
-        totals.1,
-        totals.0
+    assert_eq!(
+        totals.1, totals.0,
+        "road users seen by both cameras with one identity"
     );
-    assert!(sp.rmse <= 1.1, "speed RMSE {} km/h", sp.rmse);
+    assert!(sp.rmse <= 1.0, "speed RMSE {} km/h", sp.rmse);
     assert!(sp.pearson_r >= 0.997, "speed r {}", sp.pearson_r);
 }

@@ -343,6 +343,24 @@ pub struct RoadUserBox {
     pub flags: Vec<BoxFlag>,
 }
 
+impl RoadUserBox {
+    /// How far the box's size is from the size prior it was fitted with: the RMS over length,
+    /// width and height of each difference from the prior's mean in its sigmas (`None` without
+    /// a prior). The rectified size is compared, the box's estimate of the road user's size,
+    /// with the prior's means, typical sizes. A car boxed 2.3 m long and 1.9 m high is 2.8
+    /// sigma off: a sign that the heading it was fitted at was wrong (see
+    /// [`crate::tracking::pipeline::HINT_MAX_SIZE_MISFIT`]).
+    pub fn size_misfit_sigma(&self) -> Option<f64> {
+        let p = self.prior.as_ref()?;
+        let g = &self.ground_box;
+        let size = [g.length_m, g.width_m, g.height_m];
+        let sum: f64 = (0..3)
+            .map(|k| ((size[k] - p.mean_m[k]) / p.sigma_m[k]).powi(2))
+            .sum();
+        Some((sum / 3.0).sqrt())
+    }
+}
+
 /// The class of a road user of unknown class from its measured size. Thresholds from the
 /// simulator's and the paper's size ranges: footprints under 1.2 x 1.2 m are pedestrians;
 /// under 2.6 x 1.3 m two-wheelers (bicyclists below 1.95 m of length, motorcyclists above:
@@ -812,5 +830,37 @@ mod tests {
                 length: 1.15
             }
         );
+    }
+
+    #[test]
+    fn a_box_measures_its_size_against_its_prior_in_sigmas() {
+        let g = |length_m, width_m, height_m| GroundBox {
+            center: Vector2::zeros(),
+            heading_rad: 0.0,
+            length_m,
+            width_m,
+            height_m,
+        };
+        let mut b = RoadUserBox {
+            class: RoadUserClass::Car,
+            class_source: ClassSource::MaskSource,
+            ground_box: g(4.5, 1.8, 1.5),
+            constructed: g(4.0, 1.9, 1.5),
+            footprint_world: [[0.0; 3]; 4],
+            fit_rms_px: 0.0,
+            outline_px: 0.0,
+            heading_searched: false,
+            ground_contact_hidden: false,
+            prior: default_prior(RoadUserClass::Car),
+            flags: Vec::new(),
+        };
+        // The rectified size is measured: a typical car is 0 sigma off.
+        assert!(b.size_misfit_sigma().unwrap().abs() < 1e-12);
+        // The end-on car of the tracking test: 2.3 m long (-4.4 sigma), 1.9 m high (+2).
+        b.ground_box = g(2.3, 1.8, 1.9);
+        let expected = ((4.4f64.powi(2) + 2.0f64.powi(2)) / 3.0).sqrt();
+        assert!((b.size_misfit_sigma().unwrap() - expected).abs() < 1e-9);
+        b.prior = None;
+        assert_eq!(b.size_misfit_sigma(), None);
     }
 }

@@ -18,6 +18,16 @@ pub const HINT_MIN_SPEED_MPS: f64 = 1.5;
 /// instance's lowest point meets the ground, m.
 pub const HINT_MAX_DISTANCE_M: f64 = 4.0;
 
+/// A box fitted at its track's heading whose size is more than this far from its class's size
+/// prior ([`RoadUserBox::size_misfit_sigma`], RMS sigmas) is fitted again at the box stage's
+/// own heading, and the box nearer the prior is kept. A road user seen end-on shows its length
+/// only by its roof's far edge, so a heading a little off is taken up by the length and the
+/// height: in the tracking test a car 4.5 m long, its track's heading 10-16 degrees off, was
+/// boxed 2.3 m long and 1.9 m high for two seconds, 1 m off (and, fitted at that heading, the
+/// box kept its track's heading wrong). With the check: MOTA 91.3 -> 92.7 %, IDF1 95.1 ->
+/// 96.3 % (0.5 and 2 sigma gave 92.3 and 92.4 %).
+pub const HINT_MAX_SIZE_MISFIT: f64 = 1.0;
+
 /// The detection of a road user's box, with the camera's measurement noise (the size prior
 /// the box was fitted with places a box whose ground contact is hidden).
 pub fn detection_of(
@@ -148,6 +158,11 @@ pub struct BoxStats {
     pub hinted: u64,
     /// ... fitted again without it (the hint did not explain the silhouette).
     pub refits: u64,
+    /// ... fitted again without it because the hint gave a size implausible for the class
+    /// ([`HINT_MAX_SIZE_MISFIT`]).
+    pub size_refits: u64,
+    /// ... of them whose box without the hint was kept.
+    pub size_refits_kept: u64,
     /// Boxes whose heading was searched (the outline or the size was off at the traffic or
     /// the track's direction).
     pub searched: u64,
@@ -228,9 +243,17 @@ impl<'a> DynamicStage<'a> {
             self.stats.fits += 1;
             self.stats.hinted += heading.is_some() as u64;
             // A hint that does not explain the silhouette (a wrong neighbour's track, a road
-            // user turning on the spot) gives way to the box stage's own heading.
-            if heading.is_some() && b.as_ref().map_or(true, is_poor) {
-                b = box_of(
+            // user turning on the spot) gives way to the box stage's own heading. One that
+            // explains it with a size implausible for the class is checked against it: the
+            // box nearer the class's size prior is kept.
+            let hinted_misfit = b
+                .as_ref()
+                .ok()
+                .filter(|b| !is_poor(b))
+                .map(|b| b.size_misfit_sigma().unwrap_or(0.0));
+            let implausible = hinted_misfit.is_some_and(|m| m > HINT_MAX_SIZE_MISFIT);
+            if heading.is_some() && (hinted_misfit.is_none() || implausible) {
+                let own = box_of(
                     instances,
                     i,
                     cal,
@@ -239,7 +262,20 @@ impl<'a> DynamicStage<'a> {
                     self.ground,
                     &self.box_options,
                 );
-                self.stats.refits += 1;
+                if implausible {
+                    self.stats.size_refits += 1;
+                    let nearer = own.as_ref().is_ok_and(|o| {
+                        !is_poor(o)
+                            && o.size_misfit_sigma().unwrap_or(0.0) < hinted_misfit.unwrap_or(0.0)
+                    });
+                    if nearer {
+                        self.stats.size_refits_kept += 1;
+                        b = own;
+                    }
+                } else {
+                    self.stats.refits += 1;
+                    b = own;
+                }
             }
             self.stats.searched += b.as_ref().is_ok_and(|b| b.heading_searched) as u64;
             match b {
