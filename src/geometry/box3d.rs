@@ -198,6 +198,94 @@ pub fn project(image_from_ground: &Matrix3x4<f64>, p: &Point3<f64>) -> Option<Ve
     (x.z > 1e-9).then(|| Vector2::new(x.x / x.z, x.y / x.z))
 }
 
+/// A cut silhouette's box is clipped this far in front of the camera's image plane (m, along
+/// the optical axis; see [`for_each_projected`]).
+pub const MIN_DEPTH_M: f64 = 0.3;
+
+/// The edges of a part's corners as [`ShapeModel::for_each_point`] gives them: the first face's
+/// four (a flat part has only these), the second face's, then the four between.
+const BOX_EDGES: [(usize, usize); 12] = [
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 0),
+    (4, 5),
+    (5, 6),
+    (6, 7),
+    (7, 4),
+    (0, 4),
+    (1, 5),
+    (2, 6),
+    (3, 7),
+];
+
+/// Calls `f` with the projection of each of `shape`'s points for box `b` (heading sine and
+/// cosine given). `None` when one is behind the camera, unless `cut`: the silhouette is cut
+/// (an open line), and may belong to a road user that reaches past the camera's image plane (a
+/// bus beside the pole, its front in the image's corner). Then each part is clipped at
+/// [`MIN_DEPTH_M`] in front of the camera: its corners there and its edges' crossings of that
+/// plane are projected (they land thousands of pixels off the image, beyond the open border).
+/// What lies behind the plane constrains nothing the image shows; a whole silhouette's box
+/// must lie in front. `Some(true)` when the box was clipped (the points are not the corners,
+/// one to one).
+fn for_each_projected(
+    image_from_ground: &Matrix3x4<f64>,
+    shape: &ShapeModel,
+    b: &GroundBox,
+    sin_cos: (f64, f64),
+    cut: bool,
+    mut f: impl FnMut(Vector2<f64>),
+) -> Option<bool> {
+    let mut pts = [Point3::origin(); 64];
+    let mut n = 0;
+    shape.for_each_point_at(b, sin_cos, |c| {
+        if n < pts.len() {
+            pts[n] = c;
+            n += 1;
+        }
+    });
+    let mut h = [Vector3::zeros(); 64];
+    let mut all_in_front = true;
+    for (k, c) in pts[..n].iter().enumerate() {
+        h[k] = image_from_ground * c.to_homogeneous();
+        all_in_front &= h[k].z >= MIN_DEPTH_M;
+    }
+    let px = |x: &Vector3<f64>| Vector2::new(x.x / x.z, x.y / x.z);
+    if all_in_front || !cut {
+        for x in &h[..n] {
+            if x.z <= 1e-9 {
+                return None;
+            }
+            f(px(x));
+        }
+        return Some(false);
+    }
+    let mut any = false;
+    let mut start = 0;
+    for part in &shape.parts {
+        let count = if part.z[0] == part.z[1] { 4 } else { 8 };
+        let corners = &h[start.min(n)..(start + count).min(n)];
+        start += count;
+        for x in corners {
+            if x.z >= MIN_DEPTH_M {
+                f(px(x));
+                any = true;
+            }
+        }
+        for &(i, j) in &BOX_EDGES[..if count == 4 { 4 } else { 12 }] {
+            let (Some(a), Some(c)) = (corners.get(i), corners.get(j)) else {
+                continue;
+            };
+            let (da, dc) = (a.z - MIN_DEPTH_M, c.z - MIN_DEPTH_M);
+            if da * dc < 0.0 {
+                // Homogeneous image points are linear in the ground point along the edge.
+                f(px(&(a + (c - a) * (da / (da - dc)))));
+            }
+        }
+    }
+    any.then_some(true)
+}
+
 /// A pencil of lines through a vanishing point, measured from a reference point: the signed
 /// position of a point across the pencil, in pixels near the reference.
 #[derive(Clone, Copy, Debug)]
@@ -378,7 +466,8 @@ impl<'a> Tangents<'a> {
     }
 
     /// The six residuals of a box with `q` = (centre x, y, length, width, height), then the
-    /// prior's three (zero without one); `None` when a point is behind the camera.
+    /// prior's three (zero without one); `None` when a point is behind the camera (and the
+    /// silhouette whole: see [`for_each_projected`]).
     fn residuals(&self, q: &[f64; 5]) -> Option<[f64; 9]> {
         self.residuals_and_extremes(q, None).map(|(r, _)| r)
     }
@@ -399,41 +488,71 @@ impl<'a> Tangents<'a> {
             width_m: q[3],
             height_m: q[4],
         };
-        let mut pts = [Point3::origin(); 64];
-        let mut n = 0;
-        self.model
-            .shape
-            .for_each_point_at(&b, self.heading_sin_cos, |c| {
-                if n < pts.len() {
-                    pts[n] = c;
-                    n += 1;
-                }
-            });
         let mut r = [0.0; 9];
         let mut idx = [0; 6];
-        match fixed {
-            Some(f) => {
-                for (i, p) in self.pencils.iter().enumerate() {
-                    for j in 0..2 {
-                        let k = f[2 * i + j];
-                        r[2 * i + j] = p.measure(&project(self.image_from_ground, &pts[k])?)
-                            - self.targets[2 * i + j];
+        // The lines' extreme points: corners of the shape's parts, by index (the common case,
+        // the box in front of the camera), or `CLIPPED + k`, the k-th point of a clipped box
+        // (see `for_each_projected`).
+        const CLIPPED: usize = 1 << 16;
+        if let Some(f) = fixed.filter(|f| f.iter().all(|k| *k < CLIPPED)) {
+            let mut pts = [Point3::origin(); 64];
+            let mut n = 0;
+            self.model
+                .shape
+                .for_each_point_at(&b, self.heading_sin_cos, |c| {
+                    if n < pts.len() {
+                        pts[n] = c;
+                        n += 1;
                     }
+                });
+            for (i, p) in self.pencils.iter().enumerate() {
+                for j in 0..2 {
+                    let k = f[2 * i + j];
+                    let q = project(self.image_from_ground, pts.get(k)?)?;
+                    r[2 * i + j] = p.measure(&q) - self.targets[2 * i + j];
                 }
-                idx = *f;
             }
-            None => {
-                let mut px = [Vector2::zeros(); 64];
-                for k in 0..n {
-                    px[k] = project(self.image_from_ground, &pts[k])?;
+            idx = *f;
+        } else {
+            let cut = self.open.iter().any(|o| *o);
+            let mut px = [Vector2::zeros(); 8 * 14];
+            let mut m = 0;
+            let clipped = for_each_projected(
+                self.image_from_ground,
+                &self.model.shape,
+                &b,
+                self.heading_sin_cos,
+                cut,
+                |q| {
+                    if m < px.len() {
+                        px[m] = q;
+                        m += 1;
+                    }
+                },
+            )?;
+            if m == 0 {
+                return None;
+            }
+            let px = &px[..m];
+            let base = if clipped { CLIPPED } else { 0 };
+            match fixed {
+                Some(f) => {
+                    for (i, p) in self.pencils.iter().enumerate() {
+                        for j in 0..2 {
+                            let k = f[2 * i + j].checked_sub(base)?;
+                            r[2 * i + j] = p.measure(px.get(k)?) - self.targets[2 * i + j];
+                        }
+                    }
+                    idx = *f;
                 }
-                let px = &px[..n];
-                for (i, p) in self.pencils.iter().enumerate() {
-                    let ((lo, m_lo), (hi, m_hi)) = p.extreme_measures(px);
-                    r[2 * i] = m_lo - self.targets[2 * i];
-                    r[2 * i + 1] = m_hi - self.targets[2 * i + 1];
-                    idx[2 * i] = lo;
-                    idx[2 * i + 1] = hi;
+                None => {
+                    for (i, p) in self.pencils.iter().enumerate() {
+                        let ((lo, m_lo), (hi, m_hi)) = p.extreme_measures(px);
+                        r[2 * i] = m_lo - self.targets[2 * i];
+                        r[2 * i + 1] = m_hi - self.targets[2 * i + 1];
+                        idx[2 * i] = base + lo;
+                        idx[2 * i + 1] = base + hi;
+                    }
                 }
             }
         }
@@ -683,12 +802,21 @@ pub fn outline_distance_px(
     silhouette: &Silhouette,
 ) -> Option<f64> {
     let hull = silhouette.hull;
-    let px: Option<Vec<Vector2<f64>>> = shape
-        .points(b)
-        .iter()
-        .map(|c| project(image_from_ground, c))
-        .collect();
-    let outline = super::polygon::convex_hull(&px?);
+    // A partly hidden silhouette's box may reach behind the camera's image plane: its outline
+    // is that of its part in front (see `for_each_projected`).
+    let mut px = Vec::with_capacity(8 * shape.parts.len());
+    for_each_projected(
+        image_from_ground,
+        shape,
+        b,
+        b.heading_rad.sin_cos(),
+        silhouette.any_hidden(),
+        |q| px.push(q),
+    )?;
+    if px.len() < 3 {
+        return None;
+    }
+    let outline = super::polygon::convex_hull(&px);
     // Each polygon's edges once: start, direction, inverse squared length.
     let edges = |poly: &[Vector2<f64>]| -> Vec<(Vector2<f64>, Vector2<f64>, f64)> {
         (0..poly.len())
@@ -1110,6 +1238,95 @@ mod tests {
             mean_whole > 5.0 * worst_open,
             "{mean_whole} vs {worst_open}"
         );
+    }
+
+    /// A bus beside the camera's pole, its rear past the camera's image plane: the image shows
+    /// its front half, cut by the image's border. The points behind the plane constrain nothing
+    /// the image shows, so with its size prior the whole bus comes back (before, its points had
+    /// to project, and the box stopped at the image plane: the tracking test's bus entering
+    /// the image's corner was boxed 6 m long, 3.6 m off).
+    #[test]
+    fn a_cut_silhouette_may_belong_to_a_box_reaching_behind_the_camera() {
+        let (p, cam_xy) = camera(6.0, 0.35, 0.0, 1400.0);
+        for (x, y) in [(3.0, -4.0), (2.0, 4.5), (4.0, -3.5)] {
+            let truth = GroundBox {
+                center: Vector2::new(x, y),
+                heading_rad: 0.0,
+                length_m: 12.0,
+                width_m: 2.55,
+                height_m: 3.2,
+            };
+            // The silhouette: the box clipped at 1 cm in front of the camera, projected, and
+            // cut by the 1920 x 1080 image.
+            let c = truth.corners();
+            let depth = |q: &Point3<f64>| (p * q.to_homogeneous()).z;
+            let mut pts = Vec::new();
+            for (a, b) in [
+                (0, 1),
+                (1, 2),
+                (2, 3),
+                (3, 0),
+                (4, 5),
+                (5, 6),
+                (6, 7),
+                (7, 4),
+                (0, 4),
+                (1, 5),
+                (2, 6),
+                (3, 7),
+            ] {
+                let (da, db) = (depth(&c[a]), depth(&c[b]));
+                for (q, d) in [(c[a], da), (c[b], db)] {
+                    if d >= 0.01 {
+                        pts.push(project(&p, &q).unwrap());
+                    }
+                }
+                if (da - 0.01) * (db - 0.01) < 0.0 {
+                    let q = c[a] + (c[b] - c[a]) * ((0.01 - da) / (db - da));
+                    pts.push(project(&p, &q).unwrap());
+                }
+            }
+            assert!(
+                c.iter().any(|q| depth(q) < 0.0),
+                "the bus reaches behind the camera"
+            );
+            let image = [
+                Vector2::new(0.0, 0.0),
+                Vector2::new(1919.0, 0.0),
+                Vector2::new(1919.0, 1079.0),
+                Vector2::new(0.0, 1079.0),
+            ];
+            let hull = convex_hull(&crate::geometry::polygon::convex_intersection(
+                &convex_hull(&pts),
+                &image,
+            ));
+            let hidden: Vec<bool> = hull
+                .iter()
+                .map(|q| q.x < 1.0 || q.y < 1.0 || q.x > 1918.0 || q.y > 1078.0)
+                .collect();
+            assert!(hidden.iter().any(|h| *h) && hidden.iter().any(|h| !*h));
+            let mean = [truth.length_m, truth.width_m, truth.height_m];
+            let model = BoxModel {
+                shape: ShapeModel::cuboid(),
+                prior: Some(SizePrior {
+                    mean_m: mean,
+                    sigma_m: [1.5, 0.1, 0.3],
+                }),
+                templates: vec![mean],
+            };
+            let sil = Silhouette {
+                hull: &hull,
+                hidden: &hidden,
+            };
+            let fit = construct_box(&p, &model, &sil, 0.0, cam_xy).unwrap();
+            let g = &fit.ground_box;
+            let e = (g.center - truth.center).norm();
+            assert!(
+                e < 0.3 && (g.length_m - 12.0).abs() < 0.5,
+                "bus at ({x}, {y}): {:.2} m long, centre {e:.2} m off",
+                g.length_m
+            );
+        }
     }
 
     /// The paper's image-plane hierarchy H_S H_A H_P applied to the projected bottom vertices, then
