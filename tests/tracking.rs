@@ -494,7 +494,7 @@ fn tracking_on_simulated_scenes() {
     // they start, good boxes before their track is confirmed).
     // The floors sit just under what is measured now, so that a regression fails, or at the
     // target where that is stricter (the switches, the one identity).
-    assert!(pooled.mota >= 0.92, "MOTA {}", pooled.mota);
+    assert!(pooled.mota >= 0.93, "MOTA {}", pooled.mota);
     assert!(pooled.idf1 >= 0.96, "IDF1 {}", pooled.idf1);
     assert!(
         pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.01,
@@ -506,6 +506,6 @@ fn tracking_on_simulated_scenes() {
         totals.1, totals.0,
         "road users seen by both cameras with one identity"
     );
-    assert!(sp.rmse <= 1.0, "speed RMSE {} km/h", sp.rmse);
-    assert!(sp.pearson_r >= 0.997, "speed r {}", sp.pearson_r);
+    assert!(sp.rmse <= 0.85, "speed RMSE {} km/h", sp.rmse);
+    assert!(sp.pearson_r >= 0.998, "speed r {}", sp.pearson_r);
 }

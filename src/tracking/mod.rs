@@ -24,7 +24,9 @@
 //!    one-sided lines) against the recently measured tracks: a gate on the Mahalanobis
 //!    distance of the footprint centre (chi-square, 2 dof), a distance cap, then Hungarian
 //!    assignment ([`crate::geometry::assignment`]) on `d^2 / gate + (1 - IoU)` of the
-//!    predicted and the detected footprints, plus a class-disagreement cost.
+//!    predicted and the detected footprints, plus a class-disagreement cost. In every pass a
+//!    pedestrian's detection never goes to a car's, bus's or truck's track, nor the other way,
+//!    where both classes are evidence ([`kinds_differ`]).
 //! 2. The confident detections left against tracks lost for a while (DeepSORT's matching
 //!    cascade: their wide gates must not take a detection a recent track explains).
 //! 3. Low-confidence detections (a poor fit, or a partial view beyond `max_partial_sigma_m`)
@@ -333,6 +335,27 @@ pub fn hidden_contact_covariance(
     u * u.transpose() * sigma * sigma
 }
 
+/// A track's class is settled for [`kinds_differ`] once it has this many votes (a mask
+/// source's detection is one vote).
+pub const KIND_GATE_MIN_VOTES: f64 = 3.0;
+
+/// Whether a detection is of the other kind than a track, pedestrian against car, bus or
+/// truck, where both classes are evidence: the detection's from the mask source (a
+/// segmentation model tells a person from a car; a class from the box's size does not) and the
+/// track's settled ([`KIND_GATE_MIN_VOTES`]). Such a pair is never associated. (The tracking
+/// test's car, hidden for a few frames while it passed a pedestrian on the crossing, took the
+/// pedestrian's detections against the class cost and left with a speed 10 km/h off.)
+/// Two-wheelers are of neither kind: a rider whose vehicle is hidden is a person to a
+/// segmentation model.
+fn kinds_differ(det: &Detection, track: &Track) -> bool {
+    use RoadUserClass::*;
+    let tc = track.class();
+    let vehicle = |c: RoadUserClass| matches!(c, Car | Bus | Truck);
+    det.class_weight >= 1.0
+        && track.class_votes[tc.index()] >= KIND_GATE_MIN_VOTES
+        && ((det.class == Pedestrian && vehicle(tc)) || (vehicle(det.class) && tc == Pedestrian))
+}
+
 /// The standard deviation along the major axis of a 2D covariance.
 pub fn largest_sigma_m(cov: &Matrix2<f64>) -> f64 {
     let (a, b, c) = (cov[(0, 0)], cov[(0, 1)], cov[(1, 1)]);
@@ -604,6 +627,9 @@ impl Tracker {
                     }
                     let d2 = pred.position_distance2(&det.center_xy, &r);
                     if d2 > gate {
+                        continue;
+                    }
+                    if kinds_differ(det, &self.live[t]) {
                         continue;
                     }
                     let iou = convex_iou(&footprints[t], &det.footprint_xy);
@@ -1142,6 +1168,32 @@ mod tracker_tests {
                 assert!((last.speed_mps - 1.4).abs() < 0.2, "{}", last.speed_mps);
                 assert!(filter::wrap_angle(last.heading_rad - std::f64::consts::PI).abs() < 0.2);
             }
+        }
+    }
+
+    #[test]
+    fn a_pedestrian_detection_never_feeds_a_car_track() {
+        // A car driving along +x at 5 m/s is hidden from 1 s to 1.5 s; then a pedestrian
+        // steps out where the car's prediction passes. The car's track coasts and picks the
+        // car up again; the pedestrian gets its own track, and the car's track never takes it.
+        let tracks = run(3.0, &|camera, t| {
+            if camera != 0 {
+                return Vec::new();
+            }
+            let mut d = Vec::new();
+            if t >= 1.0 {
+                d.push(det(5.1, 0.0, PEDESTRIAN, RoadUserClass::Pedestrian, 1));
+            }
+            if !(1.0..1.5).contains(&t) {
+                d.push(det(5.0 * t, 0.0, CAR, RoadUserClass::Car, 0));
+            }
+            d
+        });
+        assert_eq!(tracks.len(), 2, "{} tracks", tracks.len());
+        for tr in &tracks {
+            let instances: std::collections::BTreeSet<usize> =
+                tr.steps.iter().filter_map(|s| s.instance).collect();
+            assert_eq!(instances.len(), 1, "{:?} fed by {instances:?}", tr.class());
         }
     }
 
