@@ -1261,20 +1261,8 @@ mod tests {
             let c = truth.corners();
             let depth = |q: &Point3<f64>| (p * q.to_homogeneous()).z;
             let mut pts = Vec::new();
-            for (a, b) in [
-                (0, 1),
-                (1, 2),
-                (2, 3),
-                (3, 0),
-                (4, 5),
-                (5, 6),
-                (6, 7),
-                (7, 4),
-                (0, 4),
-                (1, 5),
-                (2, 6),
-                (3, 7),
-            ] {
+            // `corners` has the parts' order: a face, then the other (the same edges).
+            for &(a, b) in &BOX_EDGES {
                 let (da, db) = (depth(&c[a]), depth(&c[b]));
                 for (q, d) in [(c[a], da), (c[b], db)] {
                     if d >= 0.01 {
