@@ -26,7 +26,7 @@
 
 mod common;
 
-use roadtwin::boxes::truth::Truth;
+use roadtwin::boxes::truth::{heading, Truth};
 use roadtwin::boxes::{BoxOptions, GroundHeight, Scenery};
 use roadtwin::domain::TrackId;
 use roadtwin::eval::mot::{evaluate_with_matches, MotFrame, MotObject, MotSummary};
@@ -192,10 +192,9 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
                                 det.as_ref()
                                     .map_or(0.0, |d| largest_sigma_m(&d.position_cov)),
                                 b.ground_box.heading_rad.to_degrees(),
-                                truth.at(id, o.time_s).map_or(f64::NAN, |t| {
-                                    let c = t.corners_xy;
-                                    (c[0][1] - c[1][1]).atan2(c[0][0] - c[1][0]).to_degrees()
-                                })
+                                truth
+                                    .at(id, o.time_s)
+                                    .map_or(f64::NAN, |t| heading(&t).to_degrees())
                             ),
                             Err(e) => e.to_string(),
                         },
@@ -344,6 +343,7 @@ struct Scored {
 }
 
 fn score(r: &SceneResult) -> Scored {
+    let debug = std::env::var_os("ROADTWIN_TRACKING_DEBUG").is_some();
     let (mot, matches) = evaluate_with_matches(&r.frames, MAX_DISTANCE_M);
     println!("  {}", error_breakdown(r, &matches));
     // Per road user and camera, the identities it was matched to.
@@ -355,7 +355,7 @@ fn score(r: &SceneResult) -> Scored {
             *traj_gt.entry(*h).or_default().entry(*g).or_default() += 1;
         }
     }
-    if std::env::var_os("ROADTWIN_TRACKING_DEBUG").is_some() {
+    if debug {
         // The identity switches as the evaluation counts them: a road user matched to another
         // track than its last.
         let mut last: HashMap<u64, u64> = HashMap::new();
@@ -389,9 +389,7 @@ fn score(r: &SceneResult) -> Scored {
                 .truth
                 .path_length_m(TrackId(g as u32), s.start_s, s.start_s + 1.0)
             {
-                if std::env::var_os("ROADTWIN_TRACKING_DEBUG").is_some()
-                    && (s.speed_mps - len).abs() * 3.6 > 2.0
-                {
+                if debug && (s.speed_mps - len).abs() * 3.6 > 2.0 {
                     println!(
                         "    speed: track {} (road user {g}) {:.1}-{:.1} s: {:.1} km/h, truth {:.1}",
                         tr.id.0,

@@ -236,20 +236,17 @@ fn for_each_projected(
     cut: bool,
     mut f: impl FnMut(Vector2<f64>),
 ) -> Option<bool> {
-    let mut pts = [Point3::origin(); 64];
+    // The corners' homogeneous image points.
+    let mut h = [Vector3::zeros(); 64];
     let mut n = 0;
+    let mut all_in_front = true;
     shape.for_each_point_at(b, sin_cos, |c| {
-        if n < pts.len() {
-            pts[n] = c;
+        if n < h.len() {
+            h[n] = image_from_ground * c.to_homogeneous();
+            all_in_front &= h[n].z >= MIN_DEPTH_M;
             n += 1;
         }
     });
-    let mut h = [Vector3::zeros(); 64];
-    let mut all_in_front = true;
-    for (k, c) in pts[..n].iter().enumerate() {
-        h[k] = image_from_ground * c.to_homogeneous();
-        all_in_front &= h[k].z >= MIN_DEPTH_M;
-    }
     let px = |x: &Vector3<f64>| Vector2::new(x.x / x.z, x.y / x.z);
     if all_in_front || !cut {
         for x in &h[..n] {

@@ -347,12 +347,14 @@ pub const KIND_GATE_MIN_VOTES: f64 = 3.0;
 /// pedestrian's detections against the class cost and left with a speed 10 km/h off.)
 /// Two-wheelers are of neither kind: a rider whose vehicle is hidden is a person to a
 /// segmentation model.
-fn kinds_differ(det: &Detection, track: &Track) -> bool {
+/// `track_class` is the track's [`Track::class`], `settled` whether it has
+/// [`KIND_GATE_MIN_VOTES`].
+fn kinds_differ(det: &Detection, track_class: RoadUserClass, settled: bool) -> bool {
     use RoadUserClass::*;
-    let tc = track.class();
     let vehicle = |c: RoadUserClass| matches!(c, Car | Bus | Truck);
+    let tc = track_class;
     det.class_weight >= 1.0
-        && track.class_votes[tc.index()] >= KIND_GATE_MIN_VOTES
+        && settled
         && ((det.class == Pedestrian && vehicle(tc)) || (vehicle(det.class) && tc == Pedestrian))
 }
 
@@ -605,6 +607,8 @@ impl Tracker {
             }
             let mut m = CostMatrix::forbidden(tracks.len(), dets.len());
             for (ti, &t) in tracks.iter().enumerate() {
+                let track_class = self.live[t].class();
+                let settled = self.live[t].class_votes[track_class.index()] >= KIND_GATE_MIN_VOTES;
                 let pred = &preds[t].estimate;
                 let (px, py) = (pred.x[0], pred.x[1]);
                 let pc = pred.position_cov();
@@ -629,12 +633,12 @@ impl Tracker {
                     if d2 > gate {
                         continue;
                     }
-                    if kinds_differ(det, &self.live[t]) {
+                    if kinds_differ(det, track_class, settled) {
                         continue;
                     }
                     let iou = convex_iou(&footprints[t], &det.footprint_xy);
                     let mut cost = d2 / gate + opts.iou_weight * (1.0 - iou);
-                    if det.class != self.live[t].class() {
+                    if det.class != track_class {
                         cost += opts.class_mismatch_cost * det.class_weight.min(1.0);
                     }
                     m.set(ti, di, cost);
