@@ -46,13 +46,18 @@ impl RoadUserClass {
     }
 
     /// A typical size, (length, width, height) in metres: the mean of the box stage's size prior
-    /// (`boxes::default_prior`, where the figures are explained) and the shapes the background
-    /// model splits blobs of several road users by (`masks::decompose`).
+    /// (`boxes::default_prior`, where the figures are explained). The middle of each class's
+    /// sizes, not its largest: 12 m city buses are 3.0-3.2 m high (a Citaro 3.1 m), rigid
+    /// trucks 6.5-9 m long and 2.9-3.4 m high, the ranges the simulator draws from. Where a
+    /// road user's ground contact is hidden, the box stands where its roof meets the silhouette,
+    /// so the prior's height sets its range: with the camera 5.7 m up, a bus 42 m away whose roof
+    /// is 0.1 m lower than the prior's is placed 2 m too near (the mean was 3.2 m, the top of the
+    /// range, and such a bus stood 2.6 m off all through one of the tracking test's scenes).
     pub fn typical_size_m(self) -> [f64; 3] {
         match self {
             RoadUserClass::Car => [4.5, 1.8, 1.5],
-            RoadUserClass::Bus => [12.0, 2.55, 3.2],
-            RoadUserClass::Truck => [8.0, 2.45, 3.3],
+            RoadUserClass::Bus => [11.75, 2.52, 3.1],
+            RoadUserClass::Truck => [7.75, 2.4, 3.15],
             RoadUserClass::Pedestrian => [0.3, 0.55, 1.7],
             RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => [1.9, 0.7, 1.6],
         }

@@ -486,14 +486,15 @@ fn tracking_on_simulated_scenes() {
         return;
     }
     // Issue 7's targets are MOTA and IDF1 >= 95 %, <= 1 switch per 100 road users, one
-    // identity across cameras for every road user, speed RMSE <= 0.5 km/h and r >= 0.99. IDF1,
-    // the switches, the one identity and r are met; MOTA and the speeds' RMSE are not yet (each
+    // identity across cameras for every road user, speed RMSE <= 0.5 km/h and r >= 0.99. MOTA
+    // and IDF1 over the six scenes, the switches, the one identity and r are met; the speeds'
+    // RMSE is not yet, and two of the six scenes stay just under 95 % MOTA on their own (each
     // scene's breakdown above: boxes of partly hidden road users metres off and the tracks
     // they start, good boxes before their track is confirmed).
-    // The floors sit just under what is measured now, so that a regression fails, or at the
-    // target where that is stricter (the switches, the one identity).
-    assert!(pooled.mota >= 0.93, "MOTA {}", pooled.mota);
-    assert!(pooled.idf1 >= 0.96, "IDF1 {}", pooled.idf1);
+    // The floors sit at the target, or just under what is measured now where that is stricter,
+    // so that a regression fails.
+    assert!(pooled.mota >= 0.95, "MOTA {}", pooled.mota);
+    assert!(pooled.idf1 >= 0.975, "IDF1 {}", pooled.idf1);
     assert!(
         pooled.id_switches as f64 <= pooled.gt_ids as f64 * 0.01,
         "{} switches over {} road users",
@@ -504,6 +505,6 @@ fn tracking_on_simulated_scenes() {
         totals.1, totals.0,
         "road users seen by both cameras with one identity"
     );
-    assert!(sp.rmse <= 0.85, "speed RMSE {} km/h", sp.rmse);
+    assert!(sp.rmse <= 0.75, "speed RMSE {} km/h", sp.rmse);
     assert!(sp.pearson_r >= 0.998, "speed r {}", sp.pearson_r);
 }

@@ -158,11 +158,12 @@ pub fn default_shape(class: RoadUserClass) -> ShapeModel {
 /// The default size prior of each class (see [`SizePrior`]), from typical sizes: it decides
 /// only where the tangent lines do not. A car seen from straight behind shows its width and
 /// height but hardly its length (the roof's far edge moves a few pixels for a metre of
-/// length); a pedestrian's depth and breadth are a few pixels at 30 m. Cars 4.5 +- 0.5 m long,
-/// 1.8 +- 0.15 m wide, 1.5 +- 0.2 m high; buses 12 +- 1.5 x 2.55 +- 0.15 x 3.2 +- 0.3 m; trucks
-/// 8 +- 2 x 2.45 +- 0.2 x 3.3 +- 0.5 m; pedestrians 0.3 +- 0.08 m deep, 0.55 +- 0.1 m across
-/// the elbows; two-wheelers 1.9 +- 0.3 m long, 0.7 +- 0.15 m across the handlebar. Heights of
-/// pedestrians and two-wheelers are left to the data (sigma 10 m).
+/// length); a pedestrian's depth and breadth are a few pixels at 30 m. The means are
+/// [`RoadUserClass::typical_size_m`], the middle of each class's sizes. Cars 4.5 +- 0.5 m long,
+/// 1.8 +- 0.15 m wide, 1.5 +- 0.2 m high; buses 11.75 +- 1.5 x 2.52 +- 0.1 x 3.1 +- 0.3 m;
+/// trucks 7.75 +- 2 x 2.4 +- 0.1 x 3.15 +- 0.5 m; pedestrians 0.3 +- 0.08 m deep, 0.55 +- 0.1
+/// m across the elbows; two-wheelers 1.9 +- 0.3 m long, 0.7 +- 0.15 m across the handlebar.
+/// Heights of pedestrians and two-wheelers are left to the data (sigma 10 m).
 pub fn default_prior(class: RoadUserClass) -> Option<SizePrior> {
     let sigma_m = match class {
         RoadUserClass::Car => [0.5, 0.15, 0.2],
@@ -196,8 +197,8 @@ pub const TEMPLATES: [[f64; 3]; 4] = [
 pub fn default_scales(class: RoadUserClass) -> RectifyScales {
     let (length, width) = match class {
         RoadUserClass::Car => (1.119, 0.952),
-        RoadUserClass::Bus => (1.046, 1.022),
-        RoadUserClass::Truck => (1.057, 0.986),
+        RoadUserClass::Bus => (1.045, 1.024),
+        RoadUserClass::Truck => (1.054, 0.990),
         RoadUserClass::Pedestrian => (1.054, 1.375),
         RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => (1.147, 0.945),
     };

@@ -1076,10 +1076,10 @@ mod hidden_contact_tests {
             c[(0, 0)].sqrt()
         };
         let x = |d: f64| Vector2::new(d, 0.0);
-        // Bus: its width's 0.1 / 2.55 beats its height's 0.3 / (5.5 - 3.2).
-        let bus = sigma(RoadUserClass::Bus, x(40.0), [12.0, 2.55, 3.2]);
-        assert!((bus - 40.0 * 0.1 / 2.55).abs() < 1e-9, "{bus}");
-        assert!((sigma(RoadUserClass::Bus, x(20.0), [12.0, 2.55, 3.2]) - bus / 2.0).abs() < 1e-9);
+        // Bus: its width's 0.1 / 2.52 beats its height's 0.3 / (5.5 - 3.1).
+        let bus = sigma(RoadUserClass::Bus, x(40.0), [11.75, 2.52, 3.1]);
+        assert!((bus - 40.0 * 0.1 / 2.52).abs() < 1e-9, "{bus}");
+        assert!((sigma(RoadUserClass::Bus, x(20.0), [11.75, 2.52, 3.1]) - bus / 2.0).abs() < 1e-9);
         // Car: its height's 0.2 / (5.5 - 1.5) beats its width's 0.15 / 1.8.
         let car = sigma(RoadUserClass::Car, x(40.0), [4.5, 1.8, 1.5]);
         assert!((car - 40.0 * 0.2 / 4.0).abs() < 1e-9, "{car}");
