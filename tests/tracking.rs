@@ -22,7 +22,10 @@
 //! For a look at one scene: `ROADTWIN_TRACKING_ONLY=highway:1` runs that one (and asserts
 //! nothing), `ROADTWIN_TRACKING_DEBUG=1` prints every miss (with its box's heading and the
 //! truth's), far false positive, identity switch and trajectory with the road users that fed
-//! it, `ROADTWIN_NO_SCENERY=1` leaves the structures out.
+//! it, and the points around each 1-second speed more than 2 km/h off with the detections
+//! their track took; `ROADTWIN_NO_SCENERY=1` leaves the structures out. The tracker's settings
+//! were tuned on seeds 1-3: `ROADTWIN_TRACKING_HELD_OUT=1` runs seeds 4-6 instead (and asserts
+//! nothing), the figures to expect on scenes it was not tuned on.
 
 mod common;
 
@@ -342,6 +345,43 @@ struct Scored {
     speeds_kmh: Vec<(f64, f64)>,
 }
 
+/// The trajectory's points around a 1-second speed sample that is more than 2 km/h off, for
+/// ROADTWIN_TRACKING_DEBUG: each point's speed and its error against road user `g`'s footprint
+/// centre, and the detections its track took in that frame (their road users, their errors
+/// against `g`, and the box of `g`'s own instance).
+fn print_speed_window(r: &SceneResult, tr: &Trajectory, g: u64, start_s: f64) {
+    for p in tr
+        .points
+        .iter()
+        .filter(|p| p.time_s >= start_s - 0.3 && p.time_s < start_s + 1.3)
+    {
+        let Some(truth) = r.truth.at(TrackId(g as u32), p.time_s) else {
+            continue;
+        };
+        let c = truth.center_xy();
+        let err = |xy: [f64; 2]| format!("({:+.2}, {:+.2}) m", xy[0] - c[0], xy[1] - c[1]);
+        let took: Vec<String> = r
+            .instances
+            .iter()
+            .filter(|(k, q)| k.0 == p.camera && k.1 == p.frame && q.track == Some(tr.id.0))
+            .map(|(k, q)| format!("road user {} {}", k.2, q.center_xy.map_or("-".into(), err)))
+            .collect();
+        let own = r
+            .instances
+            .get(&(p.camera, p.frame, g))
+            .map_or(String::new(), |q| q.what.clone());
+        println!(
+            "      {:.3} s cam {} {:.1} km/h{} off {}; took {:?}; its box {own}",
+            p.time_s,
+            p.camera,
+            p.speed_mps * 3.6,
+            if p.interpolated { " (bridged)" } else { "" },
+            err([p.center_xy.x, p.center_xy.y]),
+            took,
+        );
+    }
+}
+
 fn score(r: &SceneResult) -> Scored {
     let debug = std::env::var_os("ROADTWIN_TRACKING_DEBUG").is_some();
     let (mot, matches) = evaluate_with_matches(&r.frames, MAX_DISTANCE_M);
@@ -399,6 +439,9 @@ fn score(r: &SceneResult) -> Scored {
                         len * 3.6
                     );
                 }
+                if debug && (s.speed_mps - len).abs() * 3.6 > 2.0 {
+                    print_speed_window(r, tr, g, s.start_s);
+                }
                 speeds.push((s.speed_mps * 3.6, len * 3.6));
             }
         }
@@ -438,8 +481,10 @@ fn print_mot(name: &str, s: &MotSummary, sp: &Agreement, both: (usize, usize)) {
 fn tracking_on_simulated_scenes() {
     let mut all_frames = Vec::new();
     let mut totals = (0usize, 0usize, 0usize, Vec::new());
+    let held_out = std::env::var_os("ROADTWIN_TRACKING_HELD_OUT").is_some();
     for preset in [Preset::Intersection, Preset::Highway] {
-        for seed in 1..=3 {
+        let seeds = if held_out { 4..=6 } else { 1..=3 };
+        for seed in seeds {
             if let Ok(only) = std::env::var("ROADTWIN_TRACKING_ONLY") {
                 if only != format!("{}:{seed}", preset.name()) {
                     continue;
@@ -482,7 +527,7 @@ fn tracking_on_simulated_scenes() {
         100.0 * hota.loca
     );
     common::cross_check_with_motmetrics(&all_frames, &pooled, &hota, MAX_DISTANCE_M);
-    if std::env::var_os("ROADTWIN_TRACKING_ONLY").is_some() {
+    if std::env::var_os("ROADTWIN_TRACKING_ONLY").is_some() || held_out {
         return;
     }
     // Issue 7's targets are MOTA and IDF1 >= 95 %, <= 1 switch per 100 road users, one
