@@ -6,13 +6,15 @@
 //! two cameras overlap and are fused into one set of identities.
 //!
 //! Evaluated per camera frame (MOTChallenge's multi-camera way: each camera a sequence, one
-//! set of identities): the objects are the road users whose mask in that frame shows at least
-//! half of them (the box stage fits whole silhouettes; the paper measures "mostly visible" road
-//! users) and 200 px, within the camera's measurement range (the tracker's
-//! `max_position_sigma_m`, about 58 m along the view here); every other road user of the scene is an "ignore"
-//! object there (neither required nor counted against the tracker). The hypotheses are all trajectories at
-//! the frame's time (interpolated between their points, which interleave the cameras'). A
-//! track matches a road user within 2 m (nuScenes' centre-distance threshold) of its footprint
+//! set of identities), the objects chosen as `roadtwin eval` chooses them
+//! ([`roadtwin::eval::twin::frames_from_masks`] with its default rule): the road users whose
+//! mask in that frame shows at least half of them (the box stage fits whole silhouettes; the
+//! paper measures "mostly visible" road users), not cut by the image's border, 200 px, within
+//! the camera's measurement range (the tracker's `max_position_sigma_m`, about 58 m along the
+//! view here); every other road user of the scene is an "ignore" object there (neither
+//! required nor counted against the tracker). The hypotheses are all trajectories at the
+//! frame's time (interpolated between their points, which interleave the cameras'). A track
+//! matches a road user within 2 m (nuScenes' centre-distance threshold) of its footprint
 //! centre. Each scene's line is followed by where its misses and false positives come from.
 //! The site's structures (the static stage's cloud above the ground) cut silhouettes as nearer
 //! road users do ([`roadtwin::boxes::scenery`]).
@@ -33,19 +35,18 @@ use roadtwin::boxes::truth::{heading, Truth};
 use roadtwin::boxes::{BoxOptions, GroundHeight, Scenery};
 use roadtwin::domain::TrackId;
 use roadtwin::eval::mot::{evaluate_with_matches, MotFrame, MotObject, MotSummary};
+use roadtwin::eval::twin::{frames_from_masks, LeftOut, ObjectRule};
 use roadtwin::eval::{agreement, Agreement};
 use roadtwin::formats::coco;
 use roadtwin::masks::files::CocoSource;
-use roadtwin::masks::{ClassMap, CropMask};
+use roadtwin::masks::ClassMap;
 use roadtwin::sim::Preset;
 use roadtwin::tracking::kinematics::{one_second_speeds, Smoothing, Trajectory};
 use roadtwin::tracking::pipeline::{detection_of, run, CameraFeed};
-use roadtwin::tracking::{largest_sigma_m, position_covariance, DetectionQuality, TrackerOptions};
+use roadtwin::tracking::{largest_sigma_m, DetectionQuality, TrackerOptions};
 use std::collections::HashMap;
 
 const MAX_DISTANCE_M: f64 = 2.0;
-const MIN_VISIBLE: f64 = 0.5;
-const MIN_AREA_PX: u64 = 200;
 
 struct SceneResult {
     name: String,
@@ -90,54 +91,43 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
     let use_scenery = std::env::var_os("ROADTWIN_NO_SCENERY").is_none();
     let mut feeds = Vec::new();
     let mut gt_frames: Vec<(usize, u32, f64, Vec<MotObject>)> = Vec::new();
+    let mut left_out = LeftOut::default();
     for (ci, cam) in bundle.config.cameras.iter().enumerate() {
         let masks = bundle.resolve(cam.masks.as_ref().unwrap());
         let fps = cam.fps.unwrap();
         let frame_count = scene.cameras[ci].frame_count;
         let cal = &cals[ci].calibration;
-        let off = cal.world_offset;
-        // Ground truth of each frame from the masks file's visibility.
+        // Ground truth of each frame from the masks file, by the evaluation's rule (at least
+        // half visible, not truncated, 200 px, within the tracker's range).
         let anns = coco::read(&masks).unwrap();
-        let by_frame = coco::by_frame(&anns);
-        let (w, h) = (
-            cal.camera.intrinsics.width_px,
-            cal.camera.intrinsics.height_px,
+        let frames = frames_from_masks(
+            ci,
+            &anns,
+            cal,
+            truth,
+            (cam.start_s, fps, frame_count),
+            &topts,
+            &ObjectRule::default(),
+            &mut left_out,
         );
-        for f in 0..frame_count {
-            let t = cam.start_s + f as f64 / fps;
-            let mut objs = Vec::new();
-            let mut seen = std::collections::HashSet::new();
-            for a in by_frame.get(&f).map(Vec::as_slice).unwrap_or(&[]) {
-                let Some(id) = a.track_id else { continue };
-                let Some(s) = truth.at(id, t) else { continue };
-                let area = a
-                    .segmentation
-                    .to_rle(h, w)
-                    .ok()
-                    .and_then(|r| CropMask::from_rle(&r))
-                    .map_or(0, |m| m.area());
-                seen.insert(id);
-                let c = s.center_xy();
-                let ground = nalgebra::Vector2::new(c[0] - off.x, c[1] - off.y);
-                let sigma = largest_sigma_m(&position_covariance(
-                    &cal.image_from_ground,
-                    ground,
-                    topts.pixel_sigma_px,
-                    topts.min_position_sigma_m,
-                ));
-                objs.push(MotObject {
-                    id: id.0 as u64,
-                    xy: c,
-                    ignore: a.visible_fraction.unwrap_or(1.0) < MIN_VISIBLE
-                        || area < MIN_AREA_PX
-                        || sigma > topts.max_position_sigma_m,
-                });
-            }
+        for ft in frames {
+            let t = ft.time_s;
+            let mut objs: Vec<MotObject> = ft
+                .shown
+                .iter()
+                .filter_map(|&(id, ok)| {
+                    Some(MotObject {
+                        id: id.0 as u64,
+                        xy: truth.at(id, t)?.center_xy(),
+                        ignore: !ok,
+                    })
+                })
+                .collect();
             // Every other road user is an "ignore" object in this camera's frame: a track of
             // one that this camera does not see (hidden, or in the other camera's view only)
             // is not a false positive here.
             for id in truth.ids() {
-                if seen.contains(&id) {
+                if ft.shown.iter().any(|s| s.0 == id) {
                     continue;
                 }
                 if let Some(s) = truth.at(id, t) {
@@ -148,7 +138,7 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
                     });
                 }
             }
-            gt_frames.push((ci, f, t, objs));
+            gt_frames.push((ci, ft.frame, t, objs));
         }
         feeds.push(CameraFeed {
             calibration: cal,
@@ -159,6 +149,10 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
             source: Box::new(CocoSource::open(&masks, ClassMap::default()).unwrap()),
         });
     }
+    println!(
+        "  left out of the objects (camera frames): {} hidden, {} truncated, {} small, {} out of range",
+        left_out.hidden, left_out.truncated, left_out.small, left_out.out_of_range
+    );
     let mut instances = HashMap::new();
     let box_options = BoxOptions::default();
     let trajectories = run(
