@@ -332,7 +332,7 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         let (recall, iou) = if cam == "cam2" {
             (0.95, 0.85)
         } else {
-            (0.65, 0.78)
+            (0.75, 0.80)
         };
         assert!(
             s.all.recall() >= recall && s.all.mean_iou() >= iou,

@@ -46,18 +46,21 @@ use nalgebra::{Point3, Vector2};
 use std::collections::{BinaryHeap, VecDeque};
 
 /// The class shapes the search starts from (length, width, height, m; and whether the heading
-/// matters, not for a pedestrian): a car, a bus, a truck, a pedestrian, a two-wheeler.
-/// Refining resizes them within [`SIZE_RANGE`]. These are nominal sizes, the bus and the truck
-/// a little larger than the box stage's size prior
-/// ([`crate::domain::RoadUserClass::typical_size_m`]: a bus 11.75 x 2.52 x 3.1 m, a truck
-/// 7.75 x 2.4 x 3.15 m). The greedy search depends on where it starts: from the prior's sizes,
-/// the masks test's first camera finds 76.2 % of its road users and its second 90.4 %
-/// (against 67.4 % and 96.4 %): a bus box took a truck's cab, and the car behind the truck
-/// joined the truck's part.
-pub const SHAPES_M: [([f64; 3], bool); 5] = [
+/// matters, not for a pedestrian): a car, a bus and a truck each at a nominal size and at the
+/// box stage's size prior ([`crate::domain::RoadUserClass::typical_size_m`], the middle of the
+/// class's sizes), a pedestrian, a two-wheeler. Refining resizes them within [`SIZE_RANGE`].
+/// The greedy search depends on where it starts, and the set that explains the blob best wins,
+/// so both sizes are tried: from the nominal sizes alone, the masks test's cameras find 67.4 %
+/// and 96.4 % of their road users, from the prior's alone 76.2 % and 90.4 % (a bus box took a
+/// truck's cab, and the car behind the truck joined the truck's part), from both 76.2 % and
+/// 96.4 % (mean IoU 0.81 and 0.89), at 16.4 ms per 1080p frame at half resolution against
+/// 15.5 ms (`cargo bench --bench masks -- background_model_1080p_frame/half$`).
+pub const SHAPES_M: [([f64; 3], bool); 7] = [
     ([4.5, 1.8, 1.5], true),
     ([12.0, 2.55, 3.2], true),
     ([8.0, 2.45, 3.3], true),
+    ([11.75, 2.52, 3.1], true),
+    ([7.75, 2.4, 3.15], true),
     ([0.3, 0.55, 1.7], false),
     ([1.9, 0.7, 1.6], true),
 ];
