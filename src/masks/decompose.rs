@@ -46,9 +46,10 @@ use nalgebra::{Point3, Vector2};
 use std::collections::{BinaryHeap, VecDeque};
 
 /// The class shapes the search starts from (length, width, height, m; and whether the heading
-/// matters, not for a pedestrian): a car, a bus and a truck each at a nominal size and at the
-/// box stage's size prior ([`crate::domain::RoadUserClass::typical_size_m`], the middle of the
-/// class's sizes), a pedestrian, a two-wheeler. Refining resizes them within [`SIZE_RANGE`].
+/// matters, not for a pedestrian): a car (its nominal size is its prior's), a bus and a truck
+/// each at a nominal size and at the box stage's size prior
+/// ([`crate::domain::RoadUserClass::typical_size_m`], the middle of the class's sizes), a
+/// pedestrian, a two-wheeler. Refining resizes them within [`SIZE_RANGE`].
 /// The greedy search depends on where it starts, and the set that explains the blob best wins,
 /// so both sizes are tried: from the nominal sizes alone, the masks test's cameras find 67.4 %
 /// and 96.4 % of their road users, from the prior's alone 76.2 % and 90.4 % (a bus box took a
