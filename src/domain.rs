@@ -53,7 +53,7 @@ impl RoadUserClass {
     /// so the prior's height sets its range: with the camera 5.7 m up, a bus 42 m away whose roof
     /// is 0.1 m lower than the prior's is placed 2 m too near (the mean was 3.2 m, the top of the
     /// range, and such a bus stood 2.6 m off all through one of the tracking test's scenes).
-    pub fn typical_size_m(self) -> [f64; 3] {
+    pub const fn typical_size_m(self) -> [f64; 3] {
         match self {
             RoadUserClass::Car => [4.5, 1.8, 1.5],
             RoadUserClass::Bus => [11.75, 2.52, 3.1],

@@ -432,8 +432,6 @@ fn score(r: &SceneResult) -> Scored {
                         s.speed_mps * 3.6,
                         len * 3.6
                     );
-                }
-                if debug && (s.speed_mps - len).abs() * 3.6 > 2.0 {
                     print_speed_window(r, tr, g, s.start_s);
                 }
                 speeds.push((s.speed_mps * 3.6, len * 3.6));

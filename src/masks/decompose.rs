@@ -40,6 +40,7 @@
 
 use super::background::for_each_xy;
 use crate::calibration::{Calibration, GroundPlane};
+use crate::domain::RoadUserClass;
 use crate::geometry::camera::Camera;
 use crate::geometry::polygon::convex_hull;
 use nalgebra::{Point3, Vector2};
@@ -48,7 +49,7 @@ use std::collections::{BinaryHeap, VecDeque};
 /// The class shapes the search starts from (length, width, height, m; and whether the heading
 /// matters, not for a pedestrian): a car (its nominal size is its prior's), a bus and a truck
 /// each at a nominal size and at the box stage's size prior
-/// ([`crate::domain::RoadUserClass::typical_size_m`], the middle of the class's sizes), a
+/// ([`RoadUserClass::typical_size_m`], the middle of the class's sizes), a
 /// pedestrian, a two-wheeler. Refining resizes them within [`SIZE_RANGE`].
 /// The greedy search depends on where it starts, and the set that explains the blob best wins,
 /// so both sizes are tried: from the nominal sizes alone, the masks test's cameras find 67.4 %
@@ -57,13 +58,13 @@ use std::collections::{BinaryHeap, VecDeque};
 /// 96.4 % (mean IoU 0.81 and 0.89), at 16.4 ms per 1080p frame at half resolution against
 /// 15.5 ms (`cargo bench --bench masks -- background_model_1080p_frame/half$`).
 pub const SHAPES_M: [([f64; 3], bool); 7] = [
-    ([4.5, 1.8, 1.5], true),
+    (RoadUserClass::Car.typical_size_m(), true),
     ([12.0, 2.55, 3.2], true),
     ([8.0, 2.45, 3.3], true),
-    ([11.75, 2.52, 3.1], true),
-    ([7.75, 2.4, 3.15], true),
-    ([0.3, 0.55, 1.7], false),
-    ([1.9, 0.7, 1.6], true),
+    (RoadUserClass::Bus.typical_size_m(), true),
+    (RoadUserClass::Truck.typical_size_m(), true),
+    (RoadUserClass::Pedestrian.typical_size_m(), false),
+    (RoadUserClass::Motorcyclist.typical_size_m(), true),
 ];
 
 /// Settings of the decomposition.
