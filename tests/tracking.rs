@@ -24,10 +24,12 @@
 //! For a look at one scene: `ROADTWIN_TRACKING_ONLY=highway:1` runs that one (and asserts
 //! nothing), `ROADTWIN_TRACKING_DEBUG=1` prints every miss (with its box's heading and the
 //! truth's), far false positive, identity switch and trajectory with the road users that fed
-//! it, and the points around each 1-second speed more than 2 km/h off with the detections
-//! their track took; `ROADTWIN_NO_SCENERY=1` leaves the structures out. The tracker's settings
-//! were tuned on seeds 1-3: `ROADTWIN_TRACKING_HELD_OUT=1` runs seeds 4-6 instead (and asserts
-//! nothing), the figures to expect on scenes it was not tuned on.
+//! it, the points around each 1-second speed more than 2 km/h off with the detections
+//! their track took, and the trajectories that hold most of the speeds' squared error with
+//! each of their 1-second samples' errors (km/h); `ROADTWIN_NO_SCENERY=1` leaves the
+//! structures out. The tracker's settings were tuned on seeds 1-3:
+//! `ROADTWIN_TRACKING_HELD_OUT=1` runs seeds 4-6 instead (and asserts nothing), the figures
+//! to expect on scenes it was not tuned on.
 
 mod common;
 
@@ -414,10 +416,25 @@ fn score(r: &SceneResult) -> Scored {
     }
     // 1-second speeds of each trajectory against its road user's path length per second.
     let mut speeds = Vec::new();
+    // Per trajectory, for ROADTWIN_TRACKING_DEBUG: its road user, the sum of its samples'
+    // squared errors and each sample (start, error, truth).
+    struct TrackSpeeds {
+        id: u32,
+        road_user: u64,
+        squared_error: f64,
+        samples: Vec<(f64, f64, f64)>,
+    }
+    let mut per_track: Vec<TrackSpeeds> = Vec::new();
     for tr in &r.trajectories {
         let Some(g) = traj_gt.get(&(tr.id.0 as u64)).and_then(major) else {
             continue;
         };
+        per_track.push(TrackSpeeds {
+            id: tr.id.0,
+            road_user: g,
+            squared_error: 0.0,
+            samples: Vec::new(),
+        });
         for s in one_second_speeds(&tr.points) {
             if let Some(len) = r
                 .truth
@@ -435,7 +452,30 @@ fn score(r: &SceneResult) -> Scored {
                     print_speed_window(r, tr, g, s.start_s);
                 }
                 speeds.push((s.speed_mps * 3.6, len * 3.6));
+                let e = (s.speed_mps - len) * 3.6;
+                let t = per_track.last_mut().expect("pushed above");
+                t.squared_error += e * e;
+                t.samples.push((s.start_s, e, len * 3.6));
             }
+        }
+    }
+    if debug {
+        // Where the speeds' squared error comes from: the trajectories that hold most of it.
+        let total: f64 = per_track.iter().map(|t| t.squared_error).sum();
+        per_track.sort_by(|a, b| b.squared_error.total_cmp(&a.squared_error));
+        for t in per_track.iter().take(8) {
+            let list: Vec<String> = t
+                .samples
+                .iter()
+                .map(|(s, e, v)| format!("{s:.0} s {e:+.1} (of {v:.0})"))
+                .collect();
+            println!(
+                "    speed error: track {} (road user {}) {:.0} % of the scene's squared error: {}",
+                t.id,
+                t.road_user,
+                100.0 * t.squared_error / total.max(1e-12),
+                list.join(", ")
+            );
         }
     }
     Scored {
