@@ -416,25 +416,15 @@ fn score(r: &SceneResult) -> Scored {
     }
     // 1-second speeds of each trajectory against its road user's path length per second.
     let mut speeds = Vec::new();
-    // Per trajectory, for ROADTWIN_TRACKING_DEBUG: its road user, the sum of its samples'
-    // squared errors and each sample (start, error, truth).
-    struct TrackSpeeds {
-        id: u32,
-        road_user: u64,
-        squared_error: f64,
-        samples: Vec<(f64, f64, f64)>,
-    }
-    let mut per_track: Vec<TrackSpeeds> = Vec::new();
+    // For ROADTWIN_TRACKING_DEBUG: per trajectory, its identity, its road user and where its
+    // samples start in `speeds`.
+    let mut per_track: Vec<(u32, u64, usize)> = Vec::new();
+    let mut starts_s = Vec::new();
     for tr in &r.trajectories {
         let Some(g) = traj_gt.get(&(tr.id.0 as u64)).and_then(major) else {
             continue;
         };
-        per_track.push(TrackSpeeds {
-            id: tr.id.0,
-            road_user: g,
-            squared_error: 0.0,
-            samples: Vec::new(),
-        });
+        per_track.push((tr.id.0, g, speeds.len()));
         for s in one_second_speeds(&tr.points) {
             if let Some(len) = r
                 .truth
@@ -452,28 +442,32 @@ fn score(r: &SceneResult) -> Scored {
                     print_speed_window(r, tr, g, s.start_s);
                 }
                 speeds.push((s.speed_mps * 3.6, len * 3.6));
-                let e = (s.speed_mps - len) * 3.6;
-                let t = per_track.last_mut().expect("pushed above");
-                t.squared_error += e * e;
-                t.samples.push((s.start_s, e, len * 3.6));
+                starts_s.push(s.start_s);
             }
         }
     }
     if debug {
         // Where the speeds' squared error comes from: the trajectories that hold most of it.
-        let total: f64 = per_track.iter().map(|t| t.squared_error).sum();
-        per_track.sort_by(|a, b| b.squared_error.total_cmp(&a.squared_error));
-        for t in per_track.iter().take(8) {
-            let list: Vec<String> = t
-                .samples
-                .iter()
-                .map(|(s, e, v)| format!("{s:.0} s {e:+.1} (of {v:.0})"))
+        let squared = |k: usize| (speeds[k].0 - speeds[k].1).powi(2);
+        let total: f64 = (0..speeds.len()).map(squared).sum();
+        let ends = per_track.iter().skip(1).map(|t| t.2).chain([speeds.len()]);
+        let mut ranked: Vec<(u32, u64, std::ops::Range<usize>, f64)> = per_track
+            .iter()
+            .zip(ends)
+            .map(|(&(id, g, a), b)| (id, g, a..b, (a..b).map(squared).sum()))
+            .collect();
+        ranked.sort_by(|a, b| b.3.total_cmp(&a.3));
+        for (id, g, range, ss) in ranked.iter().take(8) {
+            let list: Vec<String> = range
+                .clone()
+                .map(|k| {
+                    let (est, truth) = speeds[k];
+                    format!("{:.0} s {:+.1} (of {truth:.0})", starts_s[k], est - truth)
+                })
                 .collect();
             println!(
-                "    speed error: track {} (road user {}) {:.0} % of the scene's squared error: {}",
-                t.id,
-                t.road_user,
-                100.0 * t.squared_error / total.max(1e-12),
+                "    speed error: track {id} (road user {g}) {:.0} % of the scene's squared error: {}",
+                100.0 * ss / total.max(1e-12),
                 list.join(", ")
             );
         }
