@@ -17,6 +17,7 @@ use super::{agreement, Agreement};
 use crate::boxes::truth::{size, vertex_error_m, Truth};
 use crate::domain::{RoadUserClass, TrackId};
 use crate::formats::tracks_csv::TrackRow;
+use crate::tracking::kinematics::{second_speeds, velocity};
 use std::collections::{BTreeMap, HashMap};
 
 /// One camera frame's truth: which road users it shows, and whether each counts.
@@ -906,22 +907,16 @@ pub fn evaluate(
             ]);
         }
         // Chen et al.: each whole second the track covers, the mean of its per-frame speeds
-        // against the road user's path length over that second.
-        let (t0, t1) = (rows[0].time_s, rows[rows.len() - 1].time_s);
-        let mut sec = t0.floor();
-        while sec + 1.0 <= t1 + 0.1 {
-            if t0 <= sec + 0.1 && t1 >= sec + 0.9 {
-                let v: Vec<f64> = rows
-                    .iter()
-                    .filter(|r| r.time_s >= sec && r.time_s < sec + 1.0)
-                    .map(|r| r.speed_mps)
-                    .collect();
-                if let (false, Some(len)) = (v.is_empty(), truth.path_length_m(id, sec, sec + 1.0))
-                {
-                    speeds.push((3.6 * v.iter().sum::<f64>() / v.len() as f64, 3.6 * len));
-                }
+        // (signed along the second's direction of travel) against the road user's path length
+        // over that second.
+        let samples: Vec<_> = rows
+            .iter()
+            .map(|r| (r.time_s, velocity(r.speed_mps, r.heading_rad)))
+            .collect();
+        for s in second_speeds(&samples) {
+            if let Some(len) = truth.path_length_m(id, s.start_s, s.start_s + 1.0) {
+                speeds.push((3.6 * s.speed_mps, 3.6 * len));
             }
-            sec += 1.0;
         }
     }
     let dimensions = dims

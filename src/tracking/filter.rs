@@ -217,6 +217,77 @@ pub struct FilteredStep {
     pub predicted: Option<Prediction>,
 }
 
+/// What a detection told the filter at one step: its footprint centre with that centre's
+/// covariance, and its heading with the heading's standard deviation (taken modulo pi).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measurement {
+    pub position: Vector2<f64>,
+    pub position_cov: Matrix2<f64>,
+    pub heading: Option<(f64, f64)>,
+}
+
+impl Estimate {
+    /// The update with one detection: position, then heading, then the state turned around
+    /// if its speed came out negative (the convention that the heading is the direction of
+    /// motion). Returns the log-likelihood of the position innovation (Gaussian, 2 dof, with
+    /// `ln(2 pi)` left out), `None` when its covariance is singular.
+    pub fn apply(&mut self, m: &Measurement) -> Option<f64> {
+        let s = self.position_cov() + m.position_cov;
+        let d = m.position - self.position();
+        let log_likelihood = s
+            .try_inverse()
+            .map(|si| -0.5 * ((d.transpose() * si * d)[0] + s.determinant().ln()));
+        self.update_position(&m.position, &m.position_cov);
+        if let Some((psi, sigma)) = m.heading {
+            self.update_heading(psi, sigma, true);
+        }
+        if self.x[V] < 0.0 {
+            self.flip();
+        }
+        log_likelihood
+    }
+}
+
+/// One step of a track for [`refilter`]: its time, the prediction's noise into it, and the
+/// detection that updated it (`None`: the prediction bridged a gap).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepInput {
+    pub time_s: f64,
+    pub noise: MotionNoise,
+    pub measurement: Option<Measurement>,
+}
+
+/// The filter run again from `initial` (the estimate at the first step) over the later steps,
+/// with every step's longitudinal acceleration noise scaled by `accel_scale`: the filtered
+/// sequence (for [`rts_smooth`]) and each step's position innovation log-likelihood (0 where
+/// nothing was measured), the evidence for that noise level.
+pub fn refilter(
+    initial: Estimate,
+    steps: &[StepInput],
+    accel_scale: f64,
+) -> (Vec<FilteredStep>, Vec<f64>) {
+    let mut out = Vec::with_capacity(steps.len());
+    out.push(FilteredStep {
+        filtered: initial,
+        predicted: None,
+    });
+    let mut est = initial;
+    let mut log_likelihoods = vec![0.0; steps.len().min(1)];
+    for w in steps.windows(2) {
+        let mut noise = w[1].noise;
+        noise.sigma_accel *= accel_scale;
+        let pred = est.predict(w[1].time_s - w[0].time_s, &noise);
+        est = pred.estimate;
+        let l = w[1].measurement.as_ref().and_then(|m| est.apply(m));
+        log_likelihoods.push(l.unwrap_or(0.0));
+        out.push(FilteredStep {
+            filtered: est,
+            predicted: Some(pred),
+        });
+    }
+    (out, log_likelihoods)
+}
+
 /// The Rauch-Tung-Striebel smoother over a filtered sequence (extended form: the transition's
 /// Jacobians linearise it; angle differences are wrapped). Returns one smoothed estimate per
 /// step; the last one is the filter's own.
@@ -355,6 +426,50 @@ mod tests {
         );
         assert!(v_s < 0.1, "speed rms {v_s}");
         assert!(w_s < 0.05, "yaw rate rms {w_s}");
+    }
+
+    #[test]
+    fn refilter_at_scale_one_is_the_live_filter() {
+        use rand::SeedableRng;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let n = Normal::new(0.0, 0.2).unwrap();
+        let initial = Estimate {
+            x: State::new(0.0, 0.0, 0.0, 0.2, 0.0),
+            p: Cov::from_diagonal(&Vector5::new(0.04, 0.04, 100.0, 0.1, 0.09)),
+        };
+        let mut inputs = vec![StepInput {
+            time_s: 0.0,
+            noise: noise(),
+            measurement: None,
+        }];
+        let (mut est, mut live, mut ll) = (initial, vec![initial], 0.0);
+        for k in 1..40 {
+            let t = k as f64 / 15.0;
+            // Every fourth step bridged; headings on every other one.
+            let measurement = (k % 4 != 0).then(|| Measurement {
+                position: Vector2::new(8.0 * t + n.sample(&mut rng), 1.5 * t + n.sample(&mut rng)),
+                position_cov: Matrix2::identity() * 0.04,
+                heading: (k % 2 == 0).then_some((0.19, 0.1)),
+            });
+            est = est.predict(1.0 / 15.0, &noise()).estimate;
+            if let Some(m) = &measurement {
+                ll += est.apply(m).unwrap();
+            }
+            live.push(est);
+            inputs.push(StepInput {
+                time_s: t,
+                noise: noise(),
+                measurement,
+            });
+        }
+        let (again, log_likelihoods) = refilter(initial, &inputs, 1.0);
+        let log_likelihood: f64 = log_likelihoods.iter().sum();
+        for (a, b) in again.iter().zip(&live) {
+            assert!((a.filtered.x - b.x).norm() < 1e-9 && (a.filtered.p - b.p).norm() < 1e-9);
+        }
+        assert!((log_likelihood - ll).abs() < 1e-6, "{log_likelihood} {ll}");
+        // A smaller acceleration noise is more likely for this constant-velocity motion.
+        assert!(refilter(initial, &inputs, 0.3).1.iter().sum::<f64>() > log_likelihood);
     }
 
     #[test]

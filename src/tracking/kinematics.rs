@@ -1,8 +1,9 @@
 //! A finished track's motion: the smoothed (offline) or filtered (live) state at every step,
 //! speed, acceleration, heading and yaw rate, and the 1-second speed samples of Chen et al.
-//! (2023): the per-frame speeds of each whole second averaged.
+//! (2023): the per-frame speeds of each whole second averaged, signed along its direction of
+//! travel.
 
-use super::filter::{rts_smooth, FilteredStep, OMEGA, PSI, V};
+use super::filter::{refilter, rts_smooth, FilteredStep, StepInput, OMEGA, PSI, V};
 use super::Track;
 use crate::domain::{RoadUserClass, TrackId};
 use nalgebra::Vector2;
@@ -85,10 +86,9 @@ pub fn trajectory(track: &Track, smoothing: Smoothing) -> Option<Trajectory> {
     let id = track.id?;
     let last = track.steps.iter().rposition(|s| s.measured)?;
     let steps = &track.steps[..=last];
-    let filtered: Vec<FilteredStep> = steps.iter().map(|s| s.filtered).collect();
     let mut est = match smoothing {
-        Smoothing::Rts => rts_smooth(&filtered),
-        Smoothing::Causal => filtered.iter().map(|f| f.filtered).collect(),
+        Smoothing::Rts => rts_smooth(&most_likely_filter(steps).0),
+        Smoothing::Causal => steps.iter().map(|s| s.filtered.filtered).collect(),
     };
     // Speeds are reported as magnitudes, the heading as the direction of motion (the filter's
     // convention after each update): the smoother can come out with a negative speed along
@@ -123,6 +123,62 @@ pub fn trajectory(track: &Track, smoothing: Smoothing) -> Option<Trajectory> {
         cameras: track.cameras.clone(),
         points,
     })
+}
+
+/// Scales of the live filter's longitudinal acceleration noise that the offline smoother
+/// chooses from, per track.
+pub const ACCEL_NOISE_SCALES: [f64; 6] = [0.2, 0.3, 0.45, 0.7, 1.0, 1.5];
+/// Scales of its lateral and yaw-acceleration noise, chosen with them.
+pub const TURN_NOISE_SCALES: [f64; 2] = [1.0, 2.0];
+
+/// The track's measurements filtered again with the live filter's process noise scaled by
+/// each pair of [`ACCEL_NOISE_SCALES`] and [`TURN_NOISE_SCALES`], the most likely kept (the
+/// pair maximising the position innovations' likelihood: maximum-likelihood process noise,
+/// per track). The live filter's noise has to admit the hardest braking and the quickest
+/// turn-in of any road user; a car cruising along the highway or standing at a signal moves
+/// far more steadily, and a smoother held to that noise reads the boxes' centre jitter as
+/// changes of speed (a car stopped all scene long read 0.7-1.5 km/h). On the tracking test
+/// (seeds 1-3) the choice took the 1-second speeds' RMSE from 0.70 to 0.63 km/h and MOTA
+/// from 96.1 to 96.3 % (the smoothed positions are the ones evaluated); on seeds 4-6 MOTA
+/// from 93.1 to 94.6 % but the speeds from 0.82 to 0.96 km/h (their MAE 0.39 to 0.38): a car
+/// that stops at the signal, smoothed at its whole track's most likely noise, reads 9.4 km/h
+/// in the second it stands at 1.5. A grid reaching 0.1 and 2.0 for acceleration chose its
+/// ends for most tracks and gave 0.68 km/h, turn scales up to 4 gave 0.81 km/h (runs of
+/// biased boxes explained as swerves); the most likely scales per step over a window of
+/// +-1 s or +-2.5 s, 0.75 and 0.65 km/h.
+///
+/// Returns the filtered steps and the chosen (acceleration, turn) scales.
+pub(crate) fn most_likely_filter(steps: &[super::TrackStep]) -> (Vec<FilteredStep>, [f64; 2]) {
+    let Some(first) = steps.first() else {
+        return (Vec::new(), [1.0, 1.0]);
+    };
+    let mut best: Option<(f64, Vec<FilteredStep>, [f64; 2])> = None;
+    for turn in TURN_NOISE_SCALES {
+        let inputs: Vec<StepInput> = steps
+            .iter()
+            .map(|s| {
+                let mut noise = s.noise;
+                noise.sigma_lateral *= turn;
+                noise.sigma_yaw_accel *= turn;
+                StepInput {
+                    time_s: s.time_s,
+                    noise,
+                    measurement: s.measurement,
+                }
+            })
+            .collect();
+        for accel in ACCEL_NOISE_SCALES {
+            let (filtered, log_likelihoods) = refilter(first.filtered.filtered, &inputs, accel);
+            let log_likelihood: f64 = log_likelihoods.iter().sum();
+            if best.as_ref().is_none_or(|b| log_likelihood > b.0) {
+                best = Some((log_likelihood, filtered, [accel, turn]));
+            }
+        }
+    }
+    best.map_or_else(
+        || (steps.iter().map(|s| s.filtered).collect(), [1.0, 1.0]),
+        |b| (b.1, b.2),
+    )
 }
 
 /// Least-squares slope of `y` over `t` in a window around `k` (before and after it offline,
@@ -165,30 +221,65 @@ pub struct SecondSample {
     pub count: usize,
 }
 
-/// Chen et al.'s 1-second speeds: the mean of the per-step speeds in each whole second of the
-/// scene clock that the trajectory covers from its first tenth to its last tenth (a second only
-/// partly seen is left out).
+/// Chen et al.'s 1-second speeds of a trajectory (see [`second_speeds`]).
 pub fn one_second_speeds(points: &[TrackPoint]) -> Vec<SecondSample> {
-    let (Some(first), Some(last)) = (points.first(), points.last()) else {
+    let samples: Vec<(f64, Vector2<f64>)> = points
+        .iter()
+        .map(|p| (p.time_s, velocity(p.speed_mps, p.heading_rad)))
+        .collect();
+    second_speeds(&samples)
+}
+
+/// The velocity vector of a speed along a heading, m/s.
+pub fn velocity(speed_mps: f64, heading_rad: f64) -> Vector2<f64> {
+    Vector2::new(heading_rad.cos(), heading_rad.sin()) * speed_mps
+}
+
+/// Chen et al.'s 1-second speeds from `(time_s, velocity)` samples in time order: in each
+/// whole second of the scene clock that the samples cover from its first tenth to its last
+/// tenth (a second only partly seen is left out), the mean of the per-step speeds.
+///
+/// Each step's speed counts with the sign of its velocity along the second's net direction of
+/// travel (the sum of the velocities): a road user standing still has an estimated speed that
+/// jitters around zero, its direction flipping with the sign, and the mean of the magnitudes
+/// would read that jitter as motion. (On the tracking test this changed the RMSE by under
+/// 0.01 km/h: the car stopped all scene long that read 0.7-1.5 km/h drifted one way within
+/// each second; `most_likely_filter`'s lower noise is what steadied it.) The signed mean is
+/// the rate of displacement along the direction of travel, the same as the mean speed
+/// wherever the road user does not turn back within the second; a turn within the second
+/// keeps every step's sign (a 90-degree turn puts the ends 45 degrees off the net
+/// direction).
+pub fn second_speeds(samples: &[(f64, Vector2<f64>)]) -> Vec<SecondSample> {
+    let (Some(first), Some(last)) = (samples.first(), samples.last()) else {
         return Vec::new();
     };
+    let (t0, t1) = (first.0, last.0);
     let mut out = Vec::new();
-    let mut s = first.time_s.floor();
-    while s + 1.0 <= last.time_s + 0.1 {
-        let covered = first.time_s <= s + 0.1 && last.time_s >= s + 0.9;
-        if covered {
-            let v: Vec<f64> = points
+    let mut s = t0.floor();
+    while s + 1.0 <= t1 + 0.1 {
+        let covered = t0 <= s + 0.1 && t1 >= s + 0.9;
+        let inside: Vec<Vector2<f64>> = samples
+            .iter()
+            .filter(|(t, _)| *t >= s && *t < s + 1.0)
+            .map(|(_, v)| *v)
+            .collect();
+        if covered && !inside.is_empty() {
+            let net: Vector2<f64> = inside.iter().sum();
+            let signed: f64 = inside
                 .iter()
-                .filter(|p| p.time_s >= s && p.time_s < s + 1.0)
-                .map(|p| p.speed_mps)
-                .collect();
-            if !v.is_empty() {
-                out.push(SecondSample {
-                    start_s: s,
-                    speed_mps: v.iter().sum::<f64>() / v.len() as f64,
-                    count: v.len(),
-                });
-            }
+                .map(|v| {
+                    if v.dot(&net) < 0.0 {
+                        -v.norm()
+                    } else {
+                        v.norm()
+                    }
+                })
+                .sum();
+            out.push(SecondSample {
+                start_s: s,
+                speed_mps: (signed / inside.len() as f64).max(0.0),
+                count: inside.len(),
+            });
         }
         s += 1.0;
     }
@@ -228,6 +319,51 @@ mod tests {
         // Mean of 2 t over t = 1.05 .. 1.95: 3.0.
         assert!((s[0].speed_mps - 3.0).abs() < 1e-9, "{:?}", s[0]);
         assert_eq!(s[0].count, 10);
+    }
+
+    #[test]
+    fn one_second_samples_of_a_road_user_standing_still_are_near_zero() {
+        // Speed magnitudes 0.3 m/s, the direction flipping every step: no net motion.
+        let pts: Vec<TrackPoint> = (0..20)
+            .map(|k| {
+                let mut p = pt(k as f64 * 0.05, 0.3);
+                p.heading_rad = if k % 2 == 0 {
+                    0.5
+                } else {
+                    0.5 + std::f64::consts::PI
+                };
+                p
+            })
+            .collect();
+        let s = one_second_speeds(&pts);
+        assert_eq!(s.len(), 1);
+        assert!(s[0].speed_mps.abs() < 1e-9, "{:?}", s[0]);
+        // Three steps forward for one back: half the magnitude.
+        let pts: Vec<TrackPoint> = (0..20)
+            .map(|k| {
+                let mut p = pt(k as f64 * 0.05, 0.4);
+                p.heading_rad = if k % 4 == 3 {
+                    std::f64::consts::PI
+                } else {
+                    0.0
+                };
+                p
+            })
+            .collect();
+        assert!((one_second_speeds(&pts)[0].speed_mps - 0.2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn one_second_samples_of_a_turn_are_the_mean_speed() {
+        // A quarter turn within the second at 5 m/s.
+        let pts: Vec<TrackPoint> = (0..10)
+            .map(|k| {
+                let mut p = pt(k as f64 * 0.1, 5.0);
+                p.heading_rad = k as f64 * 0.1 * std::f64::consts::FRAC_PI_2;
+                p
+            })
+            .collect();
+        assert!((one_second_speeds(&pts)[0].speed_mps - 5.0).abs() < 1e-9);
     }
 
     #[test]

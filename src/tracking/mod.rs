@@ -70,7 +70,7 @@ pub mod pipeline;
 use crate::domain::{RoadUserClass, TrackId};
 use crate::geometry::assignment::{self, CostMatrix};
 use crate::geometry::polygon::convex_iou;
-use filter::{Cov, Estimate, FilteredStep, MotionNoise, Prediction, State};
+use filter::{Cov, Estimate, FilteredStep, Measurement, MotionNoise, Prediction, State};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3, Vector5};
 
 /// One road user detected in one camera frame, on the ground in world (scene CRS) coordinates.
@@ -388,6 +388,11 @@ pub struct TrackStep {
     pub measured: bool,
     /// The detection's instance index in its frame, when measured.
     pub instance: Option<usize>,
+    /// The process noise of the prediction into this step.
+    pub noise: MotionNoise,
+    /// What the detection told the filter (`None` where the prediction bridged a gap, and at
+    /// a track's first step, whose estimate the detection started).
+    pub measurement: Option<Measurement>,
 }
 
 /// A road user's track.
@@ -543,14 +548,16 @@ impl Tracker {
         sees: &dyn Fn(Vector2<f64>) -> bool,
     ) -> Vec<Assignment> {
         let opts = self.options.clone();
+        let noises: Vec<MotionNoise> = self
+            .live
+            .iter()
+            .map(|t| opts.settings(t.class()).motion)
+            .collect();
         let preds: Vec<Prediction> = self
             .live
             .iter()
-            .map(|t| {
-                let class = t.class();
-                t.estimate
-                    .predict(time_s - t.last_time_s, &opts.settings(class).motion)
-            })
+            .zip(&noises)
+            .map(|(t, noise)| t.estimate.predict(time_s - t.last_time_s, noise))
             .collect();
         let footprints: Vec<[Vector2<f64>; 4]> = self
             .live
@@ -681,19 +688,20 @@ impl Tracker {
                     let r = self.noise_of(det);
                     let track = &mut self.live[t];
                     track.estimate = pred.estimate;
-                    track.estimate.update_position(&det.center_xy, &r);
                     let settings = opts.settings(track.class());
-                    if let (Some(h), Some(sigma)) = (det.heading_rad, settings.heading_sigma_rad) {
-                        let s = if det.quality == DetectionQuality::Clean {
-                            sigma
-                        } else {
-                            sigma * opts.uncertain_noise_factor
-                        };
-                        track.estimate.update_heading(h, s, true);
-                    }
-                    if track.estimate.x[filter::V] < 0.0 {
-                        track.estimate.flip();
-                    }
+                    let heading = match (det.heading_rad, settings.heading_sigma_rad) {
+                        (Some(h), Some(sigma)) if det.quality == DetectionQuality::Clean => {
+                            Some((h, sigma))
+                        }
+                        (Some(h), Some(sigma)) => Some((h, sigma * opts.uncertain_noise_factor)),
+                        _ => None,
+                    };
+                    let measurement = Measurement {
+                        position: det.center_xy,
+                        position_cov: r,
+                        heading,
+                    };
+                    track.estimate.apply(&measurement);
                     track.z = det.z;
                     track.last_time_s = time_s;
                     track.last_measured_s = time_s;
@@ -714,6 +722,8 @@ impl Tracker {
                         },
                         measured: true,
                         instance: Some(det.instance),
+                        noise: noises[t],
+                        measurement: Some(measurement),
                     });
                     let lasted = match (track.far_start, opts.far_partial_confirm_s) {
                         (true, Some(min_s)) => time_s - track.steps[0].time_s >= min_s,
@@ -753,6 +763,8 @@ impl Tracker {
                                 },
                                 measured: false,
                                 instance: None,
+                                noise: noises[t],
+                                measurement: None,
                             });
                         }
                     }
@@ -829,6 +841,8 @@ impl Tracker {
                     },
                     measured: true,
                     instance: Some(det.instance),
+                    noise: settings.motion,
+                    measurement: None,
                 }],
                 cameras: vec![camera],
                 far_start: !confident[d],
@@ -1142,6 +1156,66 @@ mod tracker_tests {
             }
         }
         tracker.finish()
+    }
+
+    /// A car along x at `speed(t)` (m/s, integrated to `x(t)` by the caller), seen by camera 0
+    /// with 15 cm of seeded Gaussian position noise; returns the track and the RMS error of its
+    /// smoothed speeds between 1 s and 5 s, with the chosen noise scales and (the same
+    /// measurements smoothed at the live filter's noise) without.
+    fn noisy_car(x: &dyn Fn(f64) -> f64, speed: &dyn Fn(f64) -> f64) -> ([f64; 2], f64, f64) {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let rng = std::cell::RefCell::new(rand::rngs::StdRng::seed_from_u64(7));
+        let normal = Normal::new(0.0, 0.15).unwrap();
+        let tracks = run(6.0, &|camera, t| {
+            if camera != 0 {
+                return Vec::new();
+            }
+            let mut rng = rng.borrow_mut();
+            let (dx, dy) = (normal.sample(&mut *rng), normal.sample(&mut *rng));
+            let mut d = det(x(t) + dx, dy, CAR, RoadUserClass::Car, 0);
+            d.position_cov = Matrix2::identity() * 0.15f64.powi(2);
+            vec![d]
+        });
+        assert_eq!(tracks.len(), 1);
+        let track = &tracks[0];
+        let (chosen, scales) = super::kinematics::most_likely_filter(&track.steps);
+        let rms = |est: &[Estimate]| {
+            let e: Vec<f64> = track
+                .steps
+                .iter()
+                .zip(est)
+                .filter(|(s, _)| (1.0..5.0).contains(&s.time_s))
+                .map(|(s, e)| (e.velocity().norm() - speed(s.time_s)).powi(2))
+                .collect();
+            (e.iter().sum::<f64>() / e.len() as f64).sqrt()
+        };
+        let recorded: Vec<FilteredStep> = track.steps.iter().map(|s| s.filtered).collect();
+        (
+            scales,
+            rms(&filter::rts_smooth(&chosen)),
+            rms(&filter::rts_smooth(&recorded)),
+        )
+    }
+
+    #[test]
+    fn offline_smoothing_chooses_the_noise_the_motion_has() {
+        // Cruising at 12 m/s: a low acceleration noise, and steadier speeds than the live
+        // filter's noise gives (0.2 chosen: 0.027 m/s RMS against 0.077).
+        let (scales, chosen, live) = noisy_car(&|t| 12.0 * t, &|_| 12.0);
+        assert!(scales[0] <= 0.45, "{scales:?}");
+        assert!(chosen < 0.7 * live, "{chosen} vs {live}");
+        // Braking at 3 m/s^2 from 15 m/s between 2 s and 4 s: the live filter's noise or more,
+        // and speeds about as good as its.
+        let speed = |t: f64| 15.0 - 3.0 * (t - 2.0).clamp(0.0, 2.0);
+        let x = |t: f64| {
+            let b = (t - 2.0).clamp(0.0, 2.0);
+            15.0 * t - 1.5 * b * b - 6.0 * (t - 4.0).max(0.0)
+        };
+        let (scales, chosen, live) = noisy_car(&x, &speed);
+        assert!(scales[0] >= 1.0, "{scales:?}");
+        // (1.5 chosen: 0.130 m/s against 0.123 at the live filter's noise.)
+        assert!(chosen <= live * 1.15, "{chosen} vs {live}");
     }
 
     #[test]
