@@ -229,14 +229,8 @@ pub struct Measurement {
 impl Estimate {
     /// The update with one detection: position, then heading, then the state turned around
     /// if its speed came out negative (the convention that the heading is the direction of
-    /// motion). Returns the log-likelihood of the position innovation (Gaussian, 2 dof, with
-    /// `ln(2 pi)` left out), `None` when its covariance is singular.
-    pub fn apply(&mut self, m: &Measurement) -> Option<f64> {
-        let s = self.position_cov() + m.position_cov;
-        let d = m.position - self.position();
-        let log_likelihood = s
-            .try_inverse()
-            .map(|si| -0.5 * ((d.transpose() * si * d)[0] + s.determinant().ln()));
+    /// motion).
+    pub fn apply(&mut self, m: &Measurement) {
         self.update_position(&m.position, &m.position_cov);
         if let Some((psi, sigma)) = m.heading {
             self.update_heading(psi, sigma, true);
@@ -244,7 +238,15 @@ impl Estimate {
         if self.x[V] < 0.0 {
             self.flip();
         }
-        log_likelihood
+    }
+
+    /// Log-likelihood of a position measurement `z` of covariance `r` before the update
+    /// (Gaussian, 2 dof, `ln(2 pi)` left out); `None` when the innovation covariance is
+    /// singular.
+    pub fn position_log_likelihood(&self, z: &Vector2<f64>, r: &Matrix2<f64>) -> Option<f64> {
+        let d2 = self.position_distance2(z, r);
+        let det = (self.position_cov() + r).determinant();
+        (d2.is_finite() && det > 0.0).then(|| -0.5 * (d2 + det.ln()))
     }
 }
 
@@ -258,28 +260,40 @@ pub struct StepInput {
 }
 
 /// The filter run again from `initial` (the estimate at the first step) over the later steps,
-/// with every step's longitudinal acceleration noise scaled by `accel_scale`: the filtered
-/// sequence (for [`rts_smooth`]) and each step's position innovation log-likelihood (0 where
-/// nothing was measured), the evidence for that noise level.
+/// with every step's longitudinal acceleration noise scaled by `accel_scale` and its lateral
+/// and yaw-acceleration noise by `turn_scale`: the filtered sequence (for [`rts_smooth`]) and
+/// each step's position innovation log-likelihood (0 where nothing was measured), the
+/// evidence for that noise level.
 pub fn refilter(
     initial: Estimate,
     steps: &[StepInput],
     accel_scale: f64,
+    turn_scale: f64,
 ) -> (Vec<FilteredStep>, Vec<f64>) {
     let mut out = Vec::with_capacity(steps.len());
+    let mut log_likelihoods = Vec::with_capacity(steps.len());
     out.push(FilteredStep {
         filtered: initial,
         predicted: None,
     });
+    log_likelihoods.push(0.0);
     let mut est = initial;
-    let mut log_likelihoods = vec![0.0; steps.len().min(1)];
     for w in steps.windows(2) {
-        let mut noise = w[1].noise;
-        noise.sigma_accel *= accel_scale;
+        let noise = MotionNoise {
+            sigma_accel: w[1].noise.sigma_accel * accel_scale,
+            sigma_lateral: w[1].noise.sigma_lateral * turn_scale,
+            sigma_yaw_accel: w[1].noise.sigma_yaw_accel * turn_scale,
+        };
         let pred = est.predict(w[1].time_s - w[0].time_s, &noise);
         est = pred.estimate;
-        let l = w[1].measurement.as_ref().and_then(|m| est.apply(m));
-        log_likelihoods.push(l.unwrap_or(0.0));
+        let mut log_likelihood = 0.0;
+        if let Some(m) = &w[1].measurement {
+            log_likelihood = est
+                .position_log_likelihood(&m.position, &m.position_cov)
+                .unwrap_or(0.0);
+            est.apply(m);
+        }
+        log_likelihoods.push(log_likelihood);
         out.push(FilteredStep {
             filtered: est,
             predicted: Some(pred),
@@ -453,7 +467,10 @@ mod tests {
             });
             est = est.predict(1.0 / 15.0, &noise()).estimate;
             if let Some(m) = &measurement {
-                ll += est.apply(m).unwrap();
+                ll += est
+                    .position_log_likelihood(&m.position, &m.position_cov)
+                    .unwrap();
+                est.apply(m);
             }
             live.push(est);
             inputs.push(StepInput {
@@ -462,14 +479,14 @@ mod tests {
                 measurement,
             });
         }
-        let (again, log_likelihoods) = refilter(initial, &inputs, 1.0);
+        let (again, log_likelihoods) = refilter(initial, &inputs, 1.0, 1.0);
         let log_likelihood: f64 = log_likelihoods.iter().sum();
         for (a, b) in again.iter().zip(&live) {
             assert!((a.filtered.x - b.x).norm() < 1e-9 && (a.filtered.p - b.p).norm() < 1e-9);
         }
         assert!((log_likelihood - ll).abs() < 1e-6, "{log_likelihood} {ll}");
         // A smaller acceleration noise is more likely for this constant-velocity motion.
-        assert!(refilter(initial, &inputs, 0.3).1.iter().sum::<f64>() > log_likelihood);
+        assert!(refilter(initial, &inputs, 0.3, 1.0).1.iter().sum::<f64>() > log_likelihood);
     }
 
     #[test]

@@ -152,33 +152,27 @@ pub(crate) fn most_likely_filter(steps: &[super::TrackStep]) -> (Vec<FilteredSte
     let Some(first) = steps.first() else {
         return (Vec::new(), [1.0, 1.0]);
     };
+    let inputs: Vec<StepInput> = steps
+        .iter()
+        .map(|s| StepInput {
+            time_s: s.time_s,
+            noise: s.noise,
+            measurement: s.measurement,
+        })
+        .collect();
     let mut best: Option<(f64, Vec<FilteredStep>, [f64; 2])> = None;
     for turn in TURN_NOISE_SCALES {
-        let inputs: Vec<StepInput> = steps
-            .iter()
-            .map(|s| {
-                let mut noise = s.noise;
-                noise.sigma_lateral *= turn;
-                noise.sigma_yaw_accel *= turn;
-                StepInput {
-                    time_s: s.time_s,
-                    noise,
-                    measurement: s.measurement,
-                }
-            })
-            .collect();
         for accel in ACCEL_NOISE_SCALES {
-            let (filtered, log_likelihoods) = refilter(first.filtered.filtered, &inputs, accel);
+            let (filtered, log_likelihoods) =
+                refilter(first.filtered.filtered, &inputs, accel, turn);
             let log_likelihood: f64 = log_likelihoods.iter().sum();
             if best.as_ref().is_none_or(|b| log_likelihood > b.0) {
                 best = Some((log_likelihood, filtered, [accel, turn]));
             }
         }
     }
-    best.map_or_else(
-        || (steps.iter().map(|s| s.filtered).collect(), [1.0, 1.0]),
-        |b| (b.1, b.2),
-    )
+    let (_, filtered, scales) = best.expect("the scale grids are not empty");
+    (filtered, scales)
 }
 
 /// Least-squares slope of `y` over `t` in a window around `k` (before and after it offline,
