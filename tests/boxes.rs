@@ -436,3 +436,130 @@ fn structures_cut_silhouettes_like_nearer_road_users() {
         "pedestrians {ped_with:.2} m with the structures, {ped_without:.2} m without"
     );
 }
+
+/// A vehicle partly hidden by a nearer road user, with no track to give its heading (its
+/// track's first frames): the box stage searches its heading, since a cut outline agrees with a
+/// box at a wrong heading as well as with the right one. Against the same silhouettes boxed at
+/// the calibration's traffic heading and never searched (the better of its two directions), the
+/// searched boxes stand nearer the truth:
+///
+///     cargo test --release --test boxes partly_hidden -- --nocapture
+#[test]
+fn partly_hidden_vehicles_without_a_track_search_their_heading() {
+    use roadtwin::boxes::truth::heading;
+    use roadtwin::boxes::{box_of, BoxFlag, GroundHeight};
+    use roadtwin::domain::RoadUserClass;
+    use roadtwin::masks::files::CocoSource;
+    use roadtwin::masks::{ClassMap, FrameRef, MaskSource};
+    let opts = BoxOptions::default();
+    // Per box: (searched, centre error searched, at the traffic heading, heading error, deg).
+    let mut boxes: Vec<(bool, f64, f64, f64)> = Vec::new();
+    for preset in [Preset::Intersection, Preset::Highway] {
+        let sim = common::Simulated::accuracy_scene("hidden-heading", preset, 1, 2.0, 15.0);
+        let field = |x: f64, y: f64| sim.static_result.ground_height_in_crs(x, y);
+        for (ci, cam) in sim.bundle.config.cameras.iter().enumerate() {
+            let cal = &sim.cals[ci].calibration;
+            let mut source = CocoSource::open(
+                &sim.bundle.resolve(cam.masks.as_ref().unwrap()),
+                ClassMap::default(),
+            )
+            .unwrap();
+            let fps = cam.fps.unwrap();
+            for f in 0..sim.scene.cameras[ci].frame_count {
+                let k = &cal.camera.intrinsics;
+                let instances = source
+                    .instances(&FrameRef {
+                        index: roadtwin::domain::FrameIdx(f),
+                        width: k.width_px,
+                        height: k.height_px,
+                        bgr: &[],
+                        half_bgr: None,
+                    })
+                    .unwrap();
+                if f % 3 != 0 {
+                    continue;
+                }
+                let t = cam.start_s + f as f64 / fps;
+                for (i, inst) in instances.iter().enumerate() {
+                    let vehicle = matches!(
+                        inst.class,
+                        Some(RoadUserClass::Car | RoadUserClass::Bus | RoadUserClass::Truck)
+                    );
+                    let Some(truth) = inst.track_id.and_then(|id| sim.truth.at(id, t)) else {
+                        continue;
+                    };
+                    if !vehicle {
+                        continue;
+                    }
+                    let g = GroundHeight::Field(&field);
+                    let (Ok(free), Ok(fixed)) = (
+                        box_of(&instances, i, cal, None, None, g, &opts),
+                        box_of(
+                            &instances,
+                            i,
+                            cal,
+                            None,
+                            Some(cal.traffic_heading_rad),
+                            g,
+                            &opts,
+                        ),
+                    ) else {
+                        continue;
+                    };
+                    if !free.flags.contains(&BoxFlag::Occluded) {
+                        continue;
+                    }
+                    let fixed = match box_of(
+                        &instances,
+                        i,
+                        cal,
+                        None,
+                        Some(cal.traffic_heading_rad + std::f64::consts::PI),
+                        g,
+                        &opts,
+                    ) {
+                        Ok(b) if b.outline_px < fixed.outline_px => b,
+                        _ => fixed,
+                    };
+                    let err = |b: &roadtwin::boxes::RoadUserBox| {
+                        let c = b
+                            .footprint_world
+                            .iter()
+                            .fold([0.0, 0.0], |a, p| [a[0] + p[0] / 4.0, a[1] + p[1] / 4.0]);
+                        let tc = truth.center_xy();
+                        (c[0] - tc[0]).hypot(c[1] - tc[1])
+                    };
+                    // As an axis: a box seen from one side cannot tell front from back.
+                    let d = (free.ground_box.heading_rad - heading(&truth))
+                        .rem_euclid(std::f64::consts::PI);
+                    let d_deg = d.min(std::f64::consts::PI - d).to_degrees();
+                    boxes.push((free.heading_searched, err(&free), err(&fixed), d_deg));
+                }
+            }
+        }
+    }
+    let n = boxes.len();
+    let searched = boxes.iter().filter(|b| b.0).count();
+    let mean = |k: usize| boxes.iter().map(|b| [b.1, b.2, b.3][k]).sum::<f64>() / n.max(1) as f64;
+    let mut heading_err: Vec<f64> = boxes.iter().map(|b| b.3).collect();
+    heading_err.sort_by(f64::total_cmp);
+    let median = heading_err.get(n / 2).copied().unwrap_or(f64::NAN);
+    println!(
+        "partly hidden vehicles, no track heading: {n} boxes, {searched} searched; footprint centre error {:.2} m (at the traffic heading {:.2} m); heading error mean {:.1} deg, median {median:.1} deg",
+        mean(0),
+        mean(1),
+        mean(2)
+    );
+    assert!(n >= 30, "too few partly hidden vehicles: {n}");
+    // The others: flagged occluded by a touching nearer mask, with no hull vertex hidden.
+    assert!(
+        searched * 10 >= n * 9,
+        "{searched} of {n} partly hidden vehicles' headings searched"
+    );
+    assert!(
+        mean(0) < mean(1),
+        "searched {:.2} m vs traffic heading {:.2} m",
+        mean(0),
+        mean(1)
+    );
+}

@@ -698,10 +698,21 @@ pub fn box_from_hull(
             }
         }
         // Searched when the outline is off, or the size is implausible for the class (a car
-        // fitted 1.3 m long at a wrong heading can still outline its silhouette closely).
+        // fitted 1.3 m long at a wrong heading can still outline its silhouette closely), or
+        // the silhouette is partly hidden and the road user has a length axis: a cut outline
+        // agrees with a box at a wrong heading as well as with the right one (in the tracking
+        // test a car crossing the traffic direction, half hidden behind a truck, was boxed at
+        // the traffic heading 39 degrees off and 0.7 m away for its first second, so its track
+        // started late and its speed read 4.6 km/h low). A pedestrian's heading is its body's
+        // and moves its footprint little: searching a cut pedestrian's heading traded heading
+        // for position (a second track 2 m off in the held-out highway scene).
+        let elongated = model
+            .prior
+            .as_ref()
+            .is_none_or(|p| p.mean_m[0] > 1.5 * p.mean_m[1]);
         if heading_rad.is_some()
             || axis.is_some()
-            || (outline <= search_limit && fit.prior_rms <= 1.5)
+            || (outline <= search_limit && fit.prior_rms <= 1.5 && !(sil.any_hidden() && elongated))
         {
             return Ok((fit, outline, false));
         }
