@@ -333,8 +333,6 @@ fn boxes_of_simulated_road_users_per_class() {
 #[test]
 fn structures_cut_silhouettes_like_nearer_road_users() {
     use roadtwin::boxes::{box_of, BoxFlag, GroundHeight, Scenery};
-    use roadtwin::masks::files::CocoSource;
-    use roadtwin::masks::{ClassMap, FrameRef, MaskSource};
     let opts = BoxOptions::default();
     // (class, footprint centre error with the structures, without), m.
     let mut cut: Vec<(roadtwin::domain::RoadUserClass, f64, f64)> = Vec::new();
@@ -349,57 +347,33 @@ fn structures_cut_silhouettes_like_nearer_road_users() {
             "{} structure points",
             structures.len()
         );
-        for (ci, cam) in sim.bundle.config.cameras.iter().enumerate() {
+        let sceneries: Vec<Scenery> = sim
+            .cals
+            .iter()
+            .map(|c| Scenery::from_points_in_crs(&c.calibration, &structures))
+            .collect();
+        every_third_frame(&sim, |ci, t, instances| {
             let cal = &sim.cals[ci].calibration;
-            let scenery = Scenery::from_points_in_crs(cal, &structures);
-            let mut source = CocoSource::open(
-                &sim.bundle.resolve(cam.masks.as_ref().unwrap()),
-                ClassMap::default(),
-            )
-            .unwrap();
-            let fps = cam.fps.unwrap();
-            for f in 0..sim.scene.cameras[ci].frame_count {
-                let k = &cal.camera.intrinsics;
-                let instances = source
-                    .instances(&FrameRef {
-                        index: roadtwin::domain::FrameIdx(f),
-                        width: k.width_px,
-                        height: k.height_px,
-                        bgr: &[],
-                        half_bgr: None,
-                    })
-                    .unwrap();
-                if f % 3 != 0 {
+            let scenery = &sceneries[ci];
+            for (i, inst) in instances.iter().enumerate() {
+                let Some(truth) = inst.track_id.and_then(|id| sim.truth.at(id, t)) else {
                     continue;
-                }
-                let t = cam.start_s + f as f64 / fps;
-                for (i, inst) in instances.iter().enumerate() {
-                    let Some(truth) = inst.track_id.and_then(|id| sim.truth.at(id, t)) else {
-                        continue;
-                    };
-                    let g = GroundHeight::Field(&field);
-                    let (Ok(with), Ok(without)) = (
-                        box_of(&instances, i, cal, Some(&scenery), None, g, &opts),
-                        box_of(&instances, i, cal, None, None, g, &opts),
-                    ) else {
-                        continue;
-                    };
-                    let occluded =
-                        |b: &roadtwin::boxes::RoadUserBox| b.flags.contains(&BoxFlag::Occluded);
-                    if occluded(&with) && !occluded(&without) {
-                        let err = |b: &roadtwin::boxes::RoadUserBox| {
-                            let c = b
-                                .footprint_world
-                                .iter()
-                                .fold([0.0, 0.0], |a, p| [a[0] + p[0] / 4.0, a[1] + p[1] / 4.0]);
-                            let tc = truth.center_xy();
-                            (c[0] - tc[0]).hypot(c[1] - tc[1])
-                        };
-                        cut.push((with.class, err(&with), err(&without)));
-                    }
+                };
+                let g = GroundHeight::Field(&field);
+                let (Ok(with), Ok(without)) = (
+                    box_of(instances, i, cal, Some(scenery), None, g, &opts),
+                    box_of(instances, i, cal, None, None, g, &opts),
+                ) else {
+                    continue;
+                };
+                let occluded =
+                    |b: &roadtwin::boxes::RoadUserBox| b.flags.contains(&BoxFlag::Occluded);
+                if occluded(&with) && !occluded(&without) {
+                    let err = |b: &roadtwin::boxes::RoadUserBox| centre_error_m(b, &truth);
+                    cut.push((with.class, err(&with), err(&without)));
                 }
             }
-        }
+        });
     }
     let mean = |k: usize, ped: bool| {
         let v: Vec<f64> = cut
@@ -437,6 +411,52 @@ fn structures_cut_silhouettes_like_nearer_road_users() {
     );
 }
 
+/// Distance of a box's footprint centre from the truth's, m.
+fn centre_error_m(
+    b: &roadtwin::boxes::RoadUserBox,
+    truth: &roadtwin::domain::FootprintSample,
+) -> f64 {
+    let c = b
+        .footprint_world
+        .iter()
+        .fold([0.0, 0.0], |a, p| [a[0] + p[0] / 4.0, a[1] + p[1] / 4.0]);
+    let tc = truth.center_xy();
+    (c[0] - tc[0]).hypot(c[1] - tc[1])
+}
+
+/// Every third frame of each camera of a simulated scene: the camera's index, the frame's time
+/// and its exact instance masks.
+fn every_third_frame(
+    sim: &common::Simulated,
+    mut each: impl FnMut(usize, f64, &[roadtwin::masks::Instance]),
+) {
+    use roadtwin::masks::files::CocoSource;
+    use roadtwin::masks::{ClassMap, FrameRef, MaskSource};
+    for (ci, cam) in sim.bundle.config.cameras.iter().enumerate() {
+        let k = &sim.cals[ci].calibration.camera.intrinsics;
+        let mut source = CocoSource::open(
+            &sim.bundle.resolve(cam.masks.as_ref().unwrap()),
+            ClassMap::default(),
+        )
+        .unwrap();
+        let fps = cam.fps.unwrap();
+        for f in 0..sim.scene.cameras[ci].frame_count {
+            let instances = source
+                .instances(&FrameRef {
+                    index: roadtwin::domain::FrameIdx(f),
+                    width: k.width_px,
+                    height: k.height_px,
+                    bgr: &[],
+                    half_bgr: None,
+                })
+                .unwrap();
+            if f % 3 == 0 {
+                each(ci, cam.start_s + f as f64 / fps, &instances);
+            }
+        }
+    }
+}
+
 /// A vehicle partly hidden by a nearer road user, with no track to give its heading (its
 /// track's first frames): the box stage searches its heading, since a cut outline agrees with a
 /// box at a wrong heading as well as with the right one. Against the same silhouettes boxed at
@@ -449,94 +469,63 @@ fn partly_hidden_vehicles_without_a_track_search_their_heading() {
     use roadtwin::boxes::truth::heading;
     use roadtwin::boxes::{box_of, BoxFlag, GroundHeight};
     use roadtwin::domain::RoadUserClass;
-    use roadtwin::masks::files::CocoSource;
-    use roadtwin::masks::{ClassMap, FrameRef, MaskSource};
     let opts = BoxOptions::default();
     // Per box: (searched, centre error searched, at the traffic heading, heading error, deg).
     let mut boxes: Vec<(bool, f64, f64, f64)> = Vec::new();
     for preset in [Preset::Intersection, Preset::Highway] {
         let sim = common::Simulated::accuracy_scene("hidden-heading", preset, 1, 2.0, 15.0);
         let field = |x: f64, y: f64| sim.static_result.ground_height_in_crs(x, y);
-        for (ci, cam) in sim.bundle.config.cameras.iter().enumerate() {
+        every_third_frame(&sim, |ci, t, instances| {
             let cal = &sim.cals[ci].calibration;
-            let mut source = CocoSource::open(
-                &sim.bundle.resolve(cam.masks.as_ref().unwrap()),
-                ClassMap::default(),
-            )
-            .unwrap();
-            let fps = cam.fps.unwrap();
-            for f in 0..sim.scene.cameras[ci].frame_count {
-                let k = &cal.camera.intrinsics;
-                let instances = source
-                    .instances(&FrameRef {
-                        index: roadtwin::domain::FrameIdx(f),
-                        width: k.width_px,
-                        height: k.height_px,
-                        bgr: &[],
-                        half_bgr: None,
-                    })
-                    .unwrap();
-                if f % 3 != 0 {
+            for (i, inst) in instances.iter().enumerate() {
+                let vehicle = matches!(
+                    inst.class,
+                    Some(RoadUserClass::Car | RoadUserClass::Bus | RoadUserClass::Truck)
+                );
+                let Some(truth) = inst.track_id.and_then(|id| sim.truth.at(id, t)) else {
+                    continue;
+                };
+                if !vehicle {
                     continue;
                 }
-                let t = cam.start_s + f as f64 / fps;
-                for (i, inst) in instances.iter().enumerate() {
-                    let vehicle = matches!(
-                        inst.class,
-                        Some(RoadUserClass::Car | RoadUserClass::Bus | RoadUserClass::Truck)
-                    );
-                    let Some(truth) = inst.track_id.and_then(|id| sim.truth.at(id, t)) else {
-                        continue;
-                    };
-                    if !vehicle {
-                        continue;
-                    }
-                    let g = GroundHeight::Field(&field);
-                    let (Ok(free), Ok(fixed)) = (
-                        box_of(&instances, i, cal, None, None, g, &opts),
-                        box_of(
-                            &instances,
-                            i,
-                            cal,
-                            None,
-                            Some(cal.traffic_heading_rad),
-                            g,
-                            &opts,
-                        ),
-                    ) else {
-                        continue;
-                    };
-                    if !free.flags.contains(&BoxFlag::Occluded) {
-                        continue;
-                    }
-                    let fixed = match box_of(
-                        &instances,
+                let g = GroundHeight::Field(&field);
+                let (Ok(free), Ok(fixed)) = (
+                    box_of(instances, i, cal, None, None, g, &opts),
+                    box_of(
+                        instances,
                         i,
                         cal,
                         None,
-                        Some(cal.traffic_heading_rad + std::f64::consts::PI),
+                        Some(cal.traffic_heading_rad),
                         g,
                         &opts,
-                    ) {
-                        Ok(b) if b.outline_px < fixed.outline_px => b,
-                        _ => fixed,
-                    };
-                    let err = |b: &roadtwin::boxes::RoadUserBox| {
-                        let c = b
-                            .footprint_world
-                            .iter()
-                            .fold([0.0, 0.0], |a, p| [a[0] + p[0] / 4.0, a[1] + p[1] / 4.0]);
-                        let tc = truth.center_xy();
-                        (c[0] - tc[0]).hypot(c[1] - tc[1])
-                    };
-                    // As an axis: a box seen from one side cannot tell front from back.
-                    let d = (free.ground_box.heading_rad - heading(&truth))
-                        .rem_euclid(std::f64::consts::PI);
-                    let d_deg = d.min(std::f64::consts::PI - d).to_degrees();
-                    boxes.push((free.heading_searched, err(&free), err(&fixed), d_deg));
+                    ),
+                ) else {
+                    continue;
+                };
+                if !free.flags.contains(&BoxFlag::Occluded) {
+                    continue;
                 }
+                let fixed = match box_of(
+                    instances,
+                    i,
+                    cal,
+                    None,
+                    Some(cal.traffic_heading_rad + std::f64::consts::PI),
+                    g,
+                    &opts,
+                ) {
+                    Ok(b) if b.outline_px < fixed.outline_px => b,
+                    _ => fixed,
+                };
+                let err = |b: &roadtwin::boxes::RoadUserBox| centre_error_m(b, &truth);
+                // As an axis: a box seen from one side cannot tell front from back.
+                let d = (free.ground_box.heading_rad - heading(&truth))
+                    .rem_euclid(std::f64::consts::PI);
+                let d_deg = d.min(std::f64::consts::PI - d).to_degrees();
+                boxes.push((free.heading_searched, err(&free), err(&fixed), d_deg));
             }
-        }
+        });
     }
     let n = boxes.len();
     let searched = boxes.iter().filter(|b| b.0).count();
