@@ -482,30 +482,30 @@ fn partly_hidden_vehicles_without_a_track_search_their_heading() {
                     inst.class,
                     Some(RoadUserClass::Car | RoadUserClass::Bus | RoadUserClass::Truck)
                 );
-                let Some(truth) = inst.track_id.and_then(|id| sim.truth.at(id, t)) else {
-                    continue;
-                };
                 if !vehicle {
                     continue;
                 }
+                let Some(truth) = inst.track_id.and_then(|id| sim.truth.at(id, t)) else {
+                    continue;
+                };
                 let g = GroundHeight::Field(&field);
-                let (Ok(free), Ok(fixed)) = (
-                    box_of(instances, i, cal, None, None, g, &opts),
-                    box_of(
-                        instances,
-                        i,
-                        cal,
-                        None,
-                        Some(cal.traffic_heading_rad),
-                        g,
-                        &opts,
-                    ),
-                ) else {
+                let Ok(free) = box_of(instances, i, cal, None, None, g, &opts) else {
                     continue;
                 };
                 if !free.flags.contains(&BoxFlag::Occluded) {
                     continue;
                 }
+                let Ok(fixed) = box_of(
+                    instances,
+                    i,
+                    cal,
+                    None,
+                    Some(cal.traffic_heading_rad),
+                    g,
+                    &opts,
+                ) else {
+                    continue;
+                };
                 let fixed = match box_of(
                     instances,
                     i,
@@ -540,7 +540,8 @@ fn partly_hidden_vehicles_without_a_track_search_their_heading() {
         mean(2)
     );
     assert!(n >= 30, "too few partly hidden vehicles: {n}");
-    // The others: flagged occluded by a touching nearer mask, with no hull vertex hidden.
+    // The others: flagged occluded by a touching nearer mask with no hull vertex hidden (not
+    // searched), or searched with no box outlining the silhouette better than the first fit's.
     assert!(
         searched * 10 >= n * 9,
         "{searched} of {n} partly hidden vehicles' headings searched"
