@@ -252,12 +252,16 @@ pub fn second_speeds(samples: &[(f64, Vector2<f64>)]) -> Vec<SecondSample> {
     let mut s = t0.floor();
     while s + 1.0 <= t1 + 0.1 {
         let covered = t0 <= s + 0.1 && t1 >= s + 0.9;
-        let inside: Vec<Vector2<f64>> = samples
-            .iter()
-            .filter(|(t, _)| *t >= s && *t < s + 1.0)
-            .map(|(_, v)| *v)
-            .collect();
-        if covered && !inside.is_empty() {
+        let inside: Vec<Vector2<f64>> = if covered {
+            samples
+                .iter()
+                .filter(|(t, _)| *t >= s && *t < s + 1.0)
+                .map(|(_, v)| *v)
+                .collect()
+        } else {
+            Vec::new()
+        };
+        if !inside.is_empty() {
             let net: Vector2<f64> = inside.iter().sum();
             let signed: f64 = inside
                 .iter()
