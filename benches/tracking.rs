@@ -50,6 +50,7 @@ fn detections(t: &Traffic, frame: u32, rng: &mut impl Rng) -> Vec<Detection> {
                 class_weight: 1.0,
                 position_cov: Matrix2::identity() * 0.15f64.powi(2),
                 hidden_contact_cov: Matrix2::zeros(),
+                view_xy: None,
                 ground_contact_hidden: false,
                 quality: DetectionQuality::Clean,
                 instance: k,

@@ -51,6 +51,11 @@ pub fn detection_of(
     };
     let g = &b.ground_box;
     let size_m = [g.length_m, g.width_m, g.height_m];
+    let view_xy = {
+        let cam = cal.camera.center_in_world();
+        let off = &cal.world_offset;
+        Vector2::new(center.x - off.x - cam.x, center.y - off.y - cam.y).try_normalize(1e-9)
+    };
     let hidden_contact_cov = match (b.ground_contact_hidden, &b.prior) {
         (true, Some(prior)) => {
             let cam = cal.camera.center_in_world();
@@ -79,6 +84,7 @@ pub fn detection_of(
         ),
         hidden_contact_cov,
         ground_contact_hidden: b.ground_contact_hidden,
+        view_xy,
         quality,
         instance,
     }
