@@ -2,7 +2,8 @@
 //!
 //! `step_200_road_users`: a warm tracker with 200 confirmed tracks (ten lanes of twenty
 //! vehicles 12 m apart at 8-16 m/s, 30 fps), each frame 200 detections with 0.15 m of noise:
-//! prediction, the association cascade (gates, footprint IoU, Hungarian), updates and the
+//! prediction, the association cascade (gates, footprint IoU, Hungarian), updates (the boxes'
+//! lengths vary by 1 %, so that about half are re-centred on their near end) and the
 //! lifecycle. Thirty frames per iteration, reported per iteration (divide by 30 for a frame).
 //! `smooth_trajectory_300_steps`: the RTS smoother and kinematics of one 10 s track.
 //!
@@ -39,7 +40,11 @@ fn detections(t: &Traffic, frame: u32, rng: &mut impl Rng) -> Vec<Detection> {
     (0..USERS)
         .map(|k| {
             let c = t.start[k] + Vector2::new(t.speed[k] * time + n.sample(rng), n.sample(rng));
-            let size = [4.5, 1.8, 1.5];
+            // Lengths that vary by 1 % (about half the boxes shorter than their track's length,
+            // which agrees within 2 %: each update re-centres those on their near end), seen
+            // from a camera behind the lanes.
+            let size = [4.5 + n.sample(rng) * 0.3, 1.8, 1.5];
+            let camera = Vector2::new(-60.0, 17.5);
             Detection {
                 center_xy: c,
                 z: 0.0,
@@ -50,7 +55,7 @@ fn detections(t: &Traffic, frame: u32, rng: &mut impl Rng) -> Vec<Detection> {
                 class_weight: 1.0,
                 position_cov: Matrix2::identity() * 0.15f64.powi(2),
                 hidden_contact_cov: Matrix2::zeros(),
-                view_xy: None,
+                view_xy: (c - camera).try_normalize(1e-9),
                 ground_contact_hidden: false,
                 quality: DetectionQuality::Clean,
                 instance: k,
