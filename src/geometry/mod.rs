@@ -29,6 +29,16 @@ pub mod umeyama;
 pub mod vanishing;
 
 pub use camera::{Camera, CameraError, Distortion, Intrinsics};
+
+/// The median of `v` (the upper one of an even count), found by selection, which reorders `v`;
+/// `None` when `v` is empty.
+pub fn median(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mid = v.len() / 2;
+    Some(*v.select_nth_unstable_by(mid, f64::total_cmp).1)
+}
 pub use homogeneous::{HLine2, HPoint2};
 pub use mesh::{ConvexPart, Mesh};
 pub use similarity::{Similarity3, SimilarityError};

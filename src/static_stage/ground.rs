@@ -13,6 +13,7 @@
 //! ground model, and bright paint on the ground as road marking.
 
 use crate::domain::SemanticClass;
+use crate::geometry::median;
 use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 
@@ -167,12 +168,6 @@ impl GroundModel {
     }
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    let m = v.len() / 2;
-    v.select_nth_unstable_by(m, |a, b| a.total_cmp(b));
-    v[m]
-}
-
 fn fit_plane_tls(pts: &[Vector3<f64>]) -> Option<Plane> {
     if pts.len() < 3 {
         return None;
@@ -302,7 +297,13 @@ pub fn fit(
     }
     let raw: Vec<f64> = cells
         .iter_mut()
-        .map(|c| if c.len() >= 3 { median(c) } else { f64::NAN })
+        .map(|c| {
+            if c.len() >= 3 {
+                median(c).unwrap_or(f64::NAN)
+            } else {
+                f64::NAN
+            }
+        })
         .collect();
     for j in 0..ny {
         for i in 0..nx {
@@ -321,7 +322,8 @@ pub fn fit(
                     }
                 }
             }
-            field.heights[j * nx + i] = median(&mut nb);
+            // `nb` holds the cell's own height at least.
+            field.heights[j * nx + i] = median(&mut nb).unwrap_or(f64::NAN);
         }
     }
     let res: Vec<f64> = ground

@@ -467,13 +467,8 @@ impl Track {
         for (k, o) in self.size_median.iter_mut().enumerate() {
             v.clear();
             v.extend(src.iter().map(|s| s[k]));
-            // The upper median by selection, not a sort: every update of every track comes here.
-            *o = if v.is_empty() {
-                0.0
-            } else {
-                let mid = v.len() / 2;
-                *v.select_nth_unstable_by(mid, f64::total_cmp).1
-            };
+            // By selection, not a sort: every update of every track comes here.
+            *o = crate::geometry::median(&mut v).unwrap_or(0.0);
         }
     }
 
@@ -538,12 +533,7 @@ fn whole_lengths_agree(track: &Track) -> bool {
         .iter()
         .map(|s| (s[0] - length_m).abs())
         .collect();
-    if dev.is_empty() {
-        return false;
-    }
-    // The upper median, by selection.
-    let mid = dev.len() / 2;
-    *dev.select_nth_unstable_by(mid, f64::total_cmp).1 <= ANCHOR_MAX_LENGTH_SPREAD * length_m
+    crate::geometry::median(&mut dev).is_some_and(|d| d <= ANCHOR_MAX_LENGTH_SPREAD * length_m)
 }
 
 /// Whole views a track needs before its length re-centres its boxes ([`anchored_center`]).

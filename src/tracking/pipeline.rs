@@ -51,16 +51,12 @@ pub fn detection_of(
     };
     let g = &b.ground_box;
     let size_m = [g.length_m, g.width_m, g.height_m];
-    let view_xy = {
-        let cam = cal.camera.center_in_world();
-        let off = &cal.world_offset;
-        Vector2::new(center.x - off.x - cam.x, center.y - off.y - cam.y).try_normalize(1e-9)
-    };
+    // The view on the ground, from the camera to the footprint centre.
+    let cam = cal.camera.center_in_world();
+    let off = &cal.world_offset;
+    let ray = Vector2::new(center.x - off.x - cam.x, center.y - off.y - cam.y);
     let hidden_contact_cov = match (b.ground_contact_hidden, &b.prior) {
         (true, Some(prior)) => {
-            let cam = cal.camera.center_in_world();
-            let off = &cal.world_offset;
-            let ray = Vector2::new(center.x - off.x - cam.x, center.y - off.y - cam.y);
             super::hidden_contact_covariance(ray, cam.z - (z - off.z), size_m, prior)
         }
         _ => Matrix2::zeros(),
@@ -84,7 +80,7 @@ pub fn detection_of(
         ),
         hidden_contact_cov,
         ground_contact_hidden: b.ground_contact_hidden,
-        view_xy,
+        view_xy: ray.try_normalize(1e-9),
         quality,
         instance,
     }
