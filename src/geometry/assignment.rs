@@ -33,7 +33,69 @@ impl CostMatrix {
 /// The column of each row (`None`: unassigned), minimising the total cost over allowed pairs.
 /// Among assignments, the most pairs are made first (a forbidden pair costs more than any
 /// allowed total), then the least cost.
+///
+/// Solved per connected component of the allowed pairs (rows and columns linked by a finite
+/// cost): the objective is a sum over components, so each one's optimum is the whole's. A
+/// tracker's gated matrix is mostly forbidden (200 tracks x 200 detections fall apart into
+/// components of one to a few pairs), and the dense method's O(n^2 m) is paid per component.
 pub fn solve(m: &CostMatrix) -> Vec<Option<usize>> {
+    let mut out = vec![None; m.rows];
+    if m.rows == 0 || m.cols == 0 {
+        return out;
+    }
+    // Union-find over rows (0..rows) and columns (rows..rows + cols).
+    let mut parent: Vec<usize> = (0..m.rows + m.cols).collect();
+    fn root(parent: &mut [usize], mut a: usize) -> usize {
+        while parent[a] != a {
+            parent[a] = parent[parent[a]];
+            a = parent[a];
+        }
+        a
+    }
+    for r in 0..m.rows {
+        for c in 0..m.cols {
+            if m.get(r, c).is_finite() {
+                let (a, b) = (root(&mut parent, r), root(&mut parent, m.rows + c));
+                if a != b {
+                    parent[a.max(b)] = a.min(b);
+                }
+            }
+        }
+    }
+    // Rows and columns of each component, by root, in index order.
+    let mut rows_of: Vec<Vec<usize>> = vec![Vec::new(); m.rows + m.cols];
+    let mut cols_of: Vec<Vec<usize>> = vec![Vec::new(); m.rows + m.cols];
+    for r in 0..m.rows {
+        let k = root(&mut parent, r);
+        rows_of[k].push(r);
+    }
+    for c in 0..m.cols {
+        let k = root(&mut parent, m.rows + c);
+        cols_of[k].push(c);
+    }
+    for (rows, cols) in rows_of.iter().zip(&cols_of) {
+        match (rows.len(), cols.len()) {
+            (0, _) | (_, 0) => {}
+            // A lone pair: allowed, since it is linked.
+            (1, 1) => out[rows[0]] = Some(cols[0]),
+            _ => {
+                let mut sub = CostMatrix::forbidden(rows.len(), cols.len());
+                for (i, &r) in rows.iter().enumerate() {
+                    for (j, &c) in cols.iter().enumerate() {
+                        sub.set(i, j, m.get(r, c));
+                    }
+                }
+                for (i, a) in solve_dense(&sub).into_iter().enumerate() {
+                    out[rows[i]] = a.map(|j| cols[j]);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// [`solve`] on the whole matrix at once.
+pub fn solve_dense(m: &CostMatrix) -> Vec<Option<usize>> {
     if m.rows == 0 || m.cols == 0 {
         return vec![None; m.rows];
     }
@@ -191,6 +253,44 @@ mod tests {
             let (bn, bc) = brute(&m);
             assert_eq!(n, bn, "{m:?}");
             assert!((cost - bc).abs() < 1e-9, "{cost} vs {bc}: {m:?}");
+        }
+    }
+
+    /// Per component and at once: the same number of pairs and the same cost, on sparse
+    /// gated matrices of the tracker's shape (most pairs forbidden, a few chains and clusters).
+    #[test]
+    fn components_give_the_dense_optimum() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        for _ in 0..200 {
+            let rows = rng.gen_range(0..40);
+            let cols = rng.gen_range(0..40);
+            let mut m = CostMatrix::forbidden(rows, cols);
+            for r in 0..rows {
+                for c in 0..cols {
+                    let near = (r as i64 - c as i64).abs() <= 1;
+                    if (near && rng.gen_bool(0.6)) || rng.gen_bool(0.01) {
+                        m.set(r, c, rng.gen_range(-1.0..3.0));
+                    }
+                }
+            }
+            let tally = |a: &[Option<usize>]| {
+                let mut seen = vec![false; cols];
+                let (mut n, mut cost) = (0, 0.0);
+                for (r, c) in a.iter().enumerate() {
+                    if let Some(c) = c {
+                        assert!(m.get(r, *c).is_finite(), "a forbidden pair");
+                        assert!(!seen[*c], "column {c} twice");
+                        seen[*c] = true;
+                        n += 1;
+                        cost += m.get(r, *c);
+                    }
+                }
+                (n, cost)
+            };
+            let (n, cost) = tally(&solve(&m));
+            let (dn, dcost) = tally(&solve_dense(&m));
+            assert_eq!(n, dn);
+            assert!((cost - dcost).abs() < 1e-9, "{cost} vs {dcost}");
         }
     }
 

@@ -101,8 +101,25 @@ pub fn convex_intersection(subject: &[Vector2<f64>], clip: &[Vector2<f64>]) -> V
     out
 }
 
+/// The corners of a point set's axis-aligned bounding box (infinite when it is empty).
+fn bounds(pts: &[Vector2<f64>]) -> (Vector2<f64>, Vector2<f64>) {
+    let mut lo = Vector2::repeat(f64::INFINITY);
+    let mut hi = Vector2::repeat(f64::NEG_INFINITY);
+    for p in pts {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    (lo, hi)
+}
+
 /// Intersection over union of two counter-clockwise convex polygons (0 when either is empty).
 pub fn convex_iou(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
+    // Disjoint bounding boxes share no area (the tracker asks this of most pairs it meets).
+    let (a_min, a_max) = bounds(a);
+    let (b_min, b_max) = bounds(b);
+    if a_max.x < b_min.x || b_max.x < a_min.x || a_max.y < b_min.y || b_max.y < a_min.y {
+        return 0.0;
+    }
     let inter = signed_area(&convex_intersection(a, b)).max(0.0);
     let union = signed_area(a).abs() + signed_area(b).abs() - inter;
     if union > 0.0 {

@@ -690,6 +690,31 @@ impl Tracker {
                 continue;
             }
             let mut m = CostMatrix::forbidden(tracks.len(), dets.len());
+            // Each detection's gate noise and the widening of the distance cap by its own
+            // noise (far away a footprint is metres uncertain along the viewing ray), and the
+            // detections by x, so that each track looks only at those within the widest reach
+            // any of them allows (the same pairs as looking at all: 200 x 200 pairs a frame
+            // were most of the tracker's time).
+            let noise: Vec<(Matrix2<f64>, f64)> = dets
+                .iter()
+                .map(|&d| {
+                    let det = &detections[d];
+                    let r0 = &det.position_cov;
+                    (
+                        self.gate_noise_of(det),
+                        3.0 * (r0[(0, 0)] + r0[(1, 1)]).sqrt(),
+                    )
+                })
+                .collect();
+            let (most_r, most_widen) = noise.iter().fold((0.0f64, 0.0f64), |(a, b), (r, w)| {
+                (a.max(r[(0, 0)] + r[(1, 1)]), b.max(*w))
+            });
+            let mut by_x: Vec<(f64, usize)> = dets
+                .iter()
+                .enumerate()
+                .map(|(di, &d)| (detections[d].center_xy.x, di))
+                .collect();
+            by_x.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
             for (ti, &t) in tracks.iter().enumerate() {
                 let track_class = self.live[t].class();
                 let settled = self.live[t].class_votes[track_class.index()] >= KIND_GATE_MIN_VOTES;
@@ -698,14 +723,18 @@ impl Tracker {
                 let pc = pred.position_cov();
                 let since = time_s - self.live[t].last_measured_s;
                 let cap = opts.max_jump_m + opts.max_jump_growth_mps * since;
-                for (di, &d) in dets.iter().enumerate() {
-                    let det = &detections[d];
-                    let r = self.gate_noise_of(det);
-                    // Cheap pre-gate: the gate's extent, and the distance cap (widened by
-                    // the detection's own noise: far away a footprint is metres uncertain
-                    // along the viewing ray).
-                    let r0 = &det.position_cov;
-                    let cap_d = cap + 3.0 * (r0[(0, 0)] + r0[(1, 1)]).sqrt();
+                let reach_most = (gate * (pc[(0, 0)] + pc[(1, 1)] + most_r))
+                    .sqrt()
+                    .min(cap + most_widen);
+                let first = by_x.partition_point(|&(x, _)| x < px - reach_most);
+                for &(x, di) in &by_x[first..] {
+                    if x > px + reach_most {
+                        break;
+                    }
+                    let det = &detections[dets[di]];
+                    let (r, widen) = noise[di];
+                    // Cheap pre-gate: the gate's extent, and the distance cap.
+                    let cap_d = cap + widen;
                     let reach2 = (gate * (pc[(0, 0)] + pc[(1, 1)] + r[(0, 0)] + r[(1, 1)]))
                         .min(cap_d * cap_d);
                     let dx = det.center_xy.x - px;
@@ -954,6 +983,11 @@ impl Tracker {
             center: Vector2<f64>,
             velocity: Vector2<f64>,
             heading_rad: f64,
+            /// The heading's sine and cosine.
+            sin_cos: (f64, f64),
+            /// The half-diagonal of the footprint grown by `merge_min_distance_m`: no centre
+            /// farther than this is inside it.
+            reach_m: f64,
             size_m: [f64; 3],
             pedestrian: bool,
             measured_now: bool,
@@ -964,11 +998,16 @@ impl Tracker {
             .iter()
             .map(|&t| {
                 let tr = &self.live[t];
+                let size_m = tr.size_m();
+                let heading_rad = tr.estimate.x[filter::PSI];
                 Info {
                     center: tr.estimate.position(),
                     velocity: tr.estimate.velocity(),
-                    heading_rad: tr.estimate.x[filter::PSI],
-                    size_m: tr.size_m(),
+                    heading_rad,
+                    sin_cos: heading_rad.sin_cos(),
+                    reach_m: (size_m[0] / 2.0 + opts.merge_min_distance_m)
+                        .hypot(size_m[1] / 2.0 + opts.merge_min_distance_m),
+                    size_m,
                     pedestrian: tr.class() == RoadUserClass::Pedestrian,
                     measured_now: tr.last_measured_s == time_s,
                     recent: time_s - tr.last_measured_s <= opts.recent_s,
@@ -978,16 +1017,23 @@ impl Tracker {
             .collect();
         // Whether `p` lies in `o`'s footprint grown by `merge_min_distance_m` on every side.
         let inside = |p: Vector2<f64>, o: &Info| {
-            let (s, c) = o.heading_rad.sin_cos();
+            let (s, c) = o.sin_cos;
             let d = p - o.center;
             let along = d.x * c + d.y * s;
             let across = -d.x * s + d.y * c;
             along.abs() <= o.size_m[0] / 2.0 + opts.merge_min_distance_m
                 && across.abs() <= o.size_m[1] / 2.0 + opts.merge_min_distance_m
         };
+        // Swept by x: a pair farther apart in x than the widest reach is never together.
+        let mut info = info;
+        info.sort_unstable_by(|a, b| a.center.x.total_cmp(&b.center.x));
+        let widest_m = info.iter().fold(0.0f64, |w, i| w.max(i.reach_m));
         let mut close = std::collections::HashMap::new();
         for (k, a) in info.iter().enumerate() {
             for b in &info[k + 1..] {
+                if b.center.x - a.center.x > widest_m {
+                    break;
+                }
                 // One centre inside the other's footprint (two cars queued nose to tail, or a
                 // pedestrian beside a bus, are two road users); a pedestrian and a vehicle
                 // only when each centre is inside the other's (a pedestrian walking past a
