@@ -143,11 +143,7 @@ pub fn median_spacing_m(points: &[Vector3<f64>]) -> f64 {
             nn.push(best.sqrt());
         }
     }
-    if nn.is_empty() {
-        return 0.1;
-    }
-    let m = nn.len() / 2;
-    *nn.select_nth_unstable_by(m, |a, b| a.total_cmp(b)).1
+    crate::geometry::median(&mut nn).unwrap_or(0.1)
 }
 
 #[cfg(test)]

@@ -168,14 +168,9 @@ pub fn run(b: &SceneBundle, opts: &StaticOptions) -> Result<StaticResult, Static
                         .filter(|p| (p[0] - w[0]).hypot(p[1] - w[1]) < 1.0)
                         .map(|p| p[2])
                         .collect();
-                    if z.is_empty() {
-                        return None;
-                    }
-                    let m = z.len() / 2;
-                    z.select_nth_unstable_by(m, f64::total_cmp);
                     Some(crate::domain::NamedPoint {
                         name: n.clone(),
-                        xyz: [w[0], w[1], z[m]],
+                        xyz: [w[0], w[1], crate::geometry::median(&mut z)?],
                     })
                 })
                 .collect();

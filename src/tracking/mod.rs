@@ -543,9 +543,15 @@ const ANCHOR_MIN_WHOLE_VIEWS: usize = 5;
 /// lacked 28 %).
 const ANCHOR_MAX_MISSING: f64 = 0.35;
 /// How far a track's whole views may disagree on its length ([`whole_lengths_agree`]), as a
-/// fraction of it. The exact masks' boxes agree within it; on the end-to-end test's scene
-/// (background model) 0.03 let tracks of merged blobs re-centre their boxes and took MOTA from
-/// 54.0 % to 46.1 %, 0.02 left it at 54.7 %.
+/// fraction of it. On the end-to-end test's scene (background model) 0.03 let tracks of merged
+/// blobs re-centre their boxes and took MOTA from 54.0 % to 46.1 %, 0.02 left it at 54.7 %.
+/// It is not a bound the exact masks' boxes keep: counted on the tracking test's seeds 1-3 (a
+/// temporary counter, not kept), of 3867 whole views with a heading 366 came from tracks with
+/// under [`ANCHOR_MIN_WHOLE_VIEWS`] whole views, 16 were turned away from the track, 2051 were
+/// not shorter than it, none lacked more than [`ANCHOR_MAX_MISSING`], 672 were left out by this
+/// guard and 762 re-centred: of the short boxes it leaves out about half on the highways and a
+/// quarter at the intersections, at no cost in speeds there (without the guard the speeds'
+/// RMSE was the same 0.62 km/h); seeds 4-6 alike (779 left out, 781 re-centred).
 const ANCHOR_MAX_LENGTH_SPREAD: f64 = 0.02;
 /// A box turned further than this from its track's heading keeps its centre.
 const ANCHOR_MAX_TURN_RAD: f64 = 0.35;
