@@ -225,31 +225,49 @@ mod tests {
         best
     }
 
+    /// The pairs an assignment makes and their total cost; panics on a forbidden pair or a
+    /// column assigned twice.
+    fn tally(m: &CostMatrix, a: &[Option<usize>]) -> (usize, f64) {
+        let mut seen = vec![false; m.cols];
+        let (mut n, mut cost) = (0, 0.0);
+        for (r, c) in a.iter().enumerate() {
+            if let Some(c) = c {
+                assert!(m.get(r, *c).is_finite(), "a forbidden pair");
+                assert!(!seen[*c], "column {c} twice");
+                seen[*c] = true;
+                n += 1;
+                cost += m.get(r, *c);
+            }
+        }
+        (n, cost)
+    }
+
+    /// A random matrix of up to `max_side - 1` rows and columns, its allowed pairs (costs in
+    /// [-1, 3)) those `allow` picks.
+    fn random_gated(
+        rng: &mut rand_chacha::ChaCha8Rng,
+        max_side: usize,
+        allow: &dyn Fn(&mut rand_chacha::ChaCha8Rng, usize, usize) -> bool,
+    ) -> CostMatrix {
+        let rows = rng.gen_range(0..max_side);
+        let cols = rng.gen_range(0..max_side);
+        let mut m = CostMatrix::forbidden(rows, cols);
+        for r in 0..rows {
+            for c in 0..cols {
+                if allow(rng, r, c) {
+                    m.set(r, c, rng.gen_range(-1.0..3.0));
+                }
+            }
+        }
+        m
+    }
+
     #[test]
     fn matches_brute_force_on_random_gated_matrices() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for _ in 0..400 {
-            let rows = rng.gen_range(0..6);
-            let cols = rng.gen_range(0..6);
-            let mut m = CostMatrix::forbidden(rows, cols);
-            for r in 0..rows {
-                for c in 0..cols {
-                    if rng.gen_bool(0.7) {
-                        m.set(r, c, rng.gen_range(-1.0..3.0));
-                    }
-                }
-            }
-            let a = solve(&m);
-            let mut seen = vec![false; cols];
-            let (mut n, mut cost) = (0, 0.0);
-            for (r, c) in a.iter().enumerate() {
-                if let Some(c) = c {
-                    assert!(!seen[*c], "column {c} twice");
-                    seen[*c] = true;
-                    n += 1;
-                    cost += m.get(r, *c);
-                }
-            }
+            let m = random_gated(&mut rng, 6, &|rng, _, _| rng.gen_bool(0.7));
+            let (n, cost) = tally(&m, &solve(&m));
             let (bn, bc) = brute(&m);
             assert_eq!(n, bn, "{m:?}");
             assert!((cost - bc).abs() < 1e-9, "{cost} vs {bc}: {m:?}");
@@ -262,33 +280,12 @@ mod tests {
     fn components_give_the_dense_optimum() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
         for _ in 0..200 {
-            let rows = rng.gen_range(0..40);
-            let cols = rng.gen_range(0..40);
-            let mut m = CostMatrix::forbidden(rows, cols);
-            for r in 0..rows {
-                for c in 0..cols {
-                    let near = (r as i64 - c as i64).abs() <= 1;
-                    if (near && rng.gen_bool(0.6)) || rng.gen_bool(0.01) {
-                        m.set(r, c, rng.gen_range(-1.0..3.0));
-                    }
-                }
-            }
-            let tally = |a: &[Option<usize>]| {
-                let mut seen = vec![false; cols];
-                let (mut n, mut cost) = (0, 0.0);
-                for (r, c) in a.iter().enumerate() {
-                    if let Some(c) = c {
-                        assert!(m.get(r, *c).is_finite(), "a forbidden pair");
-                        assert!(!seen[*c], "column {c} twice");
-                        seen[*c] = true;
-                        n += 1;
-                        cost += m.get(r, *c);
-                    }
-                }
-                (n, cost)
-            };
-            let (n, cost) = tally(&solve(&m));
-            let (dn, dcost) = tally(&solve_dense(&m));
+            let m = random_gated(&mut rng, 40, &|rng, r, c| {
+                let near = (r as i64 - c as i64).abs() <= 1;
+                (near && rng.gen_bool(0.6)) || rng.gen_bool(0.01)
+            });
+            let (n, cost) = tally(&m, &solve(&m));
+            let (dn, dcost) = tally(&m, &solve_dense(&m));
             assert_eq!(n, dn);
             assert!((cost - dcost).abs() < 1e-9, "{cost} vs {dcost}");
         }
