@@ -94,8 +94,8 @@ pub fn solve(m: &CostMatrix) -> Vec<Option<usize>> {
     out
 }
 
-/// [`solve`] on the whole matrix at once.
-pub fn solve_dense(m: &CostMatrix) -> Vec<Option<usize>> {
+/// [`solve`] on the whole matrix at once (what it runs per component).
+fn solve_dense(m: &CostMatrix) -> Vec<Option<usize>> {
     if m.rows == 0 || m.cols == 0 {
         return vec![None; m.rows];
     }

@@ -1000,7 +1000,7 @@ impl Tracker {
             recent: bool,
             id: u32,
         }
-        let info: Vec<Info> = idx
+        let mut info: Vec<Info> = idx
             .iter()
             .map(|&t| {
                 let tr = &self.live[t];
@@ -1031,7 +1031,6 @@ impl Tracker {
                 && across.abs() <= o.size_m[1] / 2.0 + opts.merge_min_distance_m
         };
         // Swept by x: a pair farther apart in x than the widest reach is never together.
-        let mut info = info;
         info.sort_unstable_by(|a, b| a.center.x.total_cmp(&b.center.x));
         let widest_m = info.iter().fold(0.0f64, |w, i| w.max(i.reach_m));
         let mut close = std::collections::HashMap::new();
