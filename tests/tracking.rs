@@ -15,7 +15,11 @@
 //! required nor counted against the tracker). The hypotheses are all trajectories at the
 //! frame's time (interpolated between their points, which interleave the cameras'). A track
 //! matches a road user within 2 m (nuScenes' centre-distance threshold) of its footprint
-//! centre. Each scene's line is followed by where its misses and false positives come from.
+//! centre. Each scene's line is followed by where its misses and false positives come from,
+//! and by the 1-second speeds' error per second of their trajectory (the first, of tracks there
+//! from the scene's start or begun later; those between; the last), with each part's share of
+//! the squared error: on seeds 1-3 the trajectories' first and last seconds hold four fifths
+//! of it (RMSE 0.77, 1.23 and 0.76 km/h against 0.36 between).
 //! The site's structures (the static stage's cloud above the ground) cut silhouettes as nearer
 //! road users do ([`roadtwin::boxes::scenery`]).
 //!
@@ -339,6 +343,7 @@ struct Scored {
     both_cameras: usize,
     both_one_id: usize,
     speeds_kmh: Vec<(f64, f64)>,
+    speed_parts: Vec<SpeedPart>,
 }
 
 /// The trajectory's points around a 1-second speed sample that is more than 2 km/h off, for
@@ -419,13 +424,25 @@ fn score(r: &SceneResult) -> Scored {
     // For ROADTWIN_TRACKING_DEBUG: per trajectory, its identity, its road user and where its
     // samples start in `speeds`.
     let mut per_track: Vec<(u32, u64, usize)> = Vec::new();
+    let mut parts = Vec::new();
+    let scene_start_s = r
+        .trajectories
+        .iter()
+        .filter_map(|t| t.points.first())
+        .map(|p| p.time_s)
+        .fold(f64::INFINITY, f64::min);
     let mut starts_s = Vec::new();
     for tr in &r.trajectories {
         let Some(g) = traj_gt.get(&(tr.id.0 as u64)).and_then(major) else {
             continue;
         };
         per_track.push((tr.id.0, g, speeds.len()));
-        for s in one_second_speeds(&tr.points) {
+        let samples = one_second_speeds(&tr.points);
+        let from_start = tr
+            .points
+            .first()
+            .is_some_and(|p| p.time_s <= scene_start_s + 0.2);
+        for (k, s) in samples.iter().enumerate() {
             if let Some(len) = r
                 .truth
                 .path_length_m(TrackId(g as u32), s.start_s, s.start_s + 1.0)
@@ -442,6 +459,12 @@ fn score(r: &SceneResult) -> Scored {
                     print_speed_window(r, tr, g, s.start_s);
                 }
                 speeds.push((s.speed_mps * 3.6, len * 3.6));
+                parts.push(match k {
+                    0 if from_start => SpeedPart::FirstFromStart,
+                    0 => SpeedPart::FirstEntered,
+                    k if k + 1 == samples.len() => SpeedPart::Last,
+                    _ => SpeedPart::Middle,
+                });
                 starts_s.push(s.start_s);
             }
         }
@@ -477,7 +500,55 @@ fn score(r: &SceneResult) -> Scored {
         both_cameras: both,
         both_one_id: one,
         speeds_kmh: speeds,
+        speed_parts: parts,
     }
+}
+
+/// Which second of its trajectory a 1-second speed sample is: the first (of a track there from
+/// the scene's start, or of one that began later: a road user entering the view or coming out
+/// from behind another), the last, or one between.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum SpeedPart {
+    FirstFromStart,
+    FirstEntered,
+    Middle,
+    Last,
+}
+
+/// The 1-second speeds' error by [`SpeedPart`]: how many samples, their bias and RMSE (km/h),
+/// and their share of the squared error.
+fn print_speed_parts(speeds_kmh: &[(f64, f64)], parts: &[SpeedPart]) {
+    let squared = |(e, t): &(f64, f64)| (e - t).powi(2);
+    let total: f64 = speeds_kmh.iter().map(squared).sum();
+    let line: Vec<String> = [
+        (
+            SpeedPart::FirstFromStart,
+            "first second (from the scene's start)",
+        ),
+        (SpeedPart::FirstEntered, "first second (began later)"),
+        (SpeedPart::Middle, "between"),
+        (SpeedPart::Last, "last second"),
+    ]
+    .iter()
+    .map(|(part, name)| {
+        let v: Vec<&(f64, f64)> = speeds_kmh
+            .iter()
+            .zip(parts)
+            .filter(|(_, p)| *p == part)
+            .map(|(s, _)| s)
+            .collect();
+        let n = v.len().max(1) as f64;
+        let ss: f64 = v.iter().copied().map(squared).sum();
+        let bias = v.iter().map(|(e, t)| e - t).sum::<f64>() / n;
+        format!(
+            "{name} n {} bias {bias:+.2} RMSE {:.2} ({:.0} %)",
+            v.len(),
+            (ss / n).sqrt(),
+            100.0 * ss / total.max(1e-12)
+        )
+    })
+    .collect();
+    println!("  speeds by second of track: {}", line.join("; "));
 }
 
 fn print_mot(name: &str, s: &MotSummary, sp: &Agreement, both: (usize, usize)) {
@@ -506,7 +577,7 @@ fn print_mot(name: &str, s: &MotSummary, sp: &Agreement, both: (usize, usize)) {
 #[test]
 fn tracking_on_simulated_scenes() {
     let mut all_frames = Vec::new();
-    let mut totals = (0usize, 0usize, 0usize, Vec::new());
+    let mut totals = (0usize, 0usize, 0usize, Vec::new(), Vec::new());
     let held_out = std::env::var_os("ROADTWIN_TRACKING_HELD_OUT").is_some();
     for preset in [Preset::Intersection, Preset::Highway] {
         let seeds = if held_out { 4..=6 } else { 1..=3 };
@@ -520,6 +591,8 @@ fn tracking_on_simulated_scenes() {
             let s = score(&r);
             let sp = agreement(&s.speeds_kmh);
             print_mot(&r.name, &s.mot, &sp, (s.both_cameras, s.both_one_id));
+            print_speed_parts(&s.speeds_kmh, &s.speed_parts);
+            totals.4.extend(s.speed_parts);
             totals.0 += s.both_cameras;
             totals.1 += s.both_one_id;
             totals.2 += s.mot.id_switches;
@@ -541,6 +614,7 @@ fn tracking_on_simulated_scenes() {
     let (pooled, _) = evaluate_with_matches(&all_frames, MAX_DISTANCE_M);
     let sp = agreement(&totals.3);
     print_mot("all", &pooled, &sp, (totals.0, totals.1));
+    print_speed_parts(&totals.3, &totals.4);
     let hota = roadtwin::eval::hota::hota(
         &roadtwin::eval::mot::remove_ignored(&all_frames, MAX_DISTANCE_M),
         MAX_DISTANCE_M,
