@@ -515,11 +515,11 @@ enum SpeedPart {
     Last,
 }
 
-/// The 1-second speeds' error by [`SpeedPart`]: how many samples, their bias and RMSE (km/h),
-/// and their share of the squared error.
+/// The 1-second speeds' error by [`SpeedPart`]: how many samples, their bias and RMSE (km/h,
+/// [`agreement`]'s), and their share of the squared error.
 fn print_speed_parts(speeds_kmh: &[(f64, f64)], parts: &[SpeedPart]) {
-    let squared = |(e, t): &(f64, f64)| (e - t).powi(2);
-    let total: f64 = speeds_kmh.iter().map(squared).sum();
+    let squared_sum = |a: &Agreement| a.rmse.powi(2) * a.n as f64;
+    let total = squared_sum(&agreement(speeds_kmh));
     let line: Vec<String> = [
         (
             SpeedPart::FirstFromStart,
@@ -531,20 +531,22 @@ fn print_speed_parts(speeds_kmh: &[(f64, f64)], parts: &[SpeedPart]) {
     ]
     .iter()
     .map(|(part, name)| {
-        let v: Vec<&(f64, f64)> = speeds_kmh
+        let v: Vec<(f64, f64)> = speeds_kmh
             .iter()
             .zip(parts)
             .filter(|(_, p)| *p == part)
-            .map(|(s, _)| s)
+            .map(|(s, _)| *s)
             .collect();
-        let n = v.len().max(1) as f64;
-        let ss: f64 = v.iter().copied().map(squared).sum();
-        let bias = v.iter().map(|(e, t)| e - t).sum::<f64>() / n;
+        if v.is_empty() {
+            return format!("{name} n 0");
+        }
+        let a = agreement(&v);
         format!(
-            "{name} n {} bias {bias:+.2} RMSE {:.2} ({:.0} %)",
-            v.len(),
-            (ss / n).sqrt(),
-            100.0 * ss / total.max(1e-12)
+            "{name} n {} bias {:+.2} RMSE {:.2} ({:.0} %)",
+            a.n,
+            a.bias,
+            a.rmse,
+            100.0 * squared_sum(&a) / total.max(1e-12)
         )
     })
     .collect();
