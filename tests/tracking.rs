@@ -652,6 +652,6 @@ fn tracking_on_simulated_scenes() {
         totals.1, totals.0,
         "road users seen by both cameras with one identity"
     );
-    assert!(sp.rmse <= 0.68, "speed RMSE {} km/h", sp.rmse);
+    assert!(sp.rmse <= 0.58, "speed RMSE {} km/h", sp.rmse);
     assert!(sp.pearson_r >= 0.998, "speed r {}", sp.pearson_r);
 }

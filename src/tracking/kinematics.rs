@@ -3,7 +3,8 @@
 //! (2023): the per-frame speeds of each whole second averaged, signed along its direction of
 //! travel.
 
-use super::filter::{refilter, rts_smooth, FilteredStep, StepInput, OMEGA, PSI, V};
+use super::filter::{refilter, rts_smooth, Estimate, FilteredStep, StepInput, OMEGA, PSI, V};
+use super::linear::{smooth as linear_smooth, CaCov, CaSmoothed, CaState, CaStep};
 use super::Track;
 use crate::domain::{RoadUserClass, TrackId};
 use nalgebra::Vector2;
@@ -87,7 +88,7 @@ pub fn trajectory(track: &Track, smoothing: Smoothing) -> Option<Trajectory> {
     let last = track.steps.iter().rposition(|s| s.measured)?;
     let steps = &track.steps[..=last];
     let mut est = match smoothing {
-        Smoothing::Rts => rts_smooth(&most_likely_filter(steps).0),
+        Smoothing::Rts => smooth_offline(steps),
         Smoothing::Causal => steps.iter().map(|s| s.filtered.filtered).collect(),
     };
     // Speeds are reported as magnitudes, the heading as the direction of motion (the filter's
@@ -147,6 +148,9 @@ pub const TURN_NOISE_SCALES: [f64; 2] = [1.0, 2.0];
 /// biased boxes explained as swerves); the most likely scales per step over a window of
 /// +-1 s or +-2.5 s, 0.75 and 0.65 km/h.
 ///
+/// The offline smoother's first pass ([`smooth_offline`] smooths with a linear model along its
+/// direction of travel).
+///
 /// Returns the filtered steps and the chosen (acceleration, turn) scales.
 pub(crate) fn most_likely_filter(steps: &[super::TrackStep]) -> (Vec<FilteredStep>, [f64; 2]) {
     let Some(first) = steps.first() else {
@@ -173,6 +177,115 @@ pub(crate) fn most_likely_filter(steps: &[super::TrackStep]) -> (Vec<FilteredSte
     }
     let (_, filtered, scales) = best.expect("the scale grids are not empty");
     (filtered, scales)
+}
+
+/// Jerk spectral densities along the direction of travel that the offline smoother chooses
+/// from, per track, as fractions of the square of the class's `sigma_accel` (m^2/s^5).
+pub const JERK_SCALES: [f64; 5] = [0.01, 0.03, 0.1, 0.3, 1.0];
+/// Scales of the jerk across the direction of travel, chosen with them, as multiples of the
+/// along-track density times `(sigma_lateral / sigma_accel)^2`.
+pub const ACROSS_JERK_SCALES: [f64; 2] = [0.5, 2.0];
+/// Standard deviation of a track's acceleration at its first step, m/s^2.
+pub const INITIAL_ACCEL_SIGMA_MPS2: f64 = 0.5;
+/// Speeds below this leave the heading to the CTRV pass, m/s (the velocity's direction is
+/// noise there).
+const HEADING_MIN_SPEED_MPS: f64 = 0.3;
+
+/// The offline smoother: a linear constant-acceleration Rauch-Tung-Striebel smoother over the
+/// track's measurements ([`super::linear`]), its white-jerk noise oriented along the direction
+/// of travel of a first CTRV pass ([`most_likely_filter`], smoothed) and its level the most
+/// likely of [`JERK_SCALES`] x [`ACROSS_JERK_SCALES`] per track; each box's heading is a
+/// pseudo-measurement of no velocity across it. The CTRV smoother linearises about its own
+/// filtered states, which are poor for a track's first steps (it starts at zero speed; a
+/// pedestrian's heading is not measured at all, so its track starts at an arbitrary heading
+/// that the filter turns only as the speed grows), and it has no acceleration, so it lags a
+/// road user that speeds up or slows down where the data are one-sided, at a track's ends.
+/// The linear model has neither problem: its smoother is exact for its model.
+///
+/// On the tracking test (`cargo test --release --test tracking -- --nocapture`), seeds 1-3:
+/// the 1-second speeds' RMSE 0.62 -> 0.53 km/h (intersection seeds 0.54 / 0.41 / 0.63 ->
+/// 0.39 / 0.32 / 0.39, highway seeds 0.68 / 0.89 / 0.63 -> 0.75 / 0.87 / 0.52), MOTA 96.84 ->
+/// 97.07 % (the smoothed positions are the ones evaluated); held-out seeds 4-6 0.65 -> 0.62
+/// km/h, MOTA 95.69 -> 96.40 %. An initial acceleration sigma of 2 m/s^2: the same on seeds
+/// 1-3, 0.64 km/h on 4-6; a jerk grid reaching 0.001: 0.63 on 4-6; per track the more likely of
+/// this and the CTRV smoother: 0.58 on 1-3. The heading, where the speed is below
+/// [`HEADING_MIN_SPEED_MPS`], and the yaw rate below 1 m/s are the CTRV pass's.
+fn smooth_offline(steps: &[super::TrackStep]) -> Vec<Estimate> {
+    let mut est = rts_smooth(&most_likely_filter(steps).0);
+    if steps.len() < 3 {
+        return est;
+    }
+    for e in est.iter_mut().filter(|e| e.x[V] < 0.0) {
+        e.flip();
+    }
+    let first = steps[0].filtered.filtered;
+    let mut x0 = CaState::zeros();
+    x0[0] = first.x[0];
+    x0[1] = first.x[1];
+    let mut p0 = CaCov::zeros();
+    p0.fixed_view_mut::<2, 2>(0, 0)
+        .copy_from(&first.p.fixed_view::<2, 2>(0, 0));
+    let speed_var = first.p[(V, V)];
+    let accel_var = INITIAL_ACCEL_SIGMA_MPS2.powi(2);
+    for (i, var) in [
+        (2, speed_var),
+        (3, speed_var),
+        (4, accel_var),
+        (5, accel_var),
+    ] {
+        p0[(i, i)] = var;
+    }
+    let mut best: Option<CaSmoothed> = None;
+    for across in ACROSS_JERK_SCALES {
+        for jerk in JERK_SCALES {
+            let inputs: Vec<CaStep> = steps
+                .iter()
+                .zip(&est)
+                .map(|(s, e)| {
+                    let (sa, sl) = (s.noise.sigma_accel, s.noise.sigma_lateral);
+                    let q_along = sa * sa * jerk;
+                    CaStep {
+                        time_s: s.time_s,
+                        position: s.measurement.map(|m| (m.position, m.position_cov)),
+                        // Across the heading the velocity is zero, to the heading's sigma
+                        // times the speed (at least 0.5 m/s: standing, it says little).
+                        heading: s
+                            .measurement
+                            .and_then(|m| m.heading)
+                            .map(|(psi, sigma)| (psi, (e.x[V].abs().max(0.5) * sigma).powi(2))),
+                        along: Vector2::new(e.x[PSI].cos(), e.x[PSI].sin()),
+                        q_along,
+                        q_across: q_along * (sl / sa).powi(2) * across,
+                    }
+                })
+                .collect();
+            let r = linear_smooth((x0, p0), &inputs);
+            if best
+                .as_ref()
+                .is_none_or(|b| r.log_likelihood > b.log_likelihood)
+            {
+                best = Some(r);
+            }
+        }
+    }
+    let best = best.expect("the scale grids are not empty");
+    for (e, (x, p)) in est.iter_mut().zip(&best.states) {
+        let v = Vector2::new(x[2], x[3]);
+        let a = Vector2::new(x[4], x[5]);
+        let speed = v.norm();
+        e.x[0] = x[0];
+        e.x[1] = x[1];
+        e.x[V] = speed;
+        if speed > HEADING_MIN_SPEED_MPS {
+            e.x[PSI] = v.y.atan2(v.x);
+        }
+        if speed > 1.0 {
+            e.x[OMEGA] = (v.x * a.y - v.y * a.x) / (speed * speed);
+        }
+        e.p.fixed_view_mut::<2, 2>(0, 0)
+            .copy_from(&p.fixed_view::<2, 2>(0, 0));
+    }
+    est
 }
 
 /// Least-squares slope of `y` over `t` in a window around `k` (before and after it offline,

@@ -67,6 +67,7 @@
 
 pub mod filter;
 pub mod kinematics;
+pub mod linear;
 pub mod pipeline;
 
 use crate::domain::{RoadUserClass, TrackId};
