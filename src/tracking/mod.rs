@@ -1399,6 +1399,61 @@ mod tracker_tests {
     }
 
     #[test]
+    fn offline_speeds_follow_an_accelerating_car_to_its_track_ends() {
+        // From 5 m/s at 1.5 m/s^2 along x for 6 s, seen by one camera with 30 cm of seeded
+        // Gaussian position noise. The trajectory's 1-second speeds against the truth's mean
+        // speed of each second: every second within 0.4 m/s, the first and last (data on one
+        // side only) included; the CTRV smoother alone, with no acceleration in its state, lags
+        // in the last second (seeds 1-5: 0.33 / 0.21 / 0.17 / 0.11 / 0.04 m/s off against its
+        // 0.53 / 0.35 / 0.40 / 0.36 / 0.11; the first seconds alike, 0.01-0.33 against
+        // 0.00-0.35).
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let (mut ours_last, mut ctrv_last) = (0.0, 0.0);
+        for seed in 1..=5u64 {
+            let rng = std::cell::RefCell::new(rand::rngs::StdRng::seed_from_u64(seed));
+            let normal = Normal::new(0.0, 0.3).unwrap();
+            let tracks = run(6.0, &|camera, t| {
+                if camera != 0 {
+                    return Vec::new();
+                }
+                let mut rng = rng.borrow_mut();
+                let (dx, dy) = (normal.sample(&mut *rng), normal.sample(&mut *rng));
+                let mut d = det(5.0 * t + 0.75 * t * t + dx, dy, CAR, RoadUserClass::Car, 0);
+                d.position_cov = Matrix2::identity() * 0.3f64.powi(2);
+                vec![d]
+            });
+            assert_eq!(tracks.len(), 1);
+            let truth = |s: f64| 5.0 + 1.5 * (s + 0.5);
+            let errors = |samples: &[super::kinematics::SecondSample]| -> Vec<f64> {
+                samples
+                    .iter()
+                    .map(|s| (s.speed_mps - truth(s.start_s)).abs())
+                    .collect()
+            };
+            let traj = super::kinematics::trajectory(&tracks[0], Smoothing::Rts).unwrap();
+            let ours = errors(&super::kinematics::one_second_speeds(&traj.points));
+            let steps = &tracks[0].steps;
+            let ctrv = filter::rts_smooth(&super::kinematics::most_likely_filter(steps).0);
+            let velocities: Vec<(f64, Vector2<f64>)> = steps
+                .iter()
+                .zip(&ctrv)
+                .map(|(s, e)| (s.time_s, e.velocity()))
+                .collect();
+            let theirs = errors(&super::kinematics::second_speeds(&velocities));
+            assert_eq!(ours.len(), 6, "{ours:?}");
+            assert_eq!(theirs.len(), 6, "{theirs:?}");
+            assert!(ours.iter().all(|e| *e < 0.4), "seed {seed}: {ours:?}");
+            ours_last += ours[5] * ours[5];
+            ctrv_last += theirs[5] * theirs[5];
+        }
+        assert!(
+            ours_last < 0.5 * ctrv_last,
+            "last seconds' squared error {ours_last} against the CTRV smoother's {ctrv_last}"
+        );
+    }
+
+    #[test]
     fn trajectories_report_speeds_as_magnitudes() {
         // A pedestrian walking towards -x. The same track with every state described from the
         // other end (heading + pi, speed negated: what the smoother can give near a stop) must
