@@ -209,7 +209,9 @@ const HEADING_MIN_SPEED_MPS: f64 = 0.3;
 /// km/h, MOTA 95.69 -> 96.40 %. An initial acceleration sigma of 2 m/s^2: the same on seeds
 /// 1-3, 0.64 km/h on 4-6; a jerk grid reaching 0.001: 0.63 on 4-6; per track the more likely of
 /// this and the CTRV smoother: 0.58 on 1-3. The heading, where the speed is below
-/// [`HEADING_MIN_SPEED_MPS`], and the yaw rate below 1 m/s are the CTRV pass's.
+/// [`HEADING_MIN_SPEED_MPS`], and the yaw rate below 1 m/s are the CTRV pass's. Cost: a 10 s,
+/// 300-step track smooths in 5.8 ms against 1.9 ms for the CTRV pass alone
+/// (`cargo bench --bench tracking -- smooth_trajectory`, both measured on a loaded machine).
 fn smooth_offline(steps: &[super::TrackStep]) -> Vec<Estimate> {
     let mut est = rts_smooth(&most_likely_filter(steps).0);
     if steps.len() < 3 {
