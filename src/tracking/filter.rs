@@ -244,10 +244,17 @@ impl Estimate {
     /// (Gaussian, 2 dof, `ln(2 pi)` left out); `None` when the innovation covariance is
     /// singular.
     pub fn position_log_likelihood(&self, z: &Vector2<f64>, r: &Matrix2<f64>) -> Option<f64> {
-        let d2 = self.position_distance2(z, r);
-        let det = (self.position_cov() + r).determinant();
-        (d2.is_finite() && det > 0.0).then(|| -0.5 * (d2 + det.ln()))
+        innovation_log_likelihood(&(z - self.position()), &(self.position_cov() + r))
     }
+}
+
+/// Log-likelihood of a 2-D innovation `d` of covariance `s` (Gaussian, `ln(2 pi)` left out);
+/// `None` when `s` is singular or not positive definite.
+pub fn innovation_log_likelihood(d: &Vector2<f64>, s: &Matrix2<f64>) -> Option<f64> {
+    let det = s.determinant();
+    let si = s.try_inverse()?;
+    let d2 = (d.transpose() * si * d)[0];
+    (d2.is_finite() && det > 0.0).then(|| -0.5 * (d2 + det.ln()))
 }
 
 /// One step of a track for [`refilter`]: its time, the prediction's noise into it, and the

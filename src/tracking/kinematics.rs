@@ -237,30 +237,32 @@ fn smooth_offline(steps: &[super::TrackStep]) -> Vec<Estimate> {
     ] {
         p0[(i, i)] = var;
     }
+    // Everything but the noise level is the same at every grid point.
+    let mut inputs: Vec<CaStep> = steps
+        .iter()
+        .zip(&est)
+        .map(|(s, e)| CaStep {
+            time_s: s.time_s,
+            position: s.measurement.map(|m| (m.position, m.position_cov)),
+            // Across the heading the velocity is zero, to the heading's sigma times the speed
+            // (at least 0.5 m/s: standing, it says little).
+            heading: s
+                .measurement
+                .and_then(|m| m.heading)
+                .map(|(psi, sigma)| (psi, (e.x[V].abs().max(0.5) * sigma).powi(2))),
+            along: Vector2::new(e.x[PSI].cos(), e.x[PSI].sin()),
+            q_along: 0.0,
+            q_across: 0.0,
+        })
+        .collect();
     let mut best: Option<CaSmoothed> = None;
     for across in ACROSS_JERK_SCALES {
         for jerk in JERK_SCALES {
-            let inputs: Vec<CaStep> = steps
-                .iter()
-                .zip(&est)
-                .map(|(s, e)| {
-                    let (sa, sl) = (s.noise.sigma_accel, s.noise.sigma_lateral);
-                    let q_along = sa * sa * jerk;
-                    CaStep {
-                        time_s: s.time_s,
-                        position: s.measurement.map(|m| (m.position, m.position_cov)),
-                        // Across the heading the velocity is zero, to the heading's sigma
-                        // times the speed (at least 0.5 m/s: standing, it says little).
-                        heading: s
-                            .measurement
-                            .and_then(|m| m.heading)
-                            .map(|(psi, sigma)| (psi, (e.x[V].abs().max(0.5) * sigma).powi(2))),
-                        along: Vector2::new(e.x[PSI].cos(), e.x[PSI].sin()),
-                        q_along,
-                        q_across: q_along * (sl / sa).powi(2) * across,
-                    }
-                })
-                .collect();
+            for (c, s) in inputs.iter_mut().zip(steps) {
+                let (sa, sl) = (s.noise.sigma_accel, s.noise.sigma_lateral);
+                c.q_along = sa * sa * jerk;
+                c.q_across = c.q_along * (sl / sa).powi(2) * across;
+            }
             let r = linear_smooth((x0, p0), &inputs);
             if best
                 .as_ref()

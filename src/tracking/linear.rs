@@ -9,6 +9,7 @@
 //! pass), so the model stays linear and still knows that vehicles do not slide sideways. A
 //! box's heading is a linear pseudo-measurement: the velocity across it is zero.
 
+use super::filter::innovation_log_likelihood;
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
 pub type CaState = SVector<f64, 6>;
@@ -70,15 +71,16 @@ fn update<const M: usize>(
     h: &SMatrix<f64, M, 6>,
     innov: &SVector<f64, M>,
     r: &SMatrix<f64, M, M>,
-) -> Option<()> {
+) {
     let s = h * *p * h.transpose() + r;
-    let si = s.try_inverse()?;
+    let Some(si) = s.try_inverse() else {
+        return;
+    };
     let k = *p * h.transpose() * si;
     *x += k * innov;
     let ikh = CaCov::identity() - k * h;
     let np = ikh * *p * ikh.transpose() + k * r * k.transpose();
     *p = (np + np.transpose()) * 0.5;
-    Some(())
 }
 
 /// Filters `steps` from `initial` (the estimate at the first step, which is not measured
@@ -104,21 +106,16 @@ pub fn smooth(initial: (CaState, CaCov), steps: &[CaStep]) -> CaSmoothed {
             h[(0, 0)] = 1.0;
             h[(1, 1)] = 1.0;
             let innov = z - Vector2::new(x[0], x[1]);
-            let s = h * p * h.transpose() + r;
-            if let Some(si) = s.try_inverse() {
-                let det = s.determinant();
-                if det > 0.0 {
-                    log_likelihood += -0.5 * ((innov.transpose() * si * innov)[0] + det.ln());
-                }
-            }
-            let _ = update(&mut x, &mut p, &h, &innov, &r);
+            let s = p.fixed_view::<2, 2>(0, 0) + r;
+            log_likelihood += innovation_log_likelihood(&innov, &s).unwrap_or(0.0);
+            update(&mut x, &mut p, &h, &innov, &r);
         }
         if let Some((psi, var)) = w[1].heading {
             let mut h = SMatrix::<f64, 1, 6>::zeros();
             h[(0, 2)] = -psi.sin();
             h[(0, 3)] = psi.cos();
             let innov = nalgebra::Vector1::new(-(h * x)[0]);
-            let _ = update(&mut x, &mut p, &h, &innov, &nalgebra::Matrix1::new(var));
+            update(&mut x, &mut p, &h, &innov, &nalgebra::Matrix1::new(var));
         }
         filtered.push((x, p));
     }

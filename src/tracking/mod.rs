@@ -1288,27 +1288,33 @@ mod tracker_tests {
         tracker.finish()
     }
 
-    /// A car along x at `speed(t)` (m/s, integrated to `x(t)` by the caller), seen by camera 0
-    /// with 15 cm of seeded Gaussian position noise; returns the track and the RMS error of its
-    /// smoothed speeds between 1 s and 5 s, with the chosen noise scales and (the same
-    /// measurements smoothed at the live filter's noise) without.
-    fn noisy_car(x: &dyn Fn(f64) -> f64, speed: &dyn Fn(f64) -> f64) -> ([f64; 2], f64, f64) {
+    /// The one track of a car along x at `x(t)` over 6 s, seen by camera 0 with `sigma_m` of
+    /// Gaussian position noise (per axis, seeded by `seed`), its boxes saying so.
+    fn noisy_car_track(seed: u64, sigma_m: f64, x: &dyn Fn(f64) -> f64) -> Track {
         use rand::SeedableRng;
         use rand_distr::{Distribution, Normal};
-        let rng = std::cell::RefCell::new(rand::rngs::StdRng::seed_from_u64(7));
-        let normal = Normal::new(0.0, 0.15).unwrap();
-        let tracks = run(6.0, &|camera, t| {
+        let rng = std::cell::RefCell::new(rand::rngs::StdRng::seed_from_u64(seed));
+        let normal = Normal::new(0.0, sigma_m).unwrap();
+        let mut tracks = run(6.0, &|camera, t| {
             if camera != 0 {
                 return Vec::new();
             }
             let mut rng = rng.borrow_mut();
             let (dx, dy) = (normal.sample(&mut *rng), normal.sample(&mut *rng));
             let mut d = det(x(t) + dx, dy, CAR, RoadUserClass::Car, 0);
-            d.position_cov = Matrix2::identity() * 0.15f64.powi(2);
+            d.position_cov = Matrix2::identity() * sigma_m.powi(2);
             vec![d]
         });
         assert_eq!(tracks.len(), 1);
-        let track = &tracks[0];
+        tracks.remove(0)
+    }
+
+    /// A car along x at `speed(t)` (m/s, integrated to `x(t)` by the caller), seen by camera 0
+    /// with 15 cm of seeded Gaussian position noise; returns the track and the RMS error of its
+    /// smoothed speeds between 1 s and 5 s, with the chosen noise scales and (the same
+    /// measurements smoothed at the live filter's noise) without.
+    fn noisy_car(x: &dyn Fn(f64) -> f64, speed: &dyn Fn(f64) -> f64) -> ([f64; 2], f64, f64) {
+        let track = &noisy_car_track(7, 0.15, x);
         let (chosen, scales) = super::kinematics::most_likely_filter(&track.steps);
         let rms = |est: &[Estimate]| {
             let e: Vec<f64> = track
@@ -1407,23 +1413,9 @@ mod tracker_tests {
         // in the last second (seeds 1-5: 0.33 / 0.21 / 0.17 / 0.11 / 0.04 m/s off against its
         // 0.53 / 0.35 / 0.40 / 0.36 / 0.11; the first seconds alike, 0.01-0.33 against
         // 0.00-0.35).
-        use rand::SeedableRng;
-        use rand_distr::{Distribution, Normal};
         let (mut ours_last, mut ctrv_last) = (0.0, 0.0);
         for seed in 1..=5u64 {
-            let rng = std::cell::RefCell::new(rand::rngs::StdRng::seed_from_u64(seed));
-            let normal = Normal::new(0.0, 0.3).unwrap();
-            let tracks = run(6.0, &|camera, t| {
-                if camera != 0 {
-                    return Vec::new();
-                }
-                let mut rng = rng.borrow_mut();
-                let (dx, dy) = (normal.sample(&mut *rng), normal.sample(&mut *rng));
-                let mut d = det(5.0 * t + 0.75 * t * t + dx, dy, CAR, RoadUserClass::Car, 0);
-                d.position_cov = Matrix2::identity() * 0.3f64.powi(2);
-                vec![d]
-            });
-            assert_eq!(tracks.len(), 1);
+            let track = noisy_car_track(seed, 0.3, &|t| 5.0 * t + 0.75 * t * t);
             let truth = |s: f64| 5.0 + 1.5 * (s + 0.5);
             let errors = |samples: &[super::kinematics::SecondSample]| -> Vec<f64> {
                 samples
@@ -1431,9 +1423,9 @@ mod tracker_tests {
                     .map(|s| (s.speed_mps - truth(s.start_s)).abs())
                     .collect()
             };
-            let traj = super::kinematics::trajectory(&tracks[0], Smoothing::Rts).unwrap();
+            let traj = super::kinematics::trajectory(&track, Smoothing::Rts).unwrap();
             let ours = errors(&super::kinematics::one_second_speeds(&traj.points));
-            let steps = &tracks[0].steps;
+            let steps = &track.steps;
             let ctrv = filter::rts_smooth(&super::kinematics::most_likely_filter(steps).0);
             let velocities: Vec<(f64, Vector2<f64>)> = steps
                 .iter()
