@@ -428,6 +428,15 @@ fn centre_error_m(
 /// and its exact instance masks.
 fn every_third_frame(
     sim: &common::Simulated,
+    each: impl FnMut(usize, f64, &[roadtwin::masks::Instance]),
+) {
+    every_nth_frame(sim, 3, each)
+}
+
+/// Every `n`-th frame of each camera of a simulated scene, as [`every_third_frame`].
+fn every_nth_frame(
+    sim: &common::Simulated,
+    n: u32,
     mut each: impl FnMut(usize, f64, &[roadtwin::masks::Instance]),
 ) {
     use roadtwin::masks::files::CocoSource;
@@ -450,7 +459,7 @@ fn every_third_frame(
                     half_bgr: None,
                 })
                 .unwrap();
-            if f % 3 == 0 {
+            if f % n == 0 {
                 each(ci, cam.start_s + f as f64 / fps, &instances);
             }
         }
@@ -551,5 +560,179 @@ fn partly_hidden_vehicles_without_a_track_search_their_heading() {
         "searched {:.2} m vs traffic heading {:.2} m",
         mean(0),
         mean(1)
+    );
+}
+
+/// A partly hidden vehicle (its silhouette cut by a nearer road user or the image border)
+/// boxed with its own size, the median of its whole views' boxes (what its track knows,
+/// [`roadtwin::boxes::TrackHint`]), against the same silhouette boxed with its class's size
+/// prior, both at the truth's heading: the cut hides one end, and the class's prior lets the
+/// box end at the cut, so its centre moves as the cut moves. Seed 1 of both presets, 2 s: 84
+/// cut views of road users with 5 whole views agreeing on their length; length error 0.59 ->
+/// 0.28 m, the centre's offset from the truth moving 0.62 -> 0.48 m between cut views 0.2 s
+/// apart, the centre error itself 0.618 -> 0.615 m (the whole views' median is a few per cent
+/// short for a road user seen end-on, and a tight length slides some hidden-contact boxes
+/// along the view).
+///
+///     cargo test --release --test boxes own_size -- --nocapture
+#[test]
+fn partly_hidden_vehicles_boxed_with_their_own_size() {
+    use roadtwin::boxes::truth::{heading, size};
+    use roadtwin::boxes::{box_of_hinted, GroundHeight, TrackHint};
+    use roadtwin::domain::RoadUserClass;
+    use std::collections::HashMap;
+    let opts = BoxOptions::default();
+    let vehicle = |c: Option<RoadUserClass>| {
+        matches!(
+            c,
+            Some(RoadUserClass::Car | RoadUserClass::Bus | RoadUserClass::Truck)
+        )
+    };
+    // Per box: centre error and length error (m), with the class's prior and with its own size.
+    let mut errors: Vec<[f64; 4]> = Vec::new();
+    // Per road user, camera and preset, its cut views' centre offsets from the truth (class
+    // prior, own size), in frame order.
+    type Offsets = Vec<[[f64; 2]; 2]>;
+    let mut offsets: HashMap<(u32, usize, bool), Offsets> = HashMap::new();
+    for preset in [Preset::Intersection, Preset::Highway] {
+        let sim = common::Simulated::accuracy_scene("own-size", preset, 1, 2.0, 15.0);
+        let field = |x: f64, y: f64| sim.static_result.ground_height_in_crs(x, y);
+        let g = GroundHeight::Field(&field);
+        let hint = |h: f64, size_prior| TrackHint {
+            heading_rad: Some(h),
+            size_prior,
+        };
+        // First the whole views' sizes of each road user (every frame), then its cut views.
+        let mut whole: HashMap<u32, Vec<[f64; 3]>> = HashMap::new();
+        every_nth_frame(&sim, 1, |ci, t, instances| {
+            let cal = &sim.cals[ci].calibration;
+            for (i, inst) in instances.iter().enumerate() {
+                let Some((id, truth)) = inst
+                    .track_id
+                    .and_then(|id| Some((id, sim.truth.at(id, t)?)))
+                    .filter(|_| vehicle(inst.class))
+                else {
+                    continue;
+                };
+                let h = hint(heading(&truth), None);
+                if let Ok(b) = box_of_hinted(instances, i, cal, None, h, g, &opts) {
+                    if b.flags.is_empty() {
+                        let s = &b.ground_box;
+                        whole
+                            .entry(id.0)
+                            .or_default()
+                            .push([s.length_m, s.width_m, s.height_m]);
+                    }
+                }
+            }
+        });
+        every_third_frame(&sim, |ci, t, instances| {
+            let cal = &sim.cals[ci].calibration;
+            for (i, inst) in instances.iter().enumerate() {
+                let Some((id, truth)) = inst
+                    .track_id
+                    .and_then(|id| Some((id, sim.truth.at(id, t)?)))
+                    .filter(|_| vehicle(inst.class))
+                else {
+                    continue;
+                };
+                // As a track knows its size ([`roadtwin::tracking::Track::whole_size_m`]): the
+                // median of at least 5 whole views, agreeing on the length within 2 %.
+                let Some(sizes) = whole.get(&id.0).filter(|s| s.len() >= 5) else {
+                    continue;
+                };
+                let median = |k: usize| {
+                    let mut v: Vec<f64> = sizes.iter().map(|s| s[k]).collect();
+                    roadtwin::geometry::median(&mut v).unwrap()
+                };
+                let own_size = [0, 1, 2].map(median);
+                let mut dev: Vec<f64> = sizes.iter().map(|s| (s[0] - own_size[0]).abs()).collect();
+                if roadtwin::geometry::median(&mut dev).unwrap() > 0.02 * own_size[0] {
+                    continue;
+                }
+                let own = opts.known_size_prior(inst.class.unwrap(), own_size);
+                let psi = heading(&truth);
+                let Ok(class_prior) =
+                    box_of_hinted(instances, i, cal, None, hint(psi, None), g, &opts)
+                else {
+                    continue;
+                };
+                if !class_prior.silhouette_cut {
+                    continue;
+                }
+                let Ok(own_size) =
+                    box_of_hinted(instances, i, cal, None, hint(psi, Some(own)), g, &opts)
+                else {
+                    continue;
+                };
+                let length = size(&truth).0;
+                let off = |b: &roadtwin::boxes::RoadUserBox| {
+                    let c = b
+                        .footprint_world
+                        .iter()
+                        .fold([0.0, 0.0], |a, p| [a[0] + p[0] / 4.0, a[1] + p[1] / 4.0]);
+                    let tc = truth.center_xy();
+                    [c[0] - tc[0], c[1] - tc[1]]
+                };
+                offsets
+                    .entry((id.0, ci, preset == Preset::Highway))
+                    .or_default()
+                    .push([off(&class_prior), off(&own_size)]);
+                errors.push([
+                    centre_error_m(&class_prior, &truth),
+                    centre_error_m(&own_size, &truth),
+                    (class_prior.ground_box.length_m - length).abs(),
+                    (own_size.ground_box.length_m - length).abs(),
+                ]);
+            }
+        });
+    }
+    let n = errors.len();
+    let mean = |k: usize| errors.iter().map(|e| e[k]).sum::<f64>() / n.max(1) as f64;
+    // What a speed sees: how far the offset moves from one cut view to the next (3 frames).
+    let mut steps: Vec<[f64; 2]> = Vec::new();
+    for v in offsets.values() {
+        for w in v.windows(2) {
+            let d = |k: usize| (w[1][k][0] - w[0][k][0]).hypot(w[1][k][1] - w[0][k][1]);
+            steps.push([d(0), d(1)]);
+        }
+    }
+    let step = |k: usize| steps.iter().map(|s| s[k]).sum::<f64>() / steps.len().max(1) as f64;
+    println!(
+        "partly hidden vehicles with whole views: {n} boxes; footprint centre error {:.3} m with the class's size prior, {:.3} m with their own size; length error {:.3} m / {:.3} m; centre offset's change between cut views 0.2 s apart {:.3} m / {:.3} m (n {})",
+        mean(0),
+        mean(1),
+        mean(2),
+        mean(3),
+        step(0),
+        step(1),
+        steps.len()
+    );
+    assert!(n >= 30, "too few partly hidden vehicles: {n}");
+    assert!(
+        steps.len() >= 30,
+        "too few consecutive cut views: {}",
+        steps.len()
+    );
+    // The length is what the cut hides, and what the own size gives back; the centre then
+    // stays put as the cut moves, though on average it stands no nearer (the whole views'
+    // median is itself a few per cent short for road users seen end-on).
+    assert!(
+        mean(3) < 0.7 * mean(2),
+        "length error with own size {:.3} m vs class prior {:.3} m",
+        mean(3),
+        mean(2)
+    );
+    assert!(
+        step(1) < 0.9 * step(0),
+        "centre offset's change with own size {:.3} m vs class prior {:.3} m",
+        step(1),
+        step(0)
+    );
+    assert!(
+        mean(1) < 1.05 * mean(0),
+        "centre error with own size {:.3} m vs class prior {:.3} m",
+        mean(1),
+        mean(0)
     );
 }

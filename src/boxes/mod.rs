@@ -240,6 +240,18 @@ pub struct BoxOptions {
     /// hidden where nothing was cut keeps its measured height (0.1 m gave the tracking test
     /// 8 identity switches against 3, 0.2 m MOTA 87.3 against 87.5 %).
     pub partial_height_sigma_m: f64,
+    /// The size prior of a partly hidden silhouette whose road user's size is known (its
+    /// track's whole views, [`BoxOptions::known_size_prior`]): sigma of the length as a
+    /// fraction of it, of the width and of the height (m). A cut silhouette does not show the
+    /// hidden end, and the class's prior (trucks 7.75 +- 2 m) lets the box end where the cut
+    /// is: a truck half hidden behind a car was boxed 6.7 to 8.5 m long frame by frame, its
+    /// centre moving 1.5 m along its track. The road user's own size is the better prior.
+    /// 5 % of the length: on the tracking test (seeds 1-3) the 1-second speeds' RMSE 0.53 ->
+    /// 0.499 km/h (`cargo test --release --test tracking -- --nocapture`; seeds 4-6 unchanged,
+    /// 0.620); 10 % gave 0.509 where 5 % gave 0.504 on a first version of this change.
+    pub known_length_sigma_rel: f64,
+    pub known_width_sigma_m: f64,
+    pub known_height_sigma_m: f64,
 }
 
 impl Default for BoxOptions {
@@ -257,6 +269,9 @@ impl Default for BoxOptions {
             search_outline_rel: 0.02,
             field_plane_tolerance_m: 0.05,
             partial_height_sigma_m: 0.3,
+            known_length_sigma_rel: 0.05,
+            known_width_sigma_m: 0.1,
+            known_height_sigma_m: 0.2,
         }
     }
 }
@@ -280,6 +295,22 @@ impl BoxOptions {
             prior.sigma_m[2] = prior.sigma_m[2].min(self.partial_height_sigma_m);
         }
         Some(prior)
+    }
+
+    /// The size prior of a road user of class `class` whose rectified size (length, width,
+    /// height; what [`RoadUserBox::ground_box`] measures, e.g. its track's median) is
+    /// `size_m`: the construction fits the box before rectification, so the length and width
+    /// are divided by the class's scales; sigmas as `known_*` set them.
+    pub fn known_size_prior(&self, class: RoadUserClass, size_m: [f64; 3]) -> SizePrior {
+        let sc = self.scales[class.index()];
+        SizePrior {
+            mean_m: [size_m[0] / sc.length, size_m[1] / sc.width, size_m[2]],
+            sigma_m: [
+                self.known_length_sigma_rel * size_m[0],
+                self.known_width_sigma_m,
+                self.known_height_sigma_m,
+            ],
+        }
     }
 
     /// These options with the scene's `[boxes.scales]` (from `roadtwin fit-scales`) in place of
@@ -337,6 +368,9 @@ pub struct RoadUserBox {
     /// image border): where the road user meets the ground is not seen, and the box's position
     /// along the view comes from its size prior (its height, mostly).
     pub ground_contact_hidden: bool,
+    /// A vertex of the silhouette hull is hidden (cut by a nearer road user, a structure or
+    /// the image border): the tangent lines through it are one-sided.
+    pub silhouette_cut: bool,
     /// The size prior the box was fitted with ([`BoxOptions::prior_of`]: a partly hidden
     /// silhouette of known class takes the partial-view one); what places a box whose ground
     /// contact is hidden.
@@ -579,6 +613,18 @@ fn ray_ground_z(
     None
 }
 
+/// What the road user's track tells the box stage (see [`box_of_hinted`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TrackHint {
+    /// The road user's heading in the calibration's frame.
+    pub heading_rad: Option<f64>,
+    /// Its own size prior ([`BoxOptions::known_size_prior`]), used in place of the class's when
+    /// the silhouette is partly hidden and its class is known; a whole silhouette measures its
+    /// size itself (feeding the track's size back into whole views would let a track's error
+    /// confirm itself).
+    pub size_prior: Option<SizePrior>,
+}
+
 /// The box of instance `index` of a frame's `instances`. `heading_rad` is the road user's own
 /// heading (from its track) in the calibration's frame, else the traffic direction is used.
 /// `ground` gives the height of the ground under the road user: a pedestrian on a sidewalk
@@ -593,11 +639,28 @@ pub fn box_of(
     ground: GroundHeight,
     opts: &BoxOptions,
 ) -> Result<RoadUserBox, BoxError> {
+    let hint = TrackHint {
+        heading_rad,
+        size_prior: None,
+    };
+    box_of_hinted(instances, index, cal, scenery, hint, ground, opts)
+}
+
+/// [`box_of`] with what the road user's track knows: its heading and its size.
+pub fn box_of_hinted(
+    instances: &[Instance],
+    index: usize,
+    cal: &Calibration,
+    scenery: Option<&Scenery>,
+    hint: TrackHint,
+    ground: GroundHeight,
+    opts: &BoxOptions,
+) -> Result<RoadUserBox, BoxError> {
     let inst = &instances[index];
     let occluders = nearer_touching(instances, index);
     let (hull, hidden, by_scenery) =
         silhouette_cut(inst, &occluders, scenery, cal).ok_or(BoxError::TooFewPoints)?;
-    let mut b = box_from_hull(&hull, &hidden, inst.class, cal, heading_rad, ground, opts)?;
+    let mut b = box_from_hull_hinted(&hull, &hidden, inst.class, cal, hint, ground, opts)?;
     let (w, h) = (
         cal.camera.intrinsics.width_px,
         cal.camera.intrinsics.height_px,
@@ -626,6 +689,24 @@ pub fn box_from_hull(
     ground: GroundHeight,
     opts: &BoxOptions,
 ) -> Result<RoadUserBox, BoxError> {
+    let hint = TrackHint {
+        heading_rad,
+        size_prior: None,
+    };
+    box_from_hull_hinted(hull, hidden, given_class, cal, hint, ground, opts)
+}
+
+/// [`box_from_hull`] with the track's hint ([`TrackHint`]).
+pub fn box_from_hull_hinted(
+    hull: &[Vector2<f64>],
+    hidden: &[bool],
+    given_class: Option<RoadUserClass>,
+    cal: &Calibration,
+    hint: TrackHint,
+    ground: GroundHeight,
+    opts: &BoxOptions,
+) -> Result<RoadUserBox, BoxError> {
+    let heading_rad = hint.heading_rad;
     let heading = heading_rad.unwrap_or(cal.traffic_heading_rad);
     let cam = cal.camera.center_in_world();
     let cam_xy = Vector2::new(cam.x, cam.y);
@@ -657,10 +738,11 @@ pub fn box_from_hull(
     // prior is loose (the silhouette measures it when whole) take `partial_height_sigma_m`,
     // when the class is known (a class guessed from the cut silhouette's own size is no
     // evidence for a person's height: on the background model's blobs this gave the demo
-    // MOTA -8.2 % against -4.2 %). Only the given class's model is fitted then.
+    // MOTA -8.2 % against -4.2 %). Only the given class's model is fitted then, with the road
+    // user's own size when its track knows it.
     let partial_model: Option<BoxModel> =
         given_class.filter(|_| sil.any_hidden()).map(|c| BoxModel {
-            prior: opts.prior_of(c, true),
+            prior: hint.size_prior.or_else(|| opts.prior_of(c, true)),
             ..opts.models[c.index()].clone()
         });
     let model_of = |class: Option<RoadUserClass>| match (class, &partial_model) {
@@ -817,7 +899,15 @@ pub fn box_from_hull(
         outline_px,
         heading_searched: searched,
         ground_contact_hidden: !low_visible,
-        prior: model.prior,
+        silhouette_cut: sil.any_hidden(),
+        // The class's (partial-view) prior even when the track's size was fitted: what the
+        // box's size is judged by ([`RoadUserBox::size_misfit_sigma`]) and what places a box
+        // whose ground contact is hidden.
+        prior: if hint.size_prior.is_some() && partial_model.is_some() {
+            opts.prior_of(class, true)
+        } else {
+            model.prior
+        },
         flags,
     })
 }
@@ -845,6 +935,28 @@ mod tests {
     }
 
     #[test]
+    fn a_known_size_is_the_prior_of_the_box_that_rectifies_to_it() {
+        let opts = BoxOptions::default();
+        for class in RoadUserClass::ALL {
+            let size_m = [7.1, 2.4, 3.2];
+            let p = opts.known_size_prior(class, size_m);
+            let fitted = GroundBox {
+                center: Vector2::zeros(),
+                heading_rad: 0.3,
+                length_m: p.mean_m[0],
+                width_m: p.mean_m[1],
+                height_m: p.mean_m[2],
+            };
+            let r = rectify(&fitted, opts.scales[class.index()]);
+            assert!((r.length_m - 7.1).abs() < 1e-12, "{class:?} {}", r.length_m);
+            assert!((r.width_m - 2.4).abs() < 1e-12, "{class:?} {}", r.width_m);
+            assert_eq!(r.height_m, 3.2);
+            assert!((p.sigma_m[0] - 0.05 * 7.1).abs() < 1e-12);
+            assert_eq!(p.sigma_m[1..], [0.1, 0.2]);
+        }
+    }
+
+    #[test]
     fn a_box_measures_its_size_against_its_prior_in_sigmas() {
         let g = |length_m, width_m, height_m| GroundBox {
             center: Vector2::zeros(),
@@ -863,6 +975,7 @@ mod tests {
             outline_px: 0.0,
             heading_searched: false,
             ground_contact_hidden: false,
+            silhouette_cut: false,
             prior: default_prior(RoadUserClass::Car),
             flags: Vec::new(),
         };

@@ -444,6 +444,15 @@ impl Track {
         self.size_median
     }
 
+    /// The track's size when its whole views measure it: at least [`ANCHOR_MIN_WHOLE_VIEWS`]
+    /// of them, agreeing on their length ([`whole_lengths_agree`]; a looser 5 % gave the
+    /// tracking test's speeds 0.515 km/h against 0.504, on a first version of the hint). What the box stage fits a partly
+    /// hidden silhouette of the road user with ([`crate::boxes::TrackHint`]).
+    pub fn whole_size_m(&self) -> Option<[f64; 3]> {
+        (self.sizes.len() >= ANCHOR_MIN_WHOLE_VIEWS && whole_lengths_agree(self))
+            .then_some(self.size_median)
+    }
+
     /// A detection's size, among the trusted ones when its silhouette was whole.
     fn add_size(&mut self, det: &Detection) {
         let v = if det.quality == DetectionQuality::Clean {

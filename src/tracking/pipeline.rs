@@ -5,7 +5,10 @@ use super::kinematics::{trajectory, Smoothing, Trajectory};
 use super::{
     position_covariance, Assignment, Detection, DetectionQuality, Tracker, TrackerOptions,
 };
-use crate::boxes::{box_of, BoxFlag, BoxOptions, ClassSource, GroundHeight, RoadUserBox, Scenery};
+use crate::boxes::{
+    box_of, box_of_hinted, BoxFlag, BoxOptions, ClassSource, GroundHeight, RoadUserBox, Scenery,
+    TrackHint,
+};
 use crate::calibration::Calibration;
 use crate::domain::RoadUserClass;
 use crate::masks::{FrameRef, Instance, MaskError, MaskSource};
@@ -99,28 +102,60 @@ fn is_poor(b: &RoadUserBox) -> bool {
     b.flags.iter().any(|f| matches!(f, BoxFlag::PoorFit { .. }))
 }
 
-/// The heading the box stage should use for an instance: that of the confirmed track
+/// A confirmed track where it is predicted at a frame's time (state only, no covariance).
+struct PredictedTrack {
+    centre: Vector2<f64>,
+    half_length_m: f64,
+    /// When it moves at least [`HINT_MIN_SPEED_MPS`].
+    heading_rad: Option<f64>,
+    /// Its size when its whole views measure it ([`super::Track::whole_size_m`]).
+    whole_size_m: Option<[f64; 3]>,
+    class: RoadUserClass,
+}
+
+/// What the box stage should know of an instance's road user, from the confirmed track
 /// predicted nearest to where the instance's lowest pixel meets the ground (within
-/// [`HINT_MAX_DISTANCE_M`] of its footprint's near end), when it moves. `tracks` as
+/// [`HINT_MAX_DISTANCE_M`] of its footprint's near end): its heading, when it moves, and its
+/// size, when its whole views measure it and the instance's class is the track's (a partly
+/// hidden silhouette is fitted with it, [`crate::boxes::TrackHint`]). `tracks` as
 /// [`DynamicStage::predicted_tracks`] gives them.
-fn heading_hint(
+fn track_hint(
     cal: &Calibration,
     inst: &Instance,
-    tracks: &[(Vector2<f64>, f64, Option<f64>)],
-) -> Option<f64> {
+    tracks: &[PredictedTrack],
+    opts: &BoxOptions,
+) -> TrackHint {
+    let Some(t) = nearest_track(cal, inst, tracks) else {
+        return TrackHint::default();
+    };
+    TrackHint {
+        heading_rad: t.heading_rad,
+        size_prior: t
+            .whole_size_m
+            .filter(|_| inst.class == Some(t.class))
+            .map(|s| opts.known_size_prior(t.class, s)),
+    }
+}
+
+/// The track of [`track_hint`].
+fn nearest_track<'t>(
+    cal: &Calibration,
+    inst: &Instance,
+    tracks: &'t [PredictedTrack],
+) -> Option<&'t PredictedTrack> {
     let bb = inst.bbox();
     let px = Vector2::new((bb.x0 + bb.x1) as f64 / 2.0, bb.y1 as f64);
     let g = cal.ground_from_ideal_px(cal.camera.intrinsics.ideal_from_px(px).ok()?)?;
     let ground = Vector2::new(g.x + cal.world_offset.x, g.y + cal.world_offset.y);
-    let mut best: Option<(f64, Option<f64>)> = None;
-    for (centre, half_length, heading) in tracks {
+    let mut best: Option<(f64, &PredictedTrack)> = None;
+    for t in tracks {
         // The lowest pixel is the near end of the footprint: allow half the length.
-        let d = (centre - ground).norm() - half_length;
+        let d = (t.centre - ground).norm() - t.half_length_m;
         if d < HINT_MAX_DISTANCE_M && best.is_none_or(|(bd, _)| d < bd) {
-            best = Some((d, *heading));
+            best = Some((d, t));
         }
     }
-    best.and_then(|(_, h)| h)
+    best.map(|(_, t)| t)
 }
 
 /// One camera frame through the dynamic stage.
@@ -158,6 +193,8 @@ pub struct BoxStats {
     pub fits: u64,
     /// ... of them with a track's heading.
     pub hinted: u64,
+    /// ... of them partly hidden and fitted with their track's size.
+    pub size_hinted: u64,
     /// ... fitted again without it (the hint did not explain the silhouette).
     pub refits: u64,
     /// ... fitted again without it because the hint gave a size implausible for the class
@@ -199,9 +236,8 @@ impl<'a> DynamicStage<'a> {
         self
     }
 
-    /// Where the confirmed tracks are predicted at `time_s` (state only, no covariance), for
-    /// [`heading_hint`]: centre, half length, heading when moving.
-    fn predicted_tracks(&self, time_s: f64) -> Vec<(Vector2<f64>, f64, Option<f64>)> {
+    /// Where the confirmed tracks are predicted at `time_s`, for [`track_hint`].
+    fn predicted_tracks(&self, time_s: f64) -> Vec<PredictedTrack> {
         self.tracker
             .live()
             .iter()
@@ -209,11 +245,13 @@ impl<'a> DynamicStage<'a> {
             .map(|t| {
                 let (x, _) = super::filter::transition(&t.estimate.x, time_s - t.last_time_s);
                 let moving = x[super::filter::V] >= HINT_MIN_SPEED_MPS;
-                (
-                    Vector2::new(x[super::filter::X], x[super::filter::Y]),
-                    t.size_m()[0] / 2.0,
-                    moving.then_some(x[super::filter::PSI]),
-                )
+                PredictedTrack {
+                    centre: Vector2::new(x[super::filter::X], x[super::filter::Y]),
+                    half_length_m: t.size_m()[0] / 2.0,
+                    heading_rad: moving.then_some(x[super::filter::PSI]),
+                    whole_size_m: t.whole_size_m(),
+                    class: t.class(),
+                }
             })
             .collect()
     }
@@ -232,20 +270,24 @@ impl<'a> DynamicStage<'a> {
         let mut boxes = Vec::with_capacity(instances.len());
         let mut dets = Vec::with_capacity(instances.len());
         for i in 0..instances.len() {
-            let heading = heading_hint(cal, &instances[i], &tracks);
-            let mut b = box_of(
+            let hint = track_hint(cal, &instances[i], &tracks, &self.box_options);
+            let heading = hint.heading_rad;
+            let mut b = box_of_hinted(
                 instances,
                 i,
                 cal,
                 scenery,
-                heading,
+                hint,
                 self.ground,
                 &self.box_options,
             );
             self.stats.fits += 1;
             self.stats.hinted += heading.is_some() as u64;
+            self.stats.size_hinted +=
+                (hint.size_prior.is_some() && b.as_ref().is_ok_and(|b| b.silhouette_cut)) as u64;
             // A hint that does not explain the silhouette (a wrong neighbour's track, a road
-            // user turning on the spot) gives way to the box stage's own heading. One that
+            // user turning on the spot) gives way to the box stage's own heading (and size
+            // prior: the track may be another road user's). One that
             // explains it with a size implausible for the class is checked against it: the
             // box nearer the class's size prior is kept.
             let hinted_misfit = b
