@@ -433,6 +433,37 @@ fn every_third_frame(
     every_nth_frame(sim, 3, each)
 }
 
+/// Every vehicle (car, bus, truck) instance with a truth in every `n`-th frame of each camera of
+/// a simulated scene: the camera's index, the frame's instances, the vehicle's index among
+/// them, its road user and its truth at the frame's time.
+fn each_vehicle(
+    sim: &common::Simulated,
+    n: u32,
+    mut each: impl FnMut(
+        usize,
+        &[roadtwin::masks::Instance],
+        usize,
+        roadtwin::domain::TrackId,
+        roadtwin::domain::FootprintSample,
+    ),
+) {
+    use roadtwin::domain::RoadUserClass;
+    every_nth_frame(sim, n, |ci, t, instances| {
+        for (i, inst) in instances.iter().enumerate() {
+            let vehicle = matches!(
+                inst.class,
+                Some(RoadUserClass::Car | RoadUserClass::Bus | RoadUserClass::Truck)
+            );
+            let Some(id) = inst.track_id.filter(|_| vehicle) else {
+                continue;
+            };
+            if let Some(truth) = sim.truth.at(id, t) {
+                each(ci, instances, i, id, truth);
+            }
+        }
+    });
+}
+
 /// Every `n`-th frame of each camera of a simulated scene, as [`every_third_frame`].
 fn every_nth_frame(
     sim: &common::Simulated,
@@ -579,15 +610,8 @@ fn partly_hidden_vehicles_without_a_track_search_their_heading() {
 fn partly_hidden_vehicles_boxed_with_their_own_size() {
     use roadtwin::boxes::truth::{heading, size};
     use roadtwin::boxes::{box_of_hinted, GroundHeight, TrackHint};
-    use roadtwin::domain::RoadUserClass;
     use std::collections::HashMap;
     let opts = BoxOptions::default();
-    let vehicle = |c: Option<RoadUserClass>| {
-        matches!(
-            c,
-            Some(RoadUserClass::Car | RoadUserClass::Bus | RoadUserClass::Truck)
-        )
-    };
     // Per box: centre error and length error (m), with the class's prior and with its own size.
     let mut errors: Vec<[f64; 4]> = Vec::new();
     // Per road user, camera and preset, its cut views' centre offsets from the truth (class
@@ -604,87 +628,69 @@ fn partly_hidden_vehicles_boxed_with_their_own_size() {
         };
         // First the whole views' sizes of each road user (every frame), then its cut views.
         let mut whole: HashMap<u32, Vec<[f64; 3]>> = HashMap::new();
-        every_nth_frame(&sim, 1, |ci, t, instances| {
+        each_vehicle(&sim, 1, |ci, instances, i, id, truth| {
             let cal = &sim.cals[ci].calibration;
-            for (i, inst) in instances.iter().enumerate() {
-                let Some((id, truth)) = inst
-                    .track_id
-                    .and_then(|id| Some((id, sim.truth.at(id, t)?)))
-                    .filter(|_| vehicle(inst.class))
-                else {
-                    continue;
-                };
-                let h = hint(heading(&truth), None);
-                if let Ok(b) = box_of_hinted(instances, i, cal, None, h, g, &opts) {
-                    if b.flags.is_empty() {
-                        let s = &b.ground_box;
-                        whole
-                            .entry(id.0)
-                            .or_default()
-                            .push([s.length_m, s.width_m, s.height_m]);
-                    }
+            let h = hint(heading(&truth), None);
+            if let Ok(b) = box_of_hinted(instances, i, cal, None, h, g, &opts) {
+                if b.flags.is_empty() {
+                    let s = &b.ground_box;
+                    whole
+                        .entry(id.0)
+                        .or_default()
+                        .push([s.length_m, s.width_m, s.height_m]);
                 }
             }
         });
-        every_third_frame(&sim, |ci, t, instances| {
+        each_vehicle(&sim, 3, |ci, instances, i, id, truth| {
             let cal = &sim.cals[ci].calibration;
-            for (i, inst) in instances.iter().enumerate() {
-                let Some((id, truth)) = inst
-                    .track_id
-                    .and_then(|id| Some((id, sim.truth.at(id, t)?)))
-                    .filter(|_| vehicle(inst.class))
-                else {
-                    continue;
-                };
-                // As a track knows its size ([`roadtwin::tracking::Track::whole_size_m`]): the
-                // median of at least 5 whole views, agreeing on the length within 2 %.
-                let Some(sizes) = whole.get(&id.0).filter(|s| s.len() >= 5) else {
-                    continue;
-                };
-                let median = |k: usize| {
-                    let mut v: Vec<f64> = sizes.iter().map(|s| s[k]).collect();
-                    roadtwin::geometry::median(&mut v).unwrap()
-                };
-                let own_size = [0, 1, 2].map(median);
-                let mut dev: Vec<f64> = sizes.iter().map(|s| (s[0] - own_size[0]).abs()).collect();
-                if roadtwin::geometry::median(&mut dev).unwrap() > 0.02 * own_size[0] {
-                    continue;
-                }
-                let own = opts.known_size_prior(inst.class.unwrap(), own_size);
-                let psi = heading(&truth);
-                let Ok(class_prior) =
-                    box_of_hinted(instances, i, cal, None, hint(psi, None), g, &opts)
-                else {
-                    continue;
-                };
-                if !class_prior.silhouette_cut {
-                    continue;
-                }
-                let Ok(own_size) =
-                    box_of_hinted(instances, i, cal, None, hint(psi, Some(own)), g, &opts)
-                else {
-                    continue;
-                };
-                let length = size(&truth).0;
-                let off = |b: &roadtwin::boxes::RoadUserBox| {
-                    let c = b
-                        .footprint_world
-                        .iter()
-                        .fold([0.0, 0.0], |a, p| [a[0] + p[0] / 4.0, a[1] + p[1] / 4.0]);
-                    let tc = truth.center_xy();
-                    [c[0] - tc[0], c[1] - tc[1]]
-                };
-                offsets
-                    .entry((id.0, ci, preset == Preset::Highway))
-                    .or_default()
-                    .push([off(&class_prior), off(&own_size)]);
-                errors.push([
-                    centre_error_m(&class_prior, &truth),
-                    centre_error_m(&own_size, &truth),
-                    (class_prior.ground_box.length_m - length).abs(),
-                    (own_size.ground_box.length_m - length).abs(),
-                ]);
+            let inst = &instances[i];
+            // As a track knows its size ([`roadtwin::tracking::Track::whole_size_m`]): the
+            // median of at least 5 whole views, agreeing on the length within 2 %.
+            let Some(sizes) = whole.get(&id.0).filter(|s| s.len() >= 5) else {
+                return;
+            };
+            let median = |k: usize| {
+                let mut v: Vec<f64> = sizes.iter().map(|s| s[k]).collect();
+                roadtwin::geometry::median(&mut v).unwrap()
+            };
+            let own_size = [0, 1, 2].map(median);
+            let mut dev: Vec<f64> = sizes.iter().map(|s| (s[0] - own_size[0]).abs()).collect();
+            if roadtwin::geometry::median(&mut dev).unwrap() > 0.02 * own_size[0] {
+                return;
             }
+            let own = opts.known_size_prior(inst.class.unwrap(), own_size);
+            let psi = heading(&truth);
+            let Ok(class_prior) = box_of_hinted(instances, i, cal, None, hint(psi, None), g, &opts)
+            else {
+                return;
+            };
+            if !class_prior.silhouette_cut {
+                return;
+            }
+            let Ok(own_size) =
+                box_of_hinted(instances, i, cal, None, hint(psi, Some(own)), g, &opts)
+            else {
+                return;
+            };
+            let length = size(&truth).0;
+            let off = |b: &roadtwin::boxes::RoadUserBox| {
+                let c = b
+                    .footprint_world
+                    .iter()
+                    .fold([0.0, 0.0], |a, p| [a[0] + p[0] / 4.0, a[1] + p[1] / 4.0]);
+                let tc = truth.center_xy();
+                [c[0] - tc[0], c[1] - tc[1]]
+            };
+            offsets
+                .entry((id.0, ci, preset == Preset::Highway))
+                .or_default()
+                .push([off(&class_prior), off(&own_size)]);
+            errors.push([
+                centre_error_m(&class_prior, &truth),
+                centre_error_m(&own_size, &truth),
+                (class_prior.ground_box.length_m - length).abs(),
+                (own_size.ground_box.length_m - length).abs(),
+            ]);
         });
     }
     let n = errors.len();
