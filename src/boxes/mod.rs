@@ -244,11 +244,13 @@ pub struct BoxOptions {
     /// track's whole views, [`BoxOptions::known_size_prior`]): sigma of the length as a
     /// fraction of it, of the width and of the height (m). A cut silhouette does not show the
     /// hidden end, and the class's prior (trucks 7.75 +- 2 m) lets the box end where the cut
-    /// is: a truck half hidden behind a car was boxed 6.7 to 8.5 m long frame by frame, its
-    /// centre moving 1.5 m along its track. The road user's own size is the better prior.
+    /// is, so its centre moves as the cut moves. The road user's own size is the better prior
+    /// (`cargo test --release --test boxes own_size -- --nocapture`: the length error of cut
+    /// views 0.59 -> 0.28 m, their centre's offset moving 0.62 -> 0.48 m from view to view).
     /// 5 % of the length: on the tracking test (seeds 1-3) the 1-second speeds' RMSE 0.53 ->
-    /// 0.499 km/h (`cargo test --release --test tracking -- --nocapture`; seeds 4-6 unchanged,
-    /// 0.620); 10 % gave 0.509 where 5 % gave 0.504 on a first version of this change.
+    /// 0.499 km/h, highway seed 1 0.75 -> 0.57 (`cargo test --release --test tracking --
+    /// --nocapture`; seeds 4-6 unchanged, 0.620); 10 % gave 0.509 where 5 % gave 0.504 on a
+    /// first version of this change.
     pub known_length_sigma_rel: f64,
     pub known_width_sigma_m: f64,
     pub known_height_sigma_m: f64,
