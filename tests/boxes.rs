@@ -601,9 +601,9 @@ fn partly_hidden_vehicles_without_a_track_search_their_heading() {
 /// box end at the cut, so its centre moves as the cut moves. Seed 1 of both presets, 2 s: 84
 /// cut views of road users with 5 whole views agreeing on their length; length error 0.59 ->
 /// 0.28 m, the centre's offset from the truth moving 0.62 -> 0.48 m between cut views 0.2 s
-/// apart, the centre error itself 0.618 -> 0.615 m (the whole views' median is a few per cent
-/// short for a road user seen end-on, and a tight length slides some hidden-contact boxes
-/// along the view).
+/// apart, the centre error itself 0.618 -> 0.615 m (the whole views' median can itself be
+/// several per cent off, and a tight length slides some hidden-contact boxes along the
+/// view).
 ///
 ///     cargo test --release --test boxes own_size -- --nocapture
 #[test]
@@ -722,7 +722,8 @@ fn partly_hidden_vehicles_boxed_with_their_own_size() {
     );
     // The length is what the cut hides, and what the own size gives back; the centre then
     // stays put as the cut moves, though on average it stands no nearer (the whole views'
-    // median is itself a few per cent short for road users seen end-on).
+    // median can itself be several per cent off, a car's 4.03 m against 4.42, and a tight
+    // length slides some boxes with a hidden ground contact along the view).
     assert!(
         mean(3) < 0.7 * mean(2),
         "length error with own size {:.3} m vs class prior {:.3} m",
