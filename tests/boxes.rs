@@ -508,63 +508,50 @@ fn every_nth_frame(
 fn partly_hidden_vehicles_without_a_track_search_their_heading() {
     use roadtwin::boxes::truth::heading;
     use roadtwin::boxes::{box_of, BoxFlag, GroundHeight};
-    use roadtwin::domain::RoadUserClass;
     let opts = BoxOptions::default();
     // Per box: (searched, centre error searched, at the traffic heading, heading error, deg).
     let mut boxes: Vec<(bool, f64, f64, f64)> = Vec::new();
     for preset in [Preset::Intersection, Preset::Highway] {
         let sim = common::Simulated::accuracy_scene("hidden-heading", preset, 1, 2.0, 15.0);
         let field = |x: f64, y: f64| sim.static_result.ground_height_in_crs(x, y);
-        every_third_frame(&sim, |ci, t, instances| {
+        each_vehicle(&sim, 3, |ci, instances, i, _, truth| {
             let cal = &sim.cals[ci].calibration;
-            for (i, inst) in instances.iter().enumerate() {
-                let vehicle = matches!(
-                    inst.class,
-                    Some(RoadUserClass::Car | RoadUserClass::Bus | RoadUserClass::Truck)
-                );
-                if !vehicle {
-                    continue;
-                }
-                let Some(truth) = inst.track_id.and_then(|id| sim.truth.at(id, t)) else {
-                    continue;
-                };
-                let g = GroundHeight::Field(&field);
-                let Ok(free) = box_of(instances, i, cal, None, None, g, &opts) else {
-                    continue;
-                };
-                if !free.flags.contains(&BoxFlag::Occluded) {
-                    continue;
-                }
-                let Ok(fixed) = box_of(
-                    instances,
-                    i,
-                    cal,
-                    None,
-                    Some(cal.traffic_heading_rad),
-                    g,
-                    &opts,
-                ) else {
-                    continue;
-                };
-                let fixed = match box_of(
-                    instances,
-                    i,
-                    cal,
-                    None,
-                    Some(cal.traffic_heading_rad + std::f64::consts::PI),
-                    g,
-                    &opts,
-                ) {
-                    Ok(b) if b.outline_px < fixed.outline_px => b,
-                    _ => fixed,
-                };
-                let err = |b: &roadtwin::boxes::RoadUserBox| centre_error_m(b, &truth);
-                // As an axis: a box seen from one side cannot tell front from back.
-                let d = (free.ground_box.heading_rad - heading(&truth))
-                    .rem_euclid(std::f64::consts::PI);
-                let d_deg = d.min(std::f64::consts::PI - d).to_degrees();
-                boxes.push((free.heading_searched, err(&free), err(&fixed), d_deg));
+            let g = GroundHeight::Field(&field);
+            let Ok(free) = box_of(instances, i, cal, None, None, g, &opts) else {
+                return;
+            };
+            if !free.flags.contains(&BoxFlag::Occluded) {
+                return;
             }
+            let Ok(fixed) = box_of(
+                instances,
+                i,
+                cal,
+                None,
+                Some(cal.traffic_heading_rad),
+                g,
+                &opts,
+            ) else {
+                return;
+            };
+            let fixed = match box_of(
+                instances,
+                i,
+                cal,
+                None,
+                Some(cal.traffic_heading_rad + std::f64::consts::PI),
+                g,
+                &opts,
+            ) {
+                Ok(b) if b.outline_px < fixed.outline_px => b,
+                _ => fixed,
+            };
+            let err = |b: &roadtwin::boxes::RoadUserBox| centre_error_m(b, &truth);
+            // As an axis: a box seen from one side cannot tell front from back.
+            let d =
+                (free.ground_box.heading_rad - heading(&truth)).rem_euclid(std::f64::consts::PI);
+            let d_deg = d.min(std::f64::consts::PI - d).to_degrees();
+            boxes.push((free.heading_searched, err(&free), err(&fixed), d_deg));
         });
     }
     let n = boxes.len();

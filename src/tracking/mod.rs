@@ -446,8 +446,9 @@ impl Track {
 
     /// The track's size when its whole views measure it: at least [`ANCHOR_MIN_WHOLE_VIEWS`]
     /// of them, agreeing on their length ([`whole_lengths_agree`]; a looser 5 % gave the
-    /// tracking test's speeds 0.515 km/h against 0.504, on a first version of the hint). What the box stage fits a partly
-    /// hidden silhouette of the road user with ([`crate::boxes::TrackHint`]).
+    /// tracking test's speeds 0.515 km/h against 0.504, on a first version of the hint). The
+    /// length whole views are re-centred on ([`anchored_center`]) and the size the box stage
+    /// fits a partly hidden silhouette of the road user with ([`crate::boxes::TrackHint`]).
     pub fn whole_size_m(&self) -> Option<[f64; 3]> {
         (self.sizes.len() >= ANCHOR_MIN_WHOLE_VIEWS && whole_lengths_agree(self))
             .then_some(self.size_median)
@@ -512,16 +513,17 @@ fn anchored_center(track: &Track, det: &Detection) -> Vector2<f64> {
     let (Some(h), Some(view)) = (det.heading_rad, det.view_xy) else {
         return det.center_xy;
     };
-    if det.quality != DetectionQuality::Clean || track.sizes.len() < ANCHOR_MIN_WHOLE_VIEWS {
+    if det.quality != DetectionQuality::Clean {
         return det.center_xy;
     }
     if (h - track.estimate.x[filter::PSI]).sin().abs() > ANCHOR_MAX_TURN_RAD.sin() {
         return det.center_xy;
     }
-    let length_m = track.size_m()[0];
+    let Some([length_m, _, _]) = track.whole_size_m() else {
+        return det.center_xy;
+    };
     let missing_m = length_m - det.size_m[0];
-    if missing_m <= 0.0 || missing_m > ANCHOR_MAX_MISSING * length_m || !whole_lengths_agree(track)
-    {
+    if missing_m <= 0.0 || missing_m > ANCHOR_MAX_MISSING * length_m {
         return det.center_xy;
     }
     // The box's axis, pointing away from the camera.
