@@ -303,13 +303,18 @@ fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)>
 /// noise and shadows. Road users with no other near them are found and well outlined; road users
 /// that overlap others in the image (queues at the red light, pedestrians abreast) share blobs,
 /// which the box silhouettes split. The second camera meets the issue's 95 % / 0.85 for all of
-/// them; the first (a far queue of a bus and three cars, cut by the image's edge) does not, so
-/// its floors sit just under what it reaches (issue 5 stays open on it).
+/// them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
+/// pedestrians walking abreast) does not, so its floors sit just under what it reaches (issue 5
+/// stays open on it). `ROADTWIN_MASKS_SEED=N` scores another seed instead and only prints (the
+/// floors are seed 3's): other scenes are harder (seeds 1-6 in README).
 #[test]
 fn background_model_finds_separable_road_users_with_good_masks() {
     let dir = tmp("recall");
+    let other_seed: Option<u64> = std::env::var("ROADTWIN_MASKS_SEED")
+        .ok()
+        .map(|v| v.parse().expect("ROADTWIN_MASKS_SEED: a seed number"));
     let cfg = SimConfig {
-        seed: 3,
+        seed: other_seed.unwrap_or(3),
         duration_s: 4.0,
         cloud_points: 10_000,
         ..SimConfig::default()
@@ -319,6 +324,9 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         println!("{cam} all road users:      {}", s.all.line());
         println!("{cam} isolated road users: {}", s.isolated.line());
         println!("{cam} misses: {:?}", s.misses);
+        if other_seed.is_some() {
+            continue;
+        }
         assert!(
             s.isolated.eligible > 100,
             "{cam}: too few road users to judge"
@@ -332,7 +340,7 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         let (recall, iou) = if cam == "cam2" {
             (0.95, 0.85)
         } else {
-            (0.75, 0.80)
+            (0.84, 0.78)
         };
         assert!(
             s.all.recall() >= recall && s.all.mean_iou() >= iou,

@@ -55,8 +55,9 @@ use std::collections::{BinaryHeap, VecDeque};
 /// so both sizes are tried: from the nominal sizes alone, the masks test's cameras find 67.4 %
 /// and 96.4 % of their road users, from the prior's alone 76.2 % and 90.4 % (a bus box took a
 /// truck's cab, and the car behind the truck joined the truck's part), from both 76.2 % and
-/// 96.4 % (mean IoU 0.81 and 0.89), at 16.4 ms per 1080p frame at half resolution against
-/// 15.5 ms (`cargo bench --bench masks -- background_model_1080p_frame/half$`).
+/// 96.4 % (mean IoU 0.81 and 0.89; all measured while parts under a twelfth of their blob were
+/// given back, see [`MIN_PART_OF_SILHOUETTE`]), at 16.4 ms per 1080p frame at half resolution
+/// against 15.5 ms (`cargo bench --bench masks -- background_model_1080p_frame/half$`).
 pub const SHAPES_M: [([f64; 3], bool); 7] = [
     (RoadUserClass::Car.typical_size_m(), true),
     ([12.0, 2.55, 3.2], true),
@@ -106,6 +107,15 @@ impl Default for DecomposeOptions {
 /// How far refining may stretch a class shape: length, width and height as fractions of the
 /// typical size (road users of one class differ: cars from 3.5 to 5.5 m long, trucks more).
 const SIZE_RANGE: [(f64, f64); 3] = [(0.7, 1.35), (0.85, 1.15), (0.8, 1.2)];
+
+/// A part holding less than this fraction of its box's silhouette (inside the frame) is a
+/// sliver, given back to its neighbours. Box silhouettes overestimate road users' shapes, so a
+/// road user seen whole fills 0.6-0.9 of its box's; one mostly hidden by a nearer road user less.
+/// Before it, a part under a twelfth of its blob was given back, which also took a car cut by the
+/// image's edge and a pedestrian behind a queue into the nearer car's part (the masks test's
+/// first camera: 76.2 -> 84.8 % of its road users found without that rule; with this one, the
+/// same). The unit test's turning car: its sliver holds 0.19 of its box.
+const MIN_PART_OF_SILHOUETTE: f64 = 0.3;
 
 /// Relative spreads of length, width and height within a class, for [`Decomposer::size_cost`].
 const SIZE_SPREAD: [f64; 3] = [0.15, 0.08, 0.1];
@@ -516,6 +526,17 @@ impl Decomposer {
         h
     }
 
+    /// Pixels of a silhouette inside the frame.
+    fn in_frame(&self, sil: &Silhouette) -> f64 {
+        let (w, h) = (self.proc.0 as i32, self.proc.1 as i32);
+        sil.spans
+            .iter()
+            .enumerate()
+            .filter(|&(r, _)| (0..h).contains(&(sil.y0 + r as i32)))
+            .map(|(_, &(a, b))| (b.min(w - 1) - a.max(0) + 1).max(0) as f64)
+            .sum()
+    }
+
     /// Blob pixels outside every silhouette of `kept` but `skip`.
     fn left_without(
         blob: &Raster,
@@ -569,7 +590,7 @@ impl Decomposer {
         if kept.len() < 2 {
             return None;
         }
-        self.parts(&blob, kept, pixels.len(), plausible)
+        self.parts(&blob, kept, plausible)
     }
 
     /// Whether a box is worth keeping: its silhouette mostly in the blob, and what it explains
@@ -775,7 +796,6 @@ impl Decomposer {
         &self,
         blob: &Raster,
         mut kept: Vec<(Hypothesis, Silhouette)>,
-        n_pixels: usize,
         plausible: &impl Fn(usize, f64, f64) -> bool,
     ) -> Option<Vec<Vec<u32>>> {
         let width = self.proc.0;
@@ -795,7 +815,10 @@ impl Decomposer {
                     parts[o as usize].push((by0 + r as u32) * width + bx0 + c as u32);
                 }
             }
-            // The smallest implausible part goes back to its neighbours.
+            // The smallest weak part goes back to its neighbours: too few pixels for one road
+            // user at its base (the calibration's area prior), or a sliver of its box (under
+            // [`MIN_PART_OF_SILHOUETTE`] of its silhouette in the frame: the corners of a car
+            // turning between the road's directions that a second box picked up).
             let weak = (0..kept.len())
                 .filter(|&k| alive[k])
                 .filter(|&k| {
@@ -810,7 +833,8 @@ impl Decomposer {
                         .map(|&q| (q % width) as f64)
                         .collect();
                     let bx = base.iter().sum::<f64>() / base.len().max(1) as f64;
-                    !plausible(p.len(), bx, ymax as f64) || p.len() * 12 < n_pixels
+                    !plausible(p.len(), bx, ymax as f64)
+                        || (p.len() as f64) < MIN_PART_OF_SILHOUETTE * self.in_frame(&kept[k].1)
                 })
                 .min_by_key(|&k| parts[k].len());
             match weak {
