@@ -302,8 +302,8 @@ fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)>
 /// The default scene at full size (1080p, processed at half resolution, the default), default
 /// noise and shadows. Road users with no other near them are found and well outlined; road users
 /// that overlap others in the image (queues at the red light, pedestrians abreast) share blobs,
-/// which the box silhouettes split. The second camera meets the issue's 95 % / 0.85 for all of
-/// them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
+/// which the box silhouettes split. On this seed the second camera meets the issue's 95 % / 0.85
+/// for all of them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
 /// pedestrians walking abreast) does not, so its floors sit just under what it reaches (issue 5
 /// stays open on it). `ROADTWIN_MASKS_SEED=N` scores another seed instead and only prints (the
 /// floors are seed 3's): other scenes are harder (seeds 1-6 in README).

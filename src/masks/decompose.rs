@@ -109,8 +109,8 @@ impl Default for DecomposeOptions {
 const SIZE_RANGE: [(f64, f64); 3] = [(0.7, 1.35), (0.85, 1.15), (0.8, 1.2)];
 
 /// A part holding less than this fraction of its box's silhouette (inside the frame) is a
-/// sliver, given back to its neighbours. Box silhouettes overestimate road users' shapes, so a
-/// road user seen whole fills 0.6-0.9 of its box's; one mostly hidden by a nearer road user less.
+/// sliver, given back to its neighbours. A road user seen whole fills most of its box's (the
+/// unit test's two queued cars: 1.0 and 0.89); one hidden by a nearer road user fills less.
 /// Before it, a part under a twelfth of its blob was given back, which also took a car cut by the
 /// image's edge and a pedestrian behind a queue into the nearer car's part (the masks test's
 /// first camera: 76.2 -> 84.8 % of its road users found without that rule; with this one, the
