@@ -68,6 +68,8 @@ struct Score {
     misses: BTreeMap<&'static str, usize>,
     /// Tracks found (alone) in some earlier frame.
     found_before: std::collections::BTreeSet<u32>,
+    /// Per track, of its eligible frames: (missed, found, sum of the found frames' IoU).
+    by_track: BTreeMap<u32, (usize, usize, f64)>,
 }
 
 #[derive(Debug, Default)]
@@ -102,6 +104,29 @@ impl Tally {
 }
 
 impl Score {
+    /// The tracks holding most of the misses and of the found frames' IoU short of 1, worst
+    /// first (`ROADTWIN_MASKS_DEBUG=1`).
+    fn worst_tracks(&self, n: usize) -> String {
+        let mut rows: Vec<(u32, usize, usize, f64)> = self
+            .by_track
+            .iter()
+            .map(|(&t, &(missed, found, iou))| (t, missed, found, iou))
+            .collect();
+        rows.sort_by(|a, b| {
+            (b.1 as f64 + b.2 as f64 - b.3).total_cmp(&(a.1 as f64 + a.2 as f64 - a.3))
+        });
+        rows.iter()
+            .take(n)
+            .map(|&(t, missed, found, iou)| {
+                format!(
+                    "track {t}: missed {missed}, found {found} at mean IoU {:.3}",
+                    iou / found.max(1) as f64
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+
     fn shadow_leak(&self) -> f64 {
         self.shadow_in_masks as f64 / self.shadow_px.max(1) as f64
     }
@@ -210,6 +235,11 @@ impl Score {
             if t_used[i].is_none() {
                 let why = self.why_missed(t, truth, pred);
                 *self.misses.entry(why).or_default() += 1;
+                self.by_track.entry(t.track).or_default().0 += 1;
+            } else if let Some((iou, _)) = t_used[i] {
+                let e = self.by_track.entry(t.track).or_default();
+                e.1 += 1;
+                e.2 += iou;
             }
             for (tally, take) in [(&mut self.all, true), (&mut self.isolated, isolated)] {
                 if !take {
@@ -306,7 +336,8 @@ fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)>
 /// for all of them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
 /// pedestrians walking abreast) does not, so its floors sit just under what it reaches (issue 5
 /// stays open on it). `ROADTWIN_MASKS_SEED=N` scores another seed instead and only prints (the
-/// floors are seed 3's): other scenes are harder (seeds 1-6 in README).
+/// floors are seed 3's): other scenes are harder (seeds 1-6 in README). `ROADTWIN_MASKS_DEBUG=1`
+/// also prints the road users holding most of the misses and of the IoU lost.
 #[test]
 fn background_model_finds_separable_road_users_with_good_masks() {
     let dir = tmp("recall");
@@ -324,6 +355,9 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         println!("{cam} all road users:      {}", s.all.line());
         println!("{cam} isolated road users: {}", s.isolated.line());
         println!("{cam} misses: {:?}", s.misses);
+        if std::env::var_os("ROADTWIN_MASKS_DEBUG").is_some() {
+            println!("{cam} worst tracks: {}", s.worst_tracks(8));
+        }
         if other_seed.is_some() {
             continue;
         }
