@@ -68,8 +68,8 @@ struct Score {
     misses: BTreeMap<&'static str, usize>,
     /// Tracks found (alone) in some earlier frame.
     found_before: std::collections::BTreeSet<u32>,
-    /// Per track, of its eligible frames: (missed, found, sum of the found frames' IoU).
-    by_track: BTreeMap<u32, (usize, usize, f64)>,
+    /// Per track, its eligible frames.
+    by_track: BTreeMap<u32, Tally>,
 }
 
 #[derive(Debug, Default)]
@@ -107,20 +107,18 @@ impl Score {
     /// The tracks holding most of the misses and of the found frames' IoU short of 1, worst
     /// first (`ROADTWIN_MASKS_DEBUG=1`).
     fn worst_tracks(&self, n: usize) -> String {
-        let mut rows: Vec<(u32, usize, usize, f64)> = self
-            .by_track
-            .iter()
-            .map(|(&t, &(missed, found, iou))| (t, missed, found, iou))
-            .collect();
-        rows.sort_by(|a, b| {
-            (b.1 as f64 + b.2 as f64 - b.3).total_cmp(&(a.1 as f64 + a.2 as f64 - a.3))
-        });
+        // What a track lost: 1 per frame missed, 1 - IoU per frame found.
+        let lost = |t: &Tally| t.eligible as f64 - t.iou_sum;
+        let mut rows: Vec<(&u32, &Tally)> = self.by_track.iter().collect();
+        rows.sort_by(|a, b| lost(b.1).total_cmp(&lost(a.1)));
         rows.iter()
             .take(n)
-            .map(|&(t, missed, found, iou)| {
+            .map(|(id, t)| {
                 format!(
-                    "track {t}: missed {missed}, found {found} at mean IoU {:.3}",
-                    iou / found.max(1) as f64
+                    "track {id}: missed {}, found {} at mean IoU {:.3}",
+                    t.eligible - t.found,
+                    t.found,
+                    t.mean_iou()
                 )
             })
             .collect::<Vec<_>>()
@@ -235,13 +233,13 @@ impl Score {
             if t_used[i].is_none() {
                 let why = self.why_missed(t, truth, pred);
                 *self.misses.entry(why).or_default() += 1;
-                self.by_track.entry(t.track).or_default().0 += 1;
-            } else if let Some((iou, _)) = t_used[i] {
-                let e = self.by_track.entry(t.track).or_default();
-                e.1 += 1;
-                e.2 += iou;
             }
-            for (tally, take) in [(&mut self.all, true), (&mut self.isolated, isolated)] {
+            let track = self.by_track.entry(t.track).or_default();
+            for (tally, take) in [
+                (&mut self.all, true),
+                (&mut self.isolated, isolated),
+                (track, true),
+            ] {
                 if !take {
                     continue;
                 }

@@ -791,7 +791,7 @@ impl Decomposer {
         best.map(|b| b.1).unwrap_or_default()
     }
 
-    /// The blob's pixels split among the boxes (nearest first), implausible parts given back.
+    /// The blob's pixels split among the boxes (nearest first), weak parts given back.
     fn parts(
         &self,
         blob: &Raster,
@@ -805,6 +805,7 @@ impl Decomposer {
             (hyp.centre[0] - self.camera_xy[0]).hypot(hyp.centre[1] - self.camera_xy[1])
         };
         kept.sort_by(|a, b| range(&a.0).total_cmp(&range(&b.0)));
+        let in_frame_px: Vec<f64> = kept.iter().map(|(_, sil)| self.in_frame(sil)).collect();
         let mut alive: Vec<bool> = vec![true; kept.len()];
         loop {
             let owner = self.assign(blob, &kept, &alive);
@@ -834,7 +835,7 @@ impl Decomposer {
                         .collect();
                     let bx = base.iter().sum::<f64>() / base.len().max(1) as f64;
                     !plausible(p.len(), bx, ymax as f64)
-                        || (p.len() as f64) < MIN_PART_OF_SILHOUETTE * self.in_frame(&kept[k].1)
+                        || (p.len() as f64) < MIN_PART_OF_SILHOUETTE * in_frame_px[k]
                 })
                 .min_by_key(|&k| parts[k].len());
             match weak {
