@@ -224,6 +224,48 @@ pub struct Measurement {
     pub position: Vector2<f64>,
     pub position_cov: Matrix2<f64>,
     pub heading: Option<(f64, f64)>,
+    /// The road user's motion as its recent measurements show it, when it contradicts the
+    /// state's: the kinematics restart from it ([`Estimate::restart_motion`]).
+    pub motion: Option<Motion>,
+}
+
+/// A direction and speed of motion measured from two positions of a road user (not from the
+/// filter): direction (rad, counter-clockwise from x) and speed (m/s), each with its standard
+/// deviation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Motion {
+    pub direction_rad: f64,
+    pub direction_sigma_rad: f64,
+    pub speed_mps: f64,
+    pub speed_sigma_mps: f64,
+}
+
+impl Motion {
+    /// The motion of `to` seen from `from` over `dt_s` (`from`'s and `to`'s covariances
+    /// `from_cov`, `to_cov`); `None` for no displacement or no time.
+    pub fn between(
+        from: &Vector2<f64>,
+        from_cov: &Matrix2<f64>,
+        to: &Vector2<f64>,
+        to_cov: &Matrix2<f64>,
+        dt_s: f64,
+    ) -> Option<Motion> {
+        let d = to - from;
+        let dist_m = d.norm();
+        if dist_m <= 0.0 || dt_s <= 0.0 {
+            return None;
+        }
+        let along = d / dist_m;
+        let across = Vector2::new(-along.y, along.x);
+        let cov = from_cov + to_cov;
+        let var = |u: &Vector2<f64>| (u.transpose() * cov * u)[0];
+        Some(Motion {
+            direction_rad: d.y.atan2(d.x),
+            direction_sigma_rad: (var(&across).sqrt() / dist_m).atan(),
+            speed_mps: dist_m / dt_s,
+            speed_sigma_mps: var(&along).sqrt() / dt_s,
+        })
+    }
 }
 
 impl Estimate {
@@ -231,6 +273,9 @@ impl Estimate {
     /// if its speed came out negative (the convention that the heading is the direction of
     /// motion).
     pub fn apply(&mut self, m: &Measurement) {
+        if let Some(motion) = &m.motion {
+            self.restart_motion(motion);
+        }
         self.update_position(&m.position, &m.position_cov);
         if let Some((psi, sigma)) = m.heading {
             self.update_heading(psi, sigma, true);
@@ -238,6 +283,25 @@ impl Estimate {
         if self.x[V] < 0.0 {
             self.flip();
         }
+    }
+
+    /// The kinematics (speed, heading, yaw rate) replaced by a measured motion, uncorrelated
+    /// with the position: what a filter whose heading a wrong measurement pinned (it can only
+    /// move along its heading) needs to follow the road user again. The position stays.
+    pub fn restart_motion(&mut self, motion: &Motion) {
+        self.x[V] = motion.speed_mps;
+        self.x[PSI] = wrap_angle(motion.direction_rad);
+        self.x[OMEGA] = 0.0;
+        let yaw_rate_var = self.p[(OMEGA, OMEGA)];
+        for i in V..=OMEGA {
+            for j in 0..5 {
+                self.p[(i, j)] = 0.0;
+                self.p[(j, i)] = 0.0;
+            }
+        }
+        self.p[(V, V)] = motion.speed_sigma_mps.powi(2);
+        self.p[(PSI, PSI)] = motion.direction_sigma_rad.powi(2);
+        self.p[(OMEGA, OMEGA)] = yaw_rate_var;
     }
 
     /// Log-likelihood of a position measurement `z` of covariance `r` before the update
@@ -471,6 +535,7 @@ mod tests {
                 position: Vector2::new(8.0 * t + n.sample(&mut rng), 1.5 * t + n.sample(&mut rng)),
                 position_cov: Matrix2::identity() * 0.04,
                 heading: (k % 2 == 0).then_some((0.19, 0.1)),
+                motion: None,
             });
             est = est.predict(1.0 / 15.0, &noise()).estimate;
             if let Some(m) = &measurement {
@@ -494,6 +559,36 @@ mod tests {
         assert!((log_likelihood - ll).abs() < 1e-6, "{log_likelihood} {ll}");
         // A smaller acceleration noise is more likely for this constant-velocity motion.
         assert!(refilter(initial, &inputs, 0.3, 1.0).1.iter().sum::<f64>() > log_likelihood);
+    }
+
+    #[test]
+    fn a_measured_motion_restarts_the_kinematics_and_keeps_the_position() {
+        // 2 m along -y in 0.25 s, each end 0.1 m (across) and 0.3 m (along) uncertain.
+        let cov = Matrix2::new(0.01, 0.0, 0.0, 0.09);
+        let m = Motion::between(
+            &Vector2::new(1.0, 2.0),
+            &cov,
+            &Vector2::new(1.0, 0.0),
+            &cov,
+            0.25,
+        )
+        .unwrap();
+        assert!((m.direction_rad + PI / 2.0).abs() < 1e-12);
+        assert!((m.speed_mps - 8.0).abs() < 1e-12);
+        assert!((m.speed_sigma_mps - 0.18f64.sqrt() / 0.25).abs() < 1e-12);
+        assert!((m.direction_sigma_rad - (0.02f64.sqrt() / 2.0).atan()).abs() < 1e-12);
+        let mut e = Estimate {
+            x: State::new(1.0, 0.0, 2.0, 2.27, 0.1),
+            p: Cov::identity() * 0.5,
+        };
+        e.restart_motion(&m);
+        assert_eq!(e.position(), Vector2::new(1.0, 0.0));
+        assert!((e.velocity() - Vector2::new(0.0, -8.0)).norm() < 1e-12);
+        assert_eq!(e.x[OMEGA], 0.0);
+        assert_eq!(e.p[(X, X)], 0.5);
+        assert_eq!(e.p[(X, V)], 0.0);
+        assert!((e.p[(V, V)] - m.speed_sigma_mps.powi(2)).abs() < 1e-12);
+        assert!(Motion::between(&Vector2::zeros(), &cov, &Vector2::zeros(), &cov, 0.25).is_none());
     }
 
     #[test]
