@@ -571,7 +571,9 @@ const ANCHOR_MAX_TURN_RAD: f64 = 0.35;
 
 /// How a track has moved over the last [`MOTION_WINDOW_S`] or more as one camera measured it
 /// (from its measurement there to `position`, this camera's new one, of covariance `r`);
-/// `None` when it has moved less than [`MOTION_MIN_DISPLACEMENT_M`]. One camera's: two cameras'
+/// `None` when it has moved less than [`MOTION_MIN_DISPLACEMENT_M`] or too little for its noise
+/// ([`MOTION_MIN_SPEED_SIGMAS`], [`MOTION_MAX_DIRECTION_SIGMA_RAD`]), or when this camera's last
+/// measurement that old is more than twice [`MOTION_WINDOW_S`] back. One camera's: two cameras'
 /// boxes of one road user may be offset from each other by their fits.
 fn measured_motion(
     track: &Track,
@@ -633,10 +635,12 @@ const MOTION_MAX_DIRECTION_SIGMA_RAD: f64 = 0.2;
 /// degrees off its motion in every frame) had its filter's heading pinned there, its speed
 /// along that heading could not follow it, its prediction fell a metre behind within six
 /// frames, and its track broke five times. The restart only for tentative tracks, the motion
-/// only when significant ([`MOTION_MIN_SPEED_SIGMAS`], [`MOTION_MAX_DIRECTION_SIGMA_RAD`]): a
-/// restart of any track gave held-out highway seed 4 138 more false positives (MOTA 95.3 %
-/// against 96.9 % over seeds 4-6); without the significance, a far pedestrian restarted at
-/// 10 m/s on two boxes' noise (highway seed 6's speeds 1.50 km/h against 0.62). Replacing only
+/// only from whole views, significant ([`MOTION_MIN_SPEED_SIGMAS`],
+/// [`MOTION_MAX_DIRECTION_SIGMA_RAD`]) and contradicting the box's heading: a first version
+/// without these conditions restarted any track whose state's direction the motion contradicted
+/// and gave held-out highway seed 4 138 more false positives (MOTA 95.3 % against 96.9 % over
+/// seeds 4-6); for tentative tracks only, a far pedestrian restarted at 10 m/s on two boxes'
+/// noise (highway seed 6's speeds 1.50 km/h against 0.62). Replacing only
 /// tentative tracks' headings gave the same figures but 0.558 km/h on seeds 1-3 against 0.564;
 /// kept for every track, so that a track whose boxes stay turned (the box stage's hint
 /// rejected) does not break once confirmed (`boxes_at_a_wrong_heading_do_not_pin_the_track`).
@@ -1727,8 +1731,10 @@ mod motion_tests {
 
     /// A motorcyclist crossing the traffic at 8 m/s along -y, seen by one camera, its boxes
     /// at the traffic direction's heading (130 degrees, 40 off its motion modulo pi) in every
-    /// frame, with the noise of a box 40 m away along the motion (held-out intersection seed
-    /// 4's, the positions themselves exact): one track, moving the way it does.
+    /// frame, 0.15 m uncertain across the motion and 0.45 m along it (it moves along the
+    /// view; the positions themselves exact): one track, moving the way it does. Without the
+    /// motion check six tracks; with it for tentative tracks only, the track breaks once
+    /// confirmed.
     #[test]
     fn boxes_at_a_wrong_heading_do_not_pin_the_track() {
         let size = [1.5, 0.5, 1.5];
