@@ -34,6 +34,16 @@ pub fn wrap_angle(a: f64) -> f64 {
     }
 }
 
+/// Wraps the difference of two axis directions (each taken modulo pi) to [-pi/2, pi/2].
+pub fn wrap_axis_angle(a: f64) -> f64 {
+    let w = wrap_angle(a);
+    if w.abs() > PI / 2.0 {
+        wrap_angle(w + PI)
+    } else {
+        w
+    }
+}
+
 /// Process noise spectral densities.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MotionNoise {
@@ -135,10 +145,11 @@ impl Estimate {
     /// heading is known up to its direction for some shapes: the measurement is taken modulo pi
     /// when `modulo_pi`.
     pub fn update_heading(&mut self, psi: f64, sigma_rad: f64, modulo_pi: bool) {
-        let mut innov = wrap_angle(psi - self.x[PSI]);
-        if modulo_pi && innov.abs() > PI / 2.0 {
-            innov = wrap_angle(innov + PI);
-        }
+        let innov = if modulo_pi {
+            wrap_axis_angle(psi - self.x[PSI])
+        } else {
+            wrap_angle(psi - self.x[PSI])
+        };
         let mut h = SMatrix::<f64, 1, 5>::zeros();
         h[(0, PSI)] = 1.0;
         self.update(

@@ -582,14 +582,14 @@ fn measured_motion(
     position: &Vector2<f64>,
     r: &Matrix2<f64>,
 ) -> Option<Motion> {
+    // Back through the steps no further than twice the window (the other camera's may lie
+    // between this one's).
     let then = track
         .steps
         .iter()
         .rev()
+        .take_while(|s| s.time_s >= time_s - 2.0 * MOTION_WINDOW_S)
         .find(|s| s.camera == camera && s.measured && s.time_s <= time_s - MOTION_WINDOW_S)?;
-    if time_s - then.time_s > 2.0 * MOTION_WINDOW_S {
-        return None;
-    }
     // A track's first step holds no measurement: its estimate is the detection's.
     let (then_xy, then_cov) = match &then.measurement {
         Some(m) => (m.position, m.position_cov),
@@ -611,7 +611,7 @@ fn measured_motion(
 /// it by more than [`MOTION_MAX_DISAGREEMENT_RAD`] and 2.5 of its standard deviations.
 fn contradicts(motion: &Motion, direction_rad: f64, modulo_pi: bool) -> bool {
     let diff = if modulo_pi {
-        filter::wrap_angle(2.0 * (direction_rad - motion.direction_rad)) / 2.0
+        filter::wrap_axis_angle(direction_rad - motion.direction_rad)
     } else {
         filter::wrap_angle(direction_rad - motion.direction_rad)
     };
@@ -902,10 +902,12 @@ impl Tracker {
                     // A box turned from the road user's measured motion measures the motion's
                     // direction, and a state moving elsewhere restarts from the motion.
                     let tentative = track.state == TrackState::Tentative;
-                    let motion = (det.quality == DetectionQuality::Clean)
-                        .then(|| measured_motion(track, camera, time_s, &position, &r))
-                        .flatten()
-                        .filter(|m| heading.is_some_and(|h| contradicts(m, h.0, true)));
+                    let motion = heading
+                        .filter(|_| det.quality == DetectionQuality::Clean)
+                        .and_then(|h| {
+                            measured_motion(track, camera, time_s, &position, &r)
+                                .filter(|m| contradicts(m, h.0, true))
+                        });
                     let heading = match (heading, &motion) {
                         (Some(h), Some(m)) => {
                             Some((m.direction_rad, m.direction_sigma_rad.max(h.1)))
