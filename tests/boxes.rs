@@ -581,6 +581,85 @@ fn partly_hidden_vehicles_without_a_track_search_their_heading() {
     );
 }
 
+/// A whole vehicle crossing the traffic direction (its heading, as an axis, at least 20 degrees
+/// from the calibration's traffic axis: at the intersection, the other road's traffic and the
+/// turning) with no track to give its heading (its track's first frames): boxed at the traffic
+/// heading its silhouette's tangent lines can still be met, by a box of an implausible size
+/// and at the wrong place, and the box stage searches the heading when the size is more than
+/// [`roadtwin::boxes::SEARCH_MIN_SIZE_MISFIT`] from its class's prior. Against the same
+/// silhouettes boxed at the traffic heading and never searched (the better of its two
+/// directions), seed 1 of both presets, 2 s, every third frame: 118 boxes, all searched,
+/// footprint centre 0.64 m off (29 over 1 m) against 1.21 m (65):
+///
+///     cargo test --release --test boxes crossing -- --nocapture
+#[test]
+fn whole_vehicles_crossing_the_traffic_direction_without_a_track() {
+    use roadtwin::boxes::truth::heading;
+    use roadtwin::boxes::{box_of, GroundHeight};
+    use std::f64::consts::PI;
+    let opts = BoxOptions::default();
+    // Per box: (searched, centre error searched, at the traffic heading).
+    let mut boxes: Vec<(bool, f64, f64)> = Vec::new();
+    for preset in [Preset::Intersection, Preset::Highway] {
+        let sim = common::Simulated::accuracy_scene("crossing", preset, 1, 2.0, 15.0);
+        let field = |x: f64, y: f64| sim.static_result.ground_height_in_crs(x, y);
+        each_vehicle(&sim, 3, |ci, instances, i, _, truth| {
+            let cal = &sim.cals[ci].calibration;
+            let axis = (heading(&truth) - cal.traffic_heading_rad).rem_euclid(PI);
+            if axis.min(PI - axis) < 20f64.to_radians() {
+                return;
+            }
+            let g = GroundHeight::Field(&field);
+            let Ok(free) = box_of(instances, i, cal, None, None, g, &opts) else {
+                return;
+            };
+            if !free.flags.is_empty() {
+                return;
+            }
+            let at = |h: f64| box_of(instances, i, cal, None, Some(h), g, &opts).ok();
+            let fixed = match (
+                at(cal.traffic_heading_rad),
+                at(cal.traffic_heading_rad + PI),
+            ) {
+                (Some(a), Some(b)) => {
+                    if b.outline_px < a.outline_px {
+                        b
+                    } else {
+                        a
+                    }
+                }
+                (Some(a), None) | (None, Some(a)) => a,
+                (None, None) => return,
+            };
+            let err = |b: &roadtwin::boxes::RoadUserBox| centre_error_m(b, &truth);
+            boxes.push((free.heading_searched, err(&free), err(&fixed)));
+        });
+    }
+    let n = boxes.len();
+    let searched = boxes.iter().filter(|b| b.0).count();
+    let mean = |k: usize| boxes.iter().map(|b| [b.1, b.2][k]).sum::<f64>() / n.max(1) as f64;
+    let far = |k: usize| boxes.iter().filter(|b| [b.1, b.2][k] > 1.0).count();
+    println!(
+        "whole vehicles crossing the traffic direction, no track heading: {n} boxes, {searched} searched; footprint centre error {:.2} m, {} over 1 m (at the traffic heading {:.2} m, {} over 1 m)",
+        mean(0),
+        far(0),
+        mean(1),
+        far(1)
+    );
+    assert!(n >= 30, "too few crossing vehicles: {n}");
+    // Searched from 1.5 sigma, 105 of these 118 boxes were (0.74 m).
+    assert!(
+        searched * 100 >= n * 98,
+        "{searched} of {n} crossing vehicles' headings searched"
+    );
+    assert!(
+        mean(0) < 0.75 * mean(1),
+        "searched {:.2} m vs traffic heading {:.2} m",
+        mean(0),
+        mean(1)
+    );
+}
+
 /// A partly hidden vehicle (its silhouette cut by a nearer road user or the image border)
 /// boxed with its own size, the median of its whole views' boxes (what its track knows,
 /// [`roadtwin::boxes::TrackHint`]), against the same silhouette boxed with its class's size

@@ -178,6 +178,34 @@ pub fn default_prior(class: RoadUserClass) -> Option<SizePrior> {
     })
 }
 
+/// A box fitted at the traffic heading (no track heading given) whose size is further than
+/// this from its class's size prior (RMS of the length, width and height differences in their
+/// sigmas, [`crate::geometry::box3d::BoxFit::prior_rms`]) has its heading searched, for a road
+/// user with a length axis (a vehicle, a two-wheeler) of a class its mask source gave. At the traffic heading the tangent lines
+/// of a vehicle crossing it can still be met by a box of the wrong size at the wrong place: on
+/// intersection seed 1 a truck heading 90 degrees, the traffic axis at -51, was boxed 3.4 x 2.4
+/// x 3.7 m (1.4 sigma) 2.2 m off for its first second, and on seed 2 a truck entering the view
+/// stood 2-3 m behind itself until its track gave the box stage its heading. The same 1 sigma
+/// as a track's hint ([`crate::tracking::pipeline::HINT_MAX_SIZE_MISFIT`]). Tracking test
+/// (`cargo test --release --test tracking -- --nocapture`), seeds 1-3, at 1.5 before: speeds
+/// 0.564 -> 0.506 km/h, MOTA 97.52 -> 97.94 %; held-out seeds 4-6 0.646 -> 0.601 km/h, MOTA
+/// 96.89 % both (0.75 the same on both; 1.25 left the seed-2 truck as it was, 0.564 km/h).
+/// Whole vehicles crossing the traffic direction on seed 1 (`cargo test --release --test
+/// boxes crossing -- --nocapture`): 118 searched of 118 against 105, footprint centre 0.64 m
+/// off against 0.74 m (1.21 m at the traffic heading).
+pub const SEARCH_MIN_SIZE_MISFIT: f64 = 1.0;
+
+/// [`SEARCH_MIN_SIZE_MISFIT`] for a road user without a length axis (a pedestrian: its
+/// heading moves its footprint little), and for a class the box stage took from the box's own
+/// size (unknown-class masks, the background model's), which is no independent evidence
+/// that the size is wrong: a 5.9 m box classed a car is 2.8 sigma off the car's prior. (From 1
+/// sigma for those too, the end-to-end test's HOTA, `cargo test --release --test outputs
+/// run_writes -- --nocapture`, went 62.0 -> 61.6 %, MOTP 0.49 -> 0.51 m.) Searching
+/// pedestrians from 1 sigma gave the tracking test's held-out seeds 0.554 km/h against 0.601,
+/// but from 0.75 sigma highway seed 4 fell to MOTA 84.4 % (a second track of a standing
+/// pedestrian) and from 0.5 its speeds to 1.15 km/h: not kept.
+pub const SEARCH_MIN_SIZE_MISFIT_WEAK: f64 = 1.5;
+
 /// Starting sizes (length, width, height) of the fit: a pedestrian, a two-wheeler, a car, a bus.
 pub const TEMPLATES: [[f64; 3]; 4] = [
     [0.6, 0.6, 1.7],
@@ -782,21 +810,29 @@ pub fn box_from_hull_hinted(
             }
         }
         // Searched when the outline is off, or the size is implausible for the class (a car
-        // fitted 1.3 m long at a wrong heading can still outline its silhouette closely), or
-        // the silhouette is partly hidden and the road user has a length axis: a cut outline
-        // agrees with a box at a wrong heading as well as with the right one (in the tracking
-        // test a car crossing the traffic direction, half hidden behind a truck, was boxed at
-        // the traffic heading 39 degrees off and 0.7 m away for its first second, so its track
-        // started late and its speed read 4.6 km/h low). A pedestrian's heading is its body's
-        // and moves its footprint little: searching a cut pedestrian's heading traded heading
-        // for position (a second track 2 m off in the held-out highway scene).
+        // fitted 1.3 m long at a wrong heading can still outline its silhouette closely:
+        // [`SEARCH_MIN_SIZE_MISFIT`]), or the silhouette is partly hidden and the road user has
+        // a length axis: a cut outline agrees with a box at a wrong heading as well as with the
+        // right one (in the tracking test a car crossing the traffic direction, half hidden
+        // behind a truck, was boxed at the traffic heading 39 degrees off and 0.7 m away for its
+        // first second, so its track started late and its speed read 4.6 km/h low). A
+        // pedestrian's heading is its body's and moves its footprint little: searching a cut
+        // pedestrian's heading traded heading for position (a second track 2 m off in the
+        // held-out highway scene).
         let elongated = model
             .prior
             .as_ref()
             .is_none_or(|p| p.mean_m[0] > 1.5 * p.mean_m[1]);
+        let max_misfit = if elongated && given_class.is_some() {
+            SEARCH_MIN_SIZE_MISFIT
+        } else {
+            SEARCH_MIN_SIZE_MISFIT_WEAK
+        };
         if heading_rad.is_some()
             || axis.is_some()
-            || (outline <= search_limit && fit.prior_rms <= 1.5 && !(sil.any_hidden() && elongated))
+            || (outline <= search_limit
+                && fit.prior_rms <= max_misfit
+                && !(sil.any_hidden() && elongated))
         {
             return Ok((fit, outline, false));
         }
