@@ -18,8 +18,9 @@
 //! centre. Each scene's line is followed by where its misses and false positives come from,
 //! and by the 1-second speeds' error per second of their trajectory (the first, of tracks there
 //! from the scene's start or begun later; those between; the last), with each part's share of
-//! the squared error: on seeds 1-3 the trajectories' first and last seconds hold 90 % of it
-//! (RMSE 0.57, 1.38 and 0.71 km/h against 0.24 between).
+//! the squared error: on seeds 1-3 the trajectories' first and last seconds hold 85 % of it
+//! (RMSE 0.56, 1.01 and 0.61 km/h against 0.25 between). Before it, the box stage's count of
+//! boxes and of those whose heading it searched (its costly step).
 //! The site's structures (the static stage's cloud above the ground) cut silhouettes as nearer
 //! road users do ([`roadtwin::boxes::scenery`]).
 //!
@@ -160,6 +161,9 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
         left_out.hidden, left_out.truncated, left_out.small, left_out.out_of_range
     );
     let mut instances = HashMap::new();
+    // Boxes fitted, and how many of them had their heading searched (the box stage's costly
+    // step, 1.7-2.0 ms a box: `cargo bench --bench boxes`).
+    let (mut fitted, mut searched) = (0usize, 0usize);
     let box_options = BoxOptions::default();
     let trajectories = run(
         feeds,
@@ -169,6 +173,10 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
         Smoothing::Rts,
         &mut |o| {
             let cal = &cals[o.camera].calibration;
+            for b in o.boxes.iter().flatten() {
+                fitted += 1;
+                searched += b.heading_searched as usize;
+            }
             for (i, b) in o.boxes.iter().enumerate() {
                 let Some(id) = o.source_ids[i] else { continue };
                 let assignment = o.assignments.iter().find(|a| a.instance == i);
@@ -207,6 +215,10 @@ fn run_scene(preset: Preset, seed: u64, duration_s: f64, fps: f64) -> SceneResul
         },
     )
     .unwrap();
+    println!(
+        "  box stage: {fitted} boxes, {searched} with their heading searched ({:.1} %)",
+        100.0 * searched as f64 / fitted.max(1) as f64
+    );
     // Hypotheses of a camera frame: every trajectory at its time.
     let mut hyp: HashMap<(usize, u32), Vec<MotObject>> = HashMap::new();
     for (c, f, t, _) in &gt_frames {
@@ -634,13 +646,12 @@ fn tracking_on_simulated_scenes() {
     }
     // Issue 7's targets are MOTA and IDF1 >= 95 %, <= 1 switch per 100 road users, one
     // identity across cameras for every road user, speed RMSE <= 0.5 km/h and r >= 0.99. On
-    // these seeds all are met but the speeds' RMSE: 0.564 km/h (on seeds 4-6, not tuned on,
-    // 0.646). It was 0.499 before tracks stopped breaking where the box stage's heading
-    // contradicts the road user's motion (`tracking::MOTION_MAX_DISAGREEMENT_RAD`): a truck
-    // on intersection seed 2, tracked since (its first boxes at the traffic's heading, 2-3 m
-    // behind it), reads 5.5 km/h slow in its first whole second, 74 % of that scene's squared
-    // error. The floors sit at the target, or just under what is measured now
-    // where that is stricter (the speeds: above it), so that a regression fails.
+    // these seeds all are met: the speeds' RMSE is 0.476 km/h (on seeds 4-6, not tuned on,
+    // 0.605, above the target). Most of what is left sits at tracks' ends (the by-second
+    // print): on highway seed 2 a truck driving away behind a nearer car reads 2.5 km/h slow
+    // in its last whole second, 23 % of that scene's squared error. The floors sit at the
+    // target, or just under what is measured now where that is stricter, so that a
+    // regression fails.
     assert!(pooled.mota >= 0.95, "MOTA {}", pooled.mota);
     assert!(pooled.idf1 >= 0.975, "IDF1 {}", pooled.idf1);
     assert!(
@@ -653,6 +664,6 @@ fn tracking_on_simulated_scenes() {
         totals.1, totals.0,
         "road users seen by both cameras with one identity"
     );
-    assert!(sp.rmse <= 0.57, "speed RMSE {} km/h", sp.rmse);
+    assert!(sp.rmse <= 0.5, "speed RMSE {} km/h", sp.rmse);
     assert!(sp.pearson_r >= 0.998, "speed r {}", sp.pearson_r);
 }

@@ -402,6 +402,13 @@ pub struct TrackStep {
     pub measurement: Option<Measurement>,
 }
 
+/// One view's box size (length, width, height) and the camera that saw it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct SizeSample {
+    size_m: [f64; 3],
+    camera: usize,
+}
+
 /// A road user's track.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Track {
@@ -415,8 +422,8 @@ pub struct Track {
     misses: u32,
     class_votes: [f64; 6],
     /// The latest [`SIZE_SAMPLES`] sizes of whole and of partial views, and their median.
-    sizes: std::collections::VecDeque<[f64; 3]>,
-    sizes_uncertain: std::collections::VecDeque<[f64; 3]>,
+    sizes: std::collections::VecDeque<SizeSample>,
+    sizes_uncertain: std::collections::VecDeque<SizeSample>,
     size_median: [f64; 3],
     pub z: f64,
     pub steps: Vec<TrackStep>,
@@ -456,13 +463,16 @@ impl Track {
     }
 
     /// A detection's size, among the trusted ones when its silhouette was whole.
-    fn add_size(&mut self, det: &Detection) {
+    fn add_size(&mut self, det: &Detection, camera: usize) {
         let v = if det.quality == DetectionQuality::Clean {
             &mut self.sizes
         } else {
             &mut self.sizes_uncertain
         };
-        v.push_back(det.size_m);
+        v.push_back(SizeSample {
+            size_m: det.size_m,
+            camera,
+        });
         if v.len() > SIZE_SAMPLES {
             v.pop_front();
         }
@@ -478,7 +488,7 @@ impl Track {
         let mut v: Vec<f64> = Vec::with_capacity(src.len());
         for (k, o) in self.size_median.iter_mut().enumerate() {
             v.clear();
-            v.extend(src.iter().map(|s| s[k]));
+            v.extend(src.iter().map(|s| s.size_m[k]));
             // By selection, not a sort: every update of every track comes here.
             *o = crate::geometry::median(&mut v).unwrap_or(0.0);
         }
@@ -535,22 +545,47 @@ fn anchored_center(track: &Track, det: &Detection) -> Vector2<f64> {
     det.center_xy + u * (u.dot(&view) * missing_m / 2.0)
 }
 
-/// Whether a track's whole views agree on its length: their median absolute deviation from the
-/// median within [`ANCHOR_MAX_LENGTH_SPREAD`] of it. With the background model's masks a
-/// "whole" silhouette may be a blob of two road users one frame and a fragment the next, and
-/// such a track has no length to re-centre boxes on.
+/// Whether a track's whole views agree on their length: the median absolute deviation of
+/// each camera's views from that camera's median within [`ANCHOR_MAX_LENGTH_SPREAD`] of the
+/// track's length. With the background model's masks a "whole" silhouette may be a blob of two
+/// road users one frame and a fragment the next, and such a track has no length to re-centre
+/// boxes on. Each camera against itself: two cameras foreshorten a road user differently, each
+/// steadily (highway seed 2's truck, 6.54 m long, was boxed 6.1-6.4 m by the camera behind it
+/// and 6.8 m by the one ahead), and a track seen by both would otherwise never count as
+/// measured (pooled, that truck's cut views took the class's prior and its speed read
+/// 4.3 km/h slow in its last second; the tracking test's speeds were 0.506 km/h on seeds 1-3
+/// against 0.476 now, and 0.601 against 0.605 on seeds 4-6). A camera with under
+/// [`ANCHOR_MIN_CAMERA_VIEWS`] whole views deviates from the track's length: the median of
+/// one view is that view (the same figures to the digit as against its own median).
 fn whole_lengths_agree(track: &Track) -> bool {
     let length_m = track.size_m()[0];
-    let mut dev: Vec<f64> = track
-        .sizes
-        .iter()
-        .map(|s| (s[0] - length_m).abs())
-        .collect();
+    let mut dev: Vec<f64> = Vec::with_capacity(track.sizes.len());
+    let mut lengths: Vec<f64> = Vec::with_capacity(track.sizes.len());
+    for &camera in &track.cameras {
+        lengths.clear();
+        lengths.extend(
+            track
+                .sizes
+                .iter()
+                .filter(|s| s.camera == camera)
+                .map(|s| s.size_m[0]),
+        );
+        // A camera's median of one or two views is those views: they deviate from the
+        // track's length instead.
+        let m = if lengths.len() >= ANCHOR_MIN_CAMERA_VIEWS {
+            crate::geometry::median(&mut lengths).unwrap_or(length_m)
+        } else {
+            length_m
+        };
+        dev.extend(lengths.iter().map(|l| (l - m).abs()));
+    }
     crate::geometry::median(&mut dev).is_some_and(|d| d <= ANCHOR_MAX_LENGTH_SPREAD * length_m)
 }
 
 /// Whole views a track needs before its length re-centres its boxes ([`anchored_center`]).
 const ANCHOR_MIN_WHOLE_VIEWS: usize = 5;
+/// Whole views of one camera before their own median is what they deviate from.
+const ANCHOR_MIN_CAMERA_VIEWS: usize = 3;
 /// The most of its track's length a box may lack and be re-centred: a box half as long is
 /// another road user's, or a fragment, not a foreshortened view (the truck of highway seed 2
 /// lacked 28 %).
@@ -929,7 +964,7 @@ impl Tracker {
                     track.hits += 1;
                     track.misses = 0;
                     track.class_votes[det.class.index()] += det.class_weight;
-                    track.add_size(det);
+                    track.add_size(det, camera);
                     if !track.cameras.contains(&camera) {
                         track.cameras.push(camera);
                     }
@@ -1068,7 +1103,7 @@ impl Tracker {
                 cameras: vec![camera],
                 far_start: !confident[d],
             };
-            track.add_size(det);
+            track.add_size(det, camera);
             if opts.confirm_hits <= 1 {
                 confirm(&mut track, &mut self.next_id);
             }
@@ -1582,6 +1617,37 @@ mod tracker_tests {
                 assert!(filter::wrap_angle(last.heading_rad - std::f64::consts::PI).abs() < 0.2);
             }
         }
+    }
+
+    #[test]
+    fn each_camera_s_whole_views_agree_on_a_length_with_themselves() {
+        // A truck driving along +x at 8 m/s, whole in both cameras: the first boxes it
+        // 6.2 m long, the second 6.8 m (each foreshortens it its own way, steadily, as highway
+        // seed 2's cameras did), each within 2 cm. Its length is measured (the median, 6.2 or
+        // 6.8 m: the cameras' views alternate); pooled, the views' deviations from it are
+        // 0.3 m, 5 % of it, and the track would never count as measured. A blob that is one
+        // truck one frame and two the next, 5 m and 8 m long in one camera, has no length.
+        let truck = |length_m: f64| [length_m, 2.4, 3.2];
+        let jitter = |t: f64| 0.02 * (7.0 * t).sin();
+        let tracks = run(2.0, &|camera, t| {
+            let length_m = if camera == 0 { 6.2 } else { 6.8 } + jitter(t);
+            vec![det(8.0 * t, 0.0, truck(length_m), RoadUserClass::Truck, 0)]
+        });
+        assert_eq!(tracks.len(), 1);
+        assert_eq!(tracks[0].cameras.len(), 2);
+        let [length_m, _, _] = tracks[0].whole_size_m().expect("a measured length");
+        assert!((6.1..=6.9).contains(&length_m), "{length_m}");
+
+        let tracks = run(2.0, &|camera, t| {
+            if camera != 0 {
+                return Vec::new();
+            }
+            let f = (t * 15.0).round() as u32;
+            let length_m = if f.is_multiple_of(2) { 5.0 } else { 8.0 } + jitter(t);
+            vec![det(8.0 * t, 0.0, truck(length_m), RoadUserClass::Truck, 0)]
+        });
+        assert_eq!(tracks.len(), 1);
+        assert_eq!(tracks[0].whole_size_m(), None);
     }
 
     #[test]
