@@ -235,7 +235,12 @@ fn speeds(path: &Path, ev: &Evaluation) -> Result<PathBuf, PlotError> {
                 .rows
                 .iter()
                 .filter(|r| r.id == *h)
-                .map(|r| (r.time_s, 3.6 * r.speed_mps))
+                .map(|r| {
+                    (
+                        r.time_s,
+                        crate::tracking::kinematics::KMH_PER_MPS * r.speed_mps,
+                    )
+                })
                 .collect();
             if est.is_empty() {
                 continue;

@@ -17,7 +17,7 @@ use super::{agreement, Agreement};
 use crate::boxes::truth::{size, vertex_error_m, Truth};
 use crate::domain::{RoadUserClass, TrackId};
 use crate::formats::tracks_csv::TrackRow;
-use crate::tracking::kinematics::{second_speeds, velocity};
+use crate::tracking::kinematics::{second_speeds, velocity, KMH_PER_MPS};
 use std::collections::{BTreeMap, HashMap};
 
 /// One camera frame's truth: which road users it shows, and whether each counts.
@@ -915,7 +915,7 @@ pub fn evaluate(
             .collect();
         for s in second_speeds(&samples) {
             if let Some(len) = truth.path_length_m(id, s.start_s, s.start_s + 1.0) {
-                speeds.push((3.6 * s.speed_mps, 3.6 * len));
+                speeds.push((s.speed_kmh(), KMH_PER_MPS * len));
             }
         }
     }

@@ -39,6 +39,16 @@ pub struct TrackPoint {
     pub instance: Option<usize>,
 }
 
+/// km/h per m/s.
+pub const KMH_PER_MPS: f64 = 3.6;
+
+impl TrackPoint {
+    /// The speed in km/h.
+    pub fn speed_kmh(&self) -> f64 {
+        KMH_PER_MPS * self.speed_mps
+    }
+}
+
 /// A road user's whole trajectory.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Trajectory {
@@ -330,6 +340,13 @@ pub struct SecondSample {
     pub speed_mps: f64,
     /// Steps averaged.
     pub count: usize,
+}
+
+impl SecondSample {
+    /// The speed in km/h (Chen et al. report theirs so).
+    pub fn speed_kmh(&self) -> f64 {
+        KMH_PER_MPS * self.speed_mps
+    }
 }
 
 /// Chen et al.'s 1-second speeds of a trajectory (see [`second_speeds`]).
