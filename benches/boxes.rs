@@ -106,6 +106,7 @@ fn simulated_cars() -> (Calibration, Cases) {
                     mask: CropMask::from_rle(r).unwrap(),
                     track_id: a.track_id,
                     provenance: Provenance::Single,
+                    embedding: None,
                 }
             })
             .collect();

@@ -59,6 +59,7 @@ fn detections(t: &Traffic, frame: u32, rng: &mut impl Rng) -> Vec<Detection> {
                 ground_contact_hidden: false,
                 quality: DetectionQuality::Clean,
                 instance: k,
+                embedding: None,
             }
         })
         .collect()

@@ -164,6 +164,35 @@ fn bad_settings_are_rejected_before_anything_is_written() {
 }
 
 #[test]
+fn run_refuses_a_missing_re_identification_model_before_writing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bundle = tmp.path().join("bundle");
+    simulate(&bundle);
+    let out = tmp.path().join("out");
+    let model = tmp.path().join("osnet.onnx");
+    let args = [
+        "run",
+        bundle.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--reid",
+        model.to_str().unwrap(),
+    ];
+    let o = roadtwin(&args);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("osnet.onnx: the re-identification model does not exist"),
+        "{}",
+        text(&o)
+    );
+    assert!(!out.exists());
+    // Its settings need it.
+    let o = roadtwin(&["run", bundle.to_str().unwrap(), "--reid-weight", "2"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("--reid <MODEL.onnx>"), "{}", text(&o));
+}
+
+#[test]
 fn masks_from_the_background_model_and_from_files() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("scene");

@@ -13,6 +13,8 @@ use roadtwin::masks::onnx::{DetectorWithBackground, YoloOptions, YoloSeg};
 use roadtwin::masks::{CropMask, FrameRef, MaskSource, Provenance};
 use std::path::{Path, PathBuf};
 
+mod common;
+
 fn required(what: &str) -> bool {
     if std::env::var_os("CI").is_some() {
         panic!("{what} is missing, and CI must run the ONNX tests (tools/test.sh sets them up)");
@@ -79,11 +81,16 @@ fn tensor(name: &str, dims: &[i64], values: &[f32]) -> Vec<u8> {
     field_bytes(9, &raw, &mut t);
     t
 }
+/// A value's type and shape; a negative dimension is a symbolic one (`N`).
 fn value_info(name: &str, dims: &[i64]) -> Vec<u8> {
     let mut shape = Vec::new();
     for d in dims {
         let mut dim = Vec::new();
-        field_int(1, *d, &mut dim);
+        if *d < 0 {
+            field_bytes(2, b"N", &mut dim);
+        } else {
+            field_int(1, *d, &mut dim);
+        }
         field_bytes(1, &dim, &mut shape);
     }
     let mut tt = Vec::new();
@@ -96,13 +103,39 @@ fn value_info(name: &str, dims: &[i64]) -> Vec<u8> {
     field_bytes(2, &ty, &mut vi);
     vi
 }
-fn identity(input: &str, output: &str) -> Vec<u8> {
+/// A node of one input and one output.
+fn node(op: &str, input: &str, output: &str) -> Vec<u8> {
     let mut n = Vec::new();
     field_bytes(1, input.as_bytes(), &mut n);
     field_bytes(2, output.as_bytes(), &mut n);
-    field_bytes(3, format!("id_{output}").as_bytes(), &mut n);
-    field_bytes(4, b"Identity", &mut n);
+    field_bytes(3, format!("{op}_{output}").as_bytes(), &mut n);
+    field_bytes(4, op.as_bytes(), &mut n);
     n
+}
+
+/// A re-identification model whose embedding is a crop's mean colour (GlobalAveragePool,
+/// Flatten): `[batch, 3, h, w]` to `[batch, 3]`, `batch` negative for a dynamic one.
+fn mean_colour_reid_model(batch: i64, h: i64, w: i64) -> Vec<u8> {
+    let mut g = Vec::new();
+    field_bytes(1, &node("GlobalAveragePool", "images", "pooled"), &mut g);
+    field_bytes(1, &node("Flatten", "pooled", "embeddings"), &mut g);
+    field_bytes(2, b"mean_colour_reid", &mut g);
+    field_bytes(11, &value_info("images", &[batch, 3, h, w]), &mut g);
+    field_bytes(12, &value_info("embeddings", &[batch, 3]), &mut g);
+    model(&g)
+}
+
+/// A model of the graph `g` (IR version 8, opset 17).
+fn model(g: &[u8]) -> Vec<u8> {
+    let mut m = Vec::new();
+    field_int(1, 8, &mut m); // IR version
+    field_bytes(2, b"roadtwin-test", &mut m);
+    let mut opset = Vec::new();
+    field_bytes(1, b"", &mut opset);
+    field_int(2, 17, &mut opset);
+    field_bytes(8, &opset, &mut m);
+    field_bytes(7, g, &mut m);
+    m
 }
 
 /// A model whose outputs are constants: `outputs` are (name, dims, values).
@@ -113,7 +146,7 @@ fn constant_model(
 ) -> Vec<u8> {
     let mut g = Vec::new();
     for (name, _, _) in outputs {
-        field_bytes(1, &identity(&format!("{name}_const"), name), &mut g);
+        field_bytes(1, &node("Identity", &format!("{name}_const"), name), &mut g);
     }
     field_bytes(2, b"tiny_yolo", &mut g);
     for (name, dims, values) in outputs {
@@ -123,14 +156,7 @@ fn constant_model(
     for (name, dims, _) in outputs {
         field_bytes(12, &value_info(name, dims), &mut g);
     }
-    let mut m = Vec::new();
-    field_int(1, 8, &mut m); // IR version
-    field_bytes(2, b"roadtwin-test", &mut m);
-    let mut opset = Vec::new();
-    field_bytes(1, b"", &mut opset);
-    field_int(2, 17, &mut opset);
-    field_bytes(8, &opset, &mut m);
-    field_bytes(7, &g, &mut m);
+    let mut m = model(&g);
     for (k, v) in [("names", names), ("imgsz", "[64, 64]"), ("task", "segment")] {
         let mut e = Vec::new();
         field_bytes(1, k.as_bytes(), &mut e);
@@ -440,4 +466,148 @@ fn real_yolo11_seg_model_matches_the_numpy_reference() {
     // A low confidence threshold, so that more than the bus is compared.
     let n = compare_with_reference(&model, &rgb, 0.1, dir.path());
     assert!(n >= 2, "the model finds the bus (and more at 0.1)");
+}
+
+#[test]
+fn a_re_identification_model_embeds_each_instance_s_crop() {
+    use roadtwin::masks::reid::{ReidModel, ReidOptions};
+    use roadtwin::masks::Instance;
+    use roadtwin::tracking::appearance::cosine_distance;
+    if !ort_available() {
+        return;
+    }
+    // A 64 x 32 frame: its left half red, its right half blue (BGR).
+    let (w, h) = (64u32, 32u32);
+    let mut bgr = Vec::with_capacity((w * h * 3) as usize);
+    for _y in 0..h {
+        for x in 0..w {
+            bgr.extend_from_slice(if x < w / 2 {
+                &[0, 0, 200]
+            } else {
+                &[200, 0, 0]
+            });
+        }
+    }
+    let frame = FrameRef {
+        index: FrameIdx(0),
+        width: w,
+        height: h,
+        bgr: &bgr,
+        half_bgr: None,
+    };
+    let instance = |x0, x1| Instance {
+        class: Some(RoadUserClass::Car),
+        label: "car".into(),
+        score: 1.0,
+        mask: rect(x0, 4, x1, 28),
+        track_id: None,
+        provenance: Provenance::Single,
+        embedding: None,
+    };
+    // The mean colour after ImageNet's normalisation, unit length.
+    let opts = ReidOptions::default();
+    let expected = |rgb: [f32; 3]| {
+        let v: Vec<f32> = (0..3)
+            .map(|k| (rgb[k] / 255.0 - opts.mean[k]) / opts.std[k])
+            .collect();
+        let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+        v.into_iter().map(|x| x / n).collect::<Vec<f32>>()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    // A dynamic batch (every crop in one run) and a fixed batch of 2 (3 crops: two runs, the
+    // second padded) give the same embeddings.
+    for batch in [-1i64, 2] {
+        let path = dir.path().join(format!("reid-{batch}.onnx"));
+        std::fs::write(&path, mean_colour_reid_model(batch, 16, 8)).unwrap();
+        let mut model = ReidModel::open(&path, opts.clone()).unwrap();
+        assert_eq!(model.input_size(), (8, 16));
+        let mut instances = vec![instance(2, 30), instance(34, 62), instance(4, 20)];
+        model.embed(&frame, &mut instances).unwrap();
+        let e: Vec<&[f32]> = instances
+            .iter()
+            .map(|i| i.embedding.as_deref().expect("an embedding"))
+            .collect();
+        for (got, want) in e.iter().zip([
+            expected([200.0, 0.0, 0.0]),
+            expected([0.0, 0.0, 200.0]),
+            expected([200.0, 0.0, 0.0]),
+        ]) {
+            for (a, b) in got.iter().zip(&want) {
+                assert!(
+                    (a - b).abs() < 1e-5,
+                    "batch {batch}: {got:?} against {want:?}"
+                );
+            }
+        }
+        // The two red crops alike, the blue one far from them.
+        assert!(cosine_distance(e[0], e[2]).unwrap() < 1e-6);
+        assert!(cosine_distance(e[0], e[1]).unwrap() > 0.5);
+    }
+    // A model that does not take [N, 3, H, W] crops is refused, naming the file.
+    let path = dir.path().join("not-reid.onnx");
+    std::fs::write(&path, mean_colour_reid_model(1, -1, -1)).unwrap();
+    let err = ReidModel::open(&path, opts).err().unwrap().to_string();
+    assert!(
+        err.contains("not-reid.onnx") && err.contains("[N, 3, H, W]"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_twin_runs_with_a_re_identification_model() {
+    // The whole pipeline on a short half-size simulated scene (the background model's masks),
+    // with and without the appearance term, its embeddings from the mean-colour model: the
+    // simulator paints each road user one colour, so a crop's mean colour is a weak
+    // appearance cue (a part of the road and of its neighbours is in every crop).
+    use roadtwin::twin::{run, TwinOptions};
+    if !ort_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (sim, bundle) = common::simulated_bundle(&dir.path().join("bundle"), 5, 3.0, 50_000, 0.5);
+    let model = dir.path().join("reid.onnx");
+    std::fs::write(&model, mean_colour_reid_model(-1, 32, 16)).unwrap();
+    let mut mota = Vec::new();
+    for reid in [None, Some((model.clone(), Default::default()))] {
+        let with = reid.is_some();
+        let out = dir.path().join(if with { "with" } else { "without" });
+        let opts = TwinOptions {
+            calibration: roadtwin::calibration::pipeline::PipelineOptions {
+                use_video: false,
+                ..Default::default()
+            },
+            rrd: None,
+            reid,
+            ..Default::default()
+        };
+        let s = run(&bundle, &out, &out, &opts, &mut |_, _| {}).unwrap();
+        let frames = sim.cameras[0].frame_count;
+        assert!(s
+            .cameras
+            .iter()
+            .all(|c| c.frames == frames && c.warnings.is_empty()));
+        let run_frames: Vec<u32> = s.cameras.iter().map(|c| c.frames).collect();
+        let ev = roadtwin::eval::twin::evaluate_bundle(
+            &bundle,
+            &out,
+            &out,
+            &run_frames,
+            &Default::default(),
+        )
+        .unwrap();
+        let m = &ev.accuracy.mot;
+        println!(
+            "appearance term {}: {} road users, MOTA {:.1} %, IDF1 {:.1} %, {} switches; masks (and embeddings) {:.1} ms per frame",
+            if with { "on" } else { "off" },
+            s.road_users,
+            100.0 * m.mota,
+            100.0 * m.idf1,
+            m.id_switches,
+            1e3 * s.cameras[0].times.masks_s / frames.max(1) as f64
+        );
+        assert!(s.road_users >= 3, "{} road users", s.road_users);
+        mota.push(m.mota);
+    }
+    // The appearance term does not undo the tracking.
+    assert!(mota[1] >= mota[0] - 0.05, "MOTA {mota:?}");
 }

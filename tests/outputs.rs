@@ -471,16 +471,7 @@ fn run_writes_a_twin_its_consumers_read() {
     use roadtwin::twin::{run, TwinOptions};
     let dir = tempfile::tempdir().unwrap();
     let bundle_dir = dir.path().join("bundle");
-    let cfg = roadtwin::sim::SimConfig {
-        seed: 5,
-        duration_s: 3.0,
-        cloud_points: 100_000,
-        ..roadtwin::sim::SimConfig::default()
-    }
-    .scaled(0.5);
-    let (sim, views) = roadtwin::sim::simulate(&cfg).unwrap();
-    roadtwin::sim::bundle::write_bundle(&sim, &views, &bundle_dir, &|_, _, _| {}).unwrap();
-    let bundle = roadtwin::scene::SceneBundle::open(&bundle_dir).unwrap();
+    let (sim, bundle) = common::simulated_bundle(&bundle_dir, 5, 3.0, 100_000, 0.5);
     let out = dir.path().join("out");
     let opts = TwinOptions {
         calibration: roadtwin::calibration::pipeline::PipelineOptions {

@@ -300,6 +300,7 @@ pub fn measure_bundle(
                     mask,
                     track_id: a.track_id,
                     provenance: Provenance::Single,
+                    embedding: None,
                 });
                 let visible =
                     a.visible_fraction.unwrap_or(1.0) >= 0.99 && a.truncated != Some(true);

@@ -54,6 +54,17 @@ pub struct Args {
     /// At most this many cloud points in scene.glb and scene.rrd.
     #[arg(long, default_value_t = 500_000)]
     pub points: usize,
+    /// A re-identification model (ONNX, [N, 3, H, W] RGB crops normalised as torchreid's,
+    /// e.g. an OSNet export): its embeddings of each road user's crop gate and weigh the
+    /// tracker's association (off without it).
+    #[arg(long, value_name = "MODEL.onnx")]
+    pub reid: Option<PathBuf>,
+    /// With --reid: pairs farther apart than this cosine distance are never associated.
+    #[arg(long, default_value_t = 0.4, requires = "reid")]
+    pub reid_max_distance: f64,
+    /// With --reid: weight of the cosine distance in the association cost.
+    #[arg(long, default_value_t = 1.0, requires = "reid")]
+    pub reid_weight: f64,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -92,10 +103,37 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.rrd_image_scale
     );
     anyhow::ensure!(args.points > 0, "--points must be positive");
+    anyhow::ensure!(
+        args.reid_max_distance.is_finite() && (0.0..=2.0).contains(&args.reid_max_distance),
+        "--reid-max-distance {} must be a cosine distance, in [0, 2]",
+        args.reid_max_distance
+    );
+    anyhow::ensure!(
+        args.reid_weight.is_finite() && args.reid_weight >= 0.0,
+        "--reid-weight {} must be at least 0",
+        args.reid_weight
+    );
+    if let Some(p) = &args.reid {
+        anyhow::ensure!(
+            p.is_file(),
+            "--reid {}: the re-identification model does not exist",
+            p.display()
+        );
+    }
+    let mut tracker = roadtwin::tracking::TrackerOptions::default();
+    if args.reid.is_some() {
+        tracker.appearance = Some(roadtwin::tracking::appearance::AppearanceOptions {
+            weight: args.reid_weight,
+            max_distance: args.reid_max_distance,
+            ..Default::default()
+        });
+    }
     let opts = TwinOptions {
         masks: args.source.spec()?,
         seed_from_reference: !args.no_seed,
         scenery: !args.no_scenery,
+        tracker,
+        reid: args.reid.clone().map(|p| (p, Default::default())),
         max_frames: args.max_frames,
         smoothing: if args.causal {
             Smoothing::Causal

@@ -914,6 +914,7 @@ impl MaskSource for BackgroundModel {
                     mask: self.full_mask(b)?,
                     track_id: None,
                     provenance: b.provenance,
+                    embedding: None,
                 })
             })
             .collect())

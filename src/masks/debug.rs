@@ -97,6 +97,7 @@ mod tests {
             .unwrap(),
             track_id: None,
             provenance: Provenance::Single,
+            embedding: None,
         };
         let out = overlay(&frame, w, h, &[inst]);
         let at = |x: usize, y: usize| &out[(y * w as usize + x) * 3..(y * w as usize + x) * 3 + 3];

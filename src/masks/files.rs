@@ -103,6 +103,7 @@ impl MaskSource for CocoSource {
                     mask,
                     track_id: a.track_id,
                     provenance: Provenance::Single,
+                    embedding: None,
                 },
             ));
         }
@@ -249,6 +250,7 @@ impl MaskSource for IdMapSource {
                 mask,
                 track_id: Some(TrackId(v)),
                 provenance: Provenance::Single,
+                embedding: None,
             });
         }
         Ok(out)

@@ -24,6 +24,7 @@ pub mod files;
 pub mod mog2;
 pub mod onnx;
 pub mod pipeline;
+pub mod reid;
 
 use crate::domain::{FrameIdx, RoadUserClass, TrackId};
 use crate::formats::rle::{PixelBox, Rle};
@@ -236,6 +237,9 @@ pub struct Instance {
     /// A track id given by the source (mask files written by a tracker or the simulator).
     pub track_id: Option<TrackId>,
     pub provenance: Provenance,
+    /// Its appearance embedding from a re-identification model, unit length
+    /// ([`reid::ReidModel`]; `None`: none was run).
+    pub embedding: Option<std::sync::Arc<[f32]>>,
 }
 
 impl Instance {
@@ -653,6 +657,7 @@ mod tests {
             .unwrap(),
             track_id: None,
             provenance: Provenance::Single,
+            embedding: None,
         };
         let bgr = vec![0u8; (w * h * 3) as usize];
         let frame = FrameRef {

@@ -343,7 +343,7 @@ pub fn parse_names(s: &str) -> Result<Vec<String>, String> {
 static ENVIRONMENT: OnceLock<Result<ort::environment::Environment, String>> = OnceLock::new();
 
 /// Loads ONNX Runtime from `ORT_DYLIB_PATH`, once per process.
-fn environment() -> Result<&'static ort::environment::Environment, MaskError> {
+pub(crate) fn environment() -> Result<&'static ort::environment::Environment, MaskError> {
     ENVIRONMENT
         .get_or_init(|| {
             const HOW: &str = "ONNX Runtime is the shared library of the PyPI wheel onnxruntime==1.32.0: run tools/setup.sh (it installs it into .venv and writes tools/env.sh), then `. tools/env.sh`, or set ORT_DYLIB_PATH to a libonnxruntime.so yourself";
@@ -384,41 +384,69 @@ pub struct YoloSeg {
     pub last_run_s: f64,
 }
 
+/// An ONNX Runtime session of the model at `path` (`threads` intra-op threads, 0: the
+/// runtime's default; CUDA when `cuda` and the runtime has it), its first input's name and
+/// shape, and the execution provider in use. `what` names the model in the error of a
+/// missing file.
+pub(crate) fn open_session(
+    path: &Path,
+    what: &str,
+    threads: usize,
+    cuda: bool,
+) -> Result<(ort::session::Session, String, Vec<i64>, &'static str), MaskError> {
+    let file_err = |m: String| MaskError::File {
+        path: path.to_path_buf(),
+        message: m,
+    };
+    if !path.exists() {
+        return Err(file_err(format!("{what} does not exist")));
+    }
+    let env = environment()?;
+    let oe = |e: ort::Error| file_err(e.to_string());
+    let mut b = ort::session::Session::builder(env).map_err(oe)?;
+    if threads > 0 {
+        b = b
+            .with_intra_threads(threads)
+            .map_err(|e| file_err(e.to_string()))?;
+    }
+    use ort::ep::ExecutionProvider;
+    let cuda = cuda && ort::ep::CUDA::is_available().unwrap_or(false);
+    if cuda {
+        b = b
+            .with_execution_providers([ort::ep::CUDA::default().build()])
+            .map_err(|e| file_err(e.to_string()))?;
+    }
+    let session = b.commit_from_file(path).map_err(oe)?;
+    let input = session
+        .inputs()
+        .first()
+        .ok_or_else(|| file_err("the model has no input".into()))?;
+    let input_name = input.name().to_string();
+    let shape: Vec<i64> = input
+        .dtype()
+        .tensor_shape()
+        .map(|s| s.iter().copied().collect())
+        .unwrap_or_default();
+    if session.outputs().is_empty() {
+        return Err(file_err("the model has no output".into()));
+    }
+    Ok((
+        session,
+        input_name,
+        shape,
+        if cuda { "CUDA" } else { "CPU" },
+    ))
+}
+
 impl YoloSeg {
     pub fn open(path: &Path, opts: YoloOptions) -> Result<YoloSeg, MaskError> {
         let file_err = |m: String| MaskError::File {
             path: path.to_path_buf(),
             message: m,
         };
-        if !path.exists() {
-            return Err(file_err("the model file does not exist".into()));
-        }
-        let env = environment()?;
         let oe = |e: ort::Error| file_err(e.to_string());
-        let mut b = ort::session::Session::builder(env).map_err(oe)?;
-        if opts.threads > 0 {
-            b = b
-                .with_intra_threads(opts.threads)
-                .map_err(|e| file_err(e.to_string()))?;
-        }
-        use ort::ep::ExecutionProvider;
-        let cuda = opts.cuda && ort::ep::CUDA::is_available().unwrap_or(false);
-        if cuda {
-            b = b
-                .with_execution_providers([ort::ep::CUDA::default().build()])
-                .map_err(|e| file_err(e.to_string()))?;
-        }
-        let session = b.commit_from_file(path).map_err(oe)?;
-        let input = session
-            .inputs()
-            .first()
-            .ok_or_else(|| file_err("the model has no input".into()))?;
-        let input_name = input.name().to_string();
-        let shape: Vec<i64> = input
-            .dtype()
-            .tensor_shape()
-            .map(|s| s.iter().copied().collect())
-            .unwrap_or_default();
+        let (session, input_name, shape, provider) =
+            open_session(path, "the model file", opts.threads, opts.cuda)?;
         let meta = session.metadata().map_err(oe)?;
         let names = match meta.custom("names") {
             Some(s) => parse_names(&s).map_err(file_err)?,
@@ -447,9 +475,6 @@ impl YoloSeg {
             .map(|o| o.name().to_string())
             .collect();
         let has_masks = outs.len() >= 2;
-        if outs.is_empty() {
-            return Err(file_err("the model has no output".into()));
-        }
         Ok(YoloSeg {
             path: path.to_path_buf(),
             session,
@@ -458,7 +483,7 @@ impl YoloSeg {
             in_h,
             names,
             has_masks,
-            provider: if cuda { "CUDA" } else { "CPU" },
+            provider,
             opts,
             last_overhead_s: 0.0,
             last_run_s: 0.0,
@@ -568,6 +593,7 @@ impl YoloSeg {
                 mask,
                 track_id: None,
                 provenance: Provenance::Single,
+                embedding: None,
             },
         )
     }

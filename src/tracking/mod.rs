@@ -65,6 +65,7 @@
 //! visible face of a vehicle changes (the failure the seed papers report); the footprint of the
 //! rectified 3D box does not.
 
+pub mod appearance;
 pub mod filter;
 pub mod kinematics;
 pub mod linear;
@@ -110,6 +111,9 @@ pub struct Detection {
     pub quality: DetectionQuality,
     /// Index of the instance in its frame (for the caller's bookkeeping).
     pub instance: usize,
+    /// The instance's appearance embedding, unit length, when a re-identification model gave
+    /// one ([`appearance`]).
+    pub embedding: Option<std::sync::Arc<[f32]>>,
 }
 
 /// How far a detection's box can be trusted, from the box stage's flags.
@@ -210,6 +214,9 @@ pub struct TrackerOptions {
     pub vehicle: ClassSettings,
     pub two_wheeler: ClassSettings,
     pub pedestrian: ClassSettings,
+    /// The appearance term of the association ([`appearance`]): `None` (the default), or how
+    /// the embeddings of detections that carry one gate and weigh their pairs.
+    pub appearance: Option<appearance::AppearanceOptions>,
 }
 
 impl Default for TrackerOptions {
@@ -263,6 +270,7 @@ impl Default for TrackerOptions {
                 heading_sigma_rad: None,
                 initial_speed_sigma: 1.5,
             },
+            appearance: None,
         }
     }
 }
@@ -425,6 +433,9 @@ pub struct Track {
     sizes: std::collections::VecDeque<SizeSample>,
     sizes_uncertain: std::collections::VecDeque<SizeSample>,
     size_median: [f64; 3],
+    /// The running average of its detections' embeddings ([`appearance`]; empty when none
+    /// carried one).
+    pub appearance: appearance::Appearance,
     pub z: f64,
     pub steps: Vec<TrackStep>,
     /// Cameras that measured the track, by index.
@@ -885,6 +896,13 @@ impl Tracker {
                     if det.class != track_class {
                         cost += opts.class_mismatch_cost * det.class_weight.min(1.0);
                     }
+                    if let Some(a) = &opts.appearance {
+                        let d = self.live[t].appearance.distance(det.embedding.as_deref());
+                        if d.is_some_and(|d| d > a.max_distance) {
+                            continue;
+                        }
+                        cost += a.weight * d.unwrap_or(0.0);
+                    }
                     m.set(ti, di, cost);
                 }
             }
@@ -965,6 +983,9 @@ impl Tracker {
                     track.misses = 0;
                     track.class_votes[det.class.index()] += det.class_weight;
                     track.add_size(det, camera);
+                    if let (Some(a), Some(e)) = (&opts.appearance, &det.embedding) {
+                        track.appearance.update(e, a.ema_keep);
+                    }
                     if !track.cameras.contains(&camera) {
                         track.cameras.push(camera);
                     }
@@ -1086,6 +1107,7 @@ impl Tracker {
                 sizes: Default::default(),
                 sizes_uncertain: Default::default(),
                 size_median: [0.0; 3],
+                appearance: Default::default(),
                 z: det.z,
                 steps: vec![TrackStep {
                     time_s,
@@ -1104,6 +1126,9 @@ impl Tracker {
                 far_start: !confident[d],
             };
             track.add_size(det, camera);
+            if let (Some(a), Some(e)) = (&opts.appearance, &det.embedding) {
+                track.appearance.update(e, a.ema_keep);
+            }
             if opts.confirm_hits <= 1 {
                 confirm(&mut track, &mut self.next_id);
             }
@@ -1238,8 +1263,9 @@ impl Tracker {
                 continue;
             }
             keep[y] = false;
-            // The younger's class votes and sizes count for the older.
-            let (votes, sizes, uncertain, cams) = {
+            // The younger's class votes and sizes count for the older (and its appearance,
+            // when the older has none).
+            let (votes, sizes, uncertain, cams, looks) = {
                 let t = &mut self.live[y];
                 t.state = TrackState::Tentative;
                 (
@@ -1247,9 +1273,13 @@ impl Tracker {
                     std::mem::take(&mut t.sizes),
                     std::mem::take(&mut t.sizes_uncertain),
                     t.cameras.clone(),
+                    std::mem::take(&mut t.appearance),
                 )
             };
             let t = &mut self.live[o];
+            if t.appearance.mean().is_none() {
+                t.appearance = looks;
+            }
             for (v, w) in t.class_votes.iter_mut().zip(votes) {
                 *v += w;
             }
@@ -1412,6 +1442,7 @@ mod tracker_tests {
             ground_contact_hidden: false,
             quality: DetectionQuality::Clean,
             instance,
+            embedding: None,
         }
     }
 
@@ -1420,7 +1451,16 @@ mod tracker_tests {
 
     /// Two cameras at 15 fps each, interleaved: `at(camera, t)` gives the frame's detections.
     fn run(seconds: f64, at: &dyn Fn(usize, f64) -> Vec<Detection>) -> Vec<Track> {
-        let mut tracker = Tracker::new(TrackerOptions::default());
+        run_with(TrackerOptions::default(), seconds, at)
+    }
+
+    /// [`run`] with these options.
+    fn run_with(
+        options: TrackerOptions,
+        seconds: f64,
+        at: &dyn Fn(usize, f64) -> Vec<Detection>,
+    ) -> Vec<Track> {
+        let mut tracker = Tracker::new(options);
         let frames = (seconds * 15.0) as u32;
         for f in 0..frames {
             for camera in 0..2 {
@@ -1651,6 +1691,50 @@ mod tracker_tests {
     }
 
     #[test]
+    fn appearance_keeps_two_cars_that_swap_lanes_unseen_apart() {
+        // Two cars side by side at 10 m/s, a red one in the lane at y = 0 and a blue one at
+        // y = 3.5 m, both hidden from 1 s to 2 s (behind a truck), during which they swap
+        // lanes. Seen again, each stands where the other's track predicts it: the geometry
+        // alone swaps their identities (both tracks measure both cars); with the appearance
+        // term (the embeddings a re-identification model would give) they do not.
+        let red: std::sync::Arc<[f32]> = vec![1.0, 0.0, 0.0].into();
+        let blue: std::sync::Arc<[f32]> = vec![0.0, 0.0, 1.0].into();
+        let at = |camera: usize, t: f64| {
+            if camera != 0 || (1.0..2.0).contains(&t) {
+                return Vec::new();
+            }
+            let (y_red, y_blue) = if t < 1.0 { (0.0, 3.5) } else { (3.5, 0.0) };
+            let mut a = det(10.0 * t, y_red, CAR, RoadUserClass::Car, 0);
+            a.embedding = Some(red.clone());
+            let mut b = det(10.0 * t, y_blue, CAR, RoadUserClass::Car, 1);
+            b.embedding = Some(blue.clone());
+            vec![a, b]
+        };
+        // Which cars (instance 0 red, 1 blue) each confirmed track measured.
+        let cars = |tracks: &[Track]| -> Vec<std::collections::BTreeSet<usize>> {
+            tracks
+                .iter()
+                .filter(|t| t.id.is_some())
+                .map(|t| t.steps.iter().filter_map(|s| s.instance).collect())
+                .collect()
+        };
+        let without = cars(&run(3.0, &at));
+        assert!(
+            without.iter().any(|c| c.len() == 2),
+            "the geometry alone swaps them: {without:?}"
+        );
+        let options = TrackerOptions {
+            appearance: Some(Default::default()),
+            ..Default::default()
+        };
+        // Each track takes its own car back (the gap's growth of the covariance lets a lane
+        // away into the gate): two tracks, one car each.
+        let mut with = cars(&run_with(options, 3.0, &at));
+        with.sort();
+        assert_eq!(with, vec![[0].into(), [1].into()]);
+    }
+
+    #[test]
     fn a_pedestrian_detection_never_feeds_a_car_track() {
         // A car driving along +x at 5 m/s is hidden from 1 s to 1.5 s; then a pedestrian
         // steps out where the car's prediction passes. The car's track coasts and picks the
@@ -1825,6 +1909,7 @@ mod motion_tests {
                 ground_contact_hidden: false,
                 quality: DetectionQuality::Clean,
                 instance: 0,
+                embedding: None,
             };
             tracker.step(0, f, t, &[det], &|_| true);
         }

@@ -86,6 +86,7 @@ pub fn detection_of(
         view_xy: ray.try_normalize(1e-9),
         quality,
         instance,
+        embedding: None,
     }
 }
 
@@ -324,7 +325,9 @@ impl<'a> DynamicStage<'a> {
             self.stats.searched += b.as_ref().is_ok_and(|b| b.heading_searched) as u64;
             match b {
                 Ok(b) => {
-                    dets.push(detection_of(&b, cal, i, &self.tracker.options));
+                    let mut d = detection_of(&b, cal, i, &self.tracker.options);
+                    d.embedding = instances[i].embedding.clone();
+                    dets.push(d);
                     boxes.push(Ok(b));
                 }
                 Err(e) => boxes.push(Err(e.to_string())),

@@ -56,6 +56,10 @@ pub struct TwinOptions {
     /// The box stage's settings (absent: the defaults with the scene's `[boxes.scales]`).
     pub boxes: Option<BoxOptions>,
     pub tracker: TrackerOptions,
+    /// A re-identification model (ONNX) whose embeddings of each instance's crop enter the
+    /// tracker's association ([`crate::tracking::appearance`]; with the tracker's appearance
+    /// options, or their defaults when it has none). `None`: no appearance term.
+    pub reid: Option<(PathBuf, crate::masks::reid::ReidOptions)>,
     /// Silhouettes cut by the site's structures (the registered cloud's points above the
     /// ground: poles, signs) are partly hidden ([`crate::boxes::scenery`]).
     pub scenery: bool,
@@ -82,6 +86,7 @@ impl Default for TwinOptions {
             seed_from_reference: true,
             boxes: None,
             tracker: TrackerOptions::default(),
+            reid: None,
             scenery: true,
             smoothing: Smoothing::Rts,
             max_frames: None,
@@ -101,7 +106,8 @@ impl Default for TwinOptions {
 pub struct StageTimes {
     /// Video decoding (camera threads).
     pub decode_s: f64,
-    /// Mask source and filter (camera threads).
+    /// Mask source and filter, and the re-identification model's embeddings when one is
+    /// given (camera threads).
     pub masks_s: f64,
     /// Reduced JPEG frames for the recording (camera threads).
     pub preview_s: f64,
@@ -232,6 +238,7 @@ struct CamJob {
     filter: InstanceFilter,
     max_frames: Option<u32>,
     preview: Option<(f64, u8)>,
+    reid: Option<(PathBuf, crate::masks::reid::ReidOptions)>,
 }
 
 fn camera_thread(job: CamJob, tx: mpsc::SyncSender<CamMsg>) {
@@ -270,6 +277,13 @@ fn camera_thread(job: CamJob, tx: mpsc::SyncSender<CamMsg>) {
     ) {
         Ok(s) => s,
         Err(e) => return fail(e.to_string()),
+    };
+    let mut reid = match &job.reid {
+        Some((path, o)) => match crate::masks::reid::ReidModel::open(path, o.clone()) {
+            Ok(m) => Some(m),
+            Err(e) => return fail(e.to_string()),
+        },
+        None => None,
     };
     let half = matches!(video, Decoder::Mjpeg(_))
         && source.half_frames_suffice()
@@ -315,7 +329,12 @@ fn camera_thread(job: CamJob, tx: mpsc::SyncSender<CamMsg>) {
         let instances = match source
             .instances(&frame)
             .and_then(|v| job.filter.apply(&frame, v))
-        {
+            .and_then(|mut v| {
+                if let Some(m) = &mut reid {
+                    m.embed(&frame, &mut v)?;
+                }
+                Ok(v)
+            }) {
             Ok(v) => v,
             Err(e) => return fail(format!("frame {f}: {e}")),
         };
@@ -503,6 +522,7 @@ pub fn run(
             filter: opts.filter.clone(),
             max_frames: opts.max_frames,
             preview,
+            reid: opts.reid.clone(),
         };
         handles.push(
             std::thread::Builder::new()
@@ -537,11 +557,15 @@ pub fn run(
         figures.image_px = k.width_px as usize * k.height_px as usize;
         figures.scenery_px = s.as_ref().map_or(0, Scenery::covered_px);
     }
+    let mut tracker_options = opts.tracker.clone();
+    if opts.reid.is_some() && tracker_options.appearance.is_none() {
+        tracker_options.appearance = Some(Default::default());
+    }
     let mut stage = DynamicStage::new(
         cals.iter().collect(),
         GroundHeight::Field(&field),
         box_options,
-        opts.tracker.clone(),
+        tracker_options,
     )
     .with_scenery(scenery.iter().map(Option::as_ref).collect());
     let tracks_path = out.join("tracks.csv");

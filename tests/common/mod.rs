@@ -208,3 +208,27 @@ pub fn cross_check_with_motmetrics(
         );
     }
 }
+
+/// A simulated scene's bundle written to `dir`: the default scene of `seed`, `duration_s`
+/// long, with a cloud of `cloud_points`, cameras and video scaled by `scale`; the simulation
+/// (with its truth) and the bundle opened.
+#[allow(dead_code)]
+pub fn simulated_bundle(
+    dir: &std::path::Path,
+    seed: u64,
+    duration_s: f64,
+    cloud_points: usize,
+    scale: f64,
+) -> (roadtwin::sim::SimScene, roadtwin::scene::SceneBundle) {
+    let cfg = roadtwin::sim::SimConfig {
+        seed,
+        duration_s,
+        cloud_points,
+        ..roadtwin::sim::SimConfig::default()
+    }
+    .scaled(scale);
+    let (sim, views) = roadtwin::sim::simulate(&cfg).unwrap();
+    roadtwin::sim::bundle::write_bundle(&sim, &views, dir, &|_, _, _| {}).unwrap();
+    let bundle = roadtwin::scene::SceneBundle::open(dir).unwrap();
+    (sim, bundle)
+}
