@@ -58,24 +58,23 @@ pub fn crop_input(
     let plane = (in_w * in_h) as usize;
     let start = out.len();
     out.resize(start + 3 * plane, 0.0);
-    let sample = |x: f64, y: f64, c: usize| -> f32 {
-        // Pixel centres at +0.5; clamp to the image.
-        let fx = (x - 0.5).clamp(0.0, (w - 1) as f64);
-        let fy = (y - 0.5).clamp(0.0, (h - 1) as f64);
-        let (ix, iy) = (fx.floor() as usize, fy.floor() as usize);
-        let (ix1, iy1) = ((ix + 1).min(w - 1), (iy + 1).min(h - 1));
-        let (ax, ay) = ((fx - ix as f64) as f32, (fy - iy as f64) as f32);
-        let p = |xx: usize, yy: usize| bgr[(yy * w + xx) * 3 + c] as f32;
-        let top = p(ix, iy) * (1.0 - ax) + p(ix1, iy) * ax;
-        let bottom = p(ix, iy1) * (1.0 - ax) + p(ix1, iy1) * ax;
-        top * (1.0 - ay) + bottom * ay
+    // Bilinear taps at pixel centres (+0.5), clamped to the image: the two indices and the
+    // weight of the second, per axis.
+    let taps = |v: f64, n: usize| {
+        let f = (v - 0.5).clamp(0.0, (n - 1) as f64);
+        let i = f.floor() as usize;
+        (i, (i + 1).min(n - 1), (f - i as f64) as f32)
     };
     for oy in 0..in_h as usize {
-        let y = y0 + (oy as f64 + 0.5) * bh / in_h as f64;
+        let (iy, iy1, ay) = taps(y0 + (oy as f64 + 0.5) * bh / in_h as f64, h);
         for ox in 0..in_w as usize {
-            let x = x0 + (ox as f64 + 0.5) * bw / in_w as f64;
+            let (ix, ix1, ax) = taps(x0 + (ox as f64 + 0.5) * bw / in_w as f64, w);
+            let p = |xx: usize, yy: usize, c: usize| bgr[(yy * w + xx) * 3 + c] as f32;
+            // Planes R, G, B from the pixels' B, G, R.
             for (k, c) in [2usize, 1, 0].into_iter().enumerate() {
-                let v = sample(x, y, c) / 255.0;
+                let top = p(ix, iy, c) * (1.0 - ax) + p(ix1, iy, c) * ax;
+                let bottom = p(ix, iy1, c) * (1.0 - ax) + p(ix1, iy1, c) * ax;
+                let v = (top * (1.0 - ay) + bottom * ay) / 255.0;
                 out[start + k * plane + oy * in_w as usize + ox] = (v - opts.mean[k]) / opts.std[k];
             }
         }
