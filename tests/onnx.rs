@@ -567,7 +567,7 @@ fn the_twin_runs_with_a_re_identification_model() {
     let (sim, bundle) = common::simulated_bundle(&dir.path().join("bundle"), 5, 3.0, 50_000, 0.5);
     let model = dir.path().join("reid.onnx");
     std::fs::write(&model, mean_colour_reid_model(-1, 32, 16)).unwrap();
-    let mut mota = Vec::new();
+    let (mut mota, mut tables) = (Vec::new(), Vec::new());
     for reid in [None, Some((model.clone(), Default::default()))] {
         let with = reid.is_some();
         let out = dir.path().join(if with { "with" } else { "without" });
@@ -607,7 +607,13 @@ fn the_twin_runs_with_a_re_identification_model() {
         );
         assert!(s.road_users >= 3, "{} road users", s.road_users);
         mota.push(m.mota);
+        tables.push(std::fs::read(out.join("tracks.csv")).unwrap());
     }
-    // The appearance term does not undo the tracking.
+    // The embeddings reach the tracker (its trajectories differ), and the appearance term
+    // does not undo the tracking.
+    assert_ne!(
+        tables[0], tables[1],
+        "the same tracks with and without the embeddings"
+    );
     assert!(mota[1] >= mota[0] - 0.05, "MOTA {mota:?}");
 }
