@@ -372,7 +372,7 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         let (recall, iou) = if cam == "cam2" {
             (0.95, 0.85)
         } else {
-            (0.84, 0.78)
+            (0.89, 0.80)
         };
         assert!(
             s.all.recall() >= recall && s.all.mean_iou() >= iou,
@@ -610,33 +610,44 @@ fn default_calibration() -> roadtwin::calibration::Calibration {
     cal
 }
 
-/// The half-resolution pixels (linear indices) of a box's silhouette standing on the ground.
-fn box_pixels(
+/// The pixels (960x540, half of the calibration's size) of one of the simulator's car bodies
+/// (`sim::shapes::body`: a sedan's lofted parts, not a box) standing at `centre`, heading
+/// `heading_rad`: the union of its convex parts' projected hulls.
+fn car_pixels(
     cal: &roadtwin::calibration::Calibration,
     centre: nalgebra::Vector2<f64>,
     heading_rad: f64,
-    size_m: [f64; 3],
 ) -> std::collections::BTreeSet<u32> {
-    use nalgebra::{Point3, Vector2};
-    let (s, c) = heading_rad.sin_cos();
-    let (ax, ay) = (Vector2::new(c, s), Vector2::new(-s, c));
-    let mut pts = Vec::new();
-    for (i, j) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
-        let g = centre + ax * (i * size_m[0] / 2.0) + ay * (j * size_m[1] / 2.0);
-        for dz in [0.0, size_m[2]] {
-            let z = cal.plane.z_at(g.x, g.y) + dz;
-            pts.push(cal.camera.project(&Point3::new(g.x, g.y, z)).unwrap());
-        }
-    }
-    // Counter-clockwise, as convex_contains wants it.
-    let hull = roadtwin::geometry::polygon::convex_hull(&pts);
-    let inside = |p: Vector2<f64>| roadtwin::geometry::polygon::convex_contains(&hull, p);
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let body = roadtwin::sim::shapes::body(roadtwin::domain::RoadUserClass::Car, &mut rng);
+    let pose = Isometry3::from_parts(
+        Translation3::new(centre.x, centre.y, cal.plane.z_at(centre.x, centre.y)),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), heading_rad),
+    );
+    let mesh = body.mesh.transformed(&pose);
+    let hulls: Vec<Vec<Vector2<f64>>> = mesh
+        .part_vertices
+        .iter()
+        .map(|part| {
+            let pts: Vec<Vector2<f64>> = part
+                .iter()
+                .map(|p| cal.camera.project(p).unwrap())
+                .collect();
+            // Counter-clockwise, as convex_contains wants it.
+            roadtwin::geometry::polygon::convex_hull(&pts)
+        })
+        .collect();
     let (w, h) = (960u32, 540u32);
     let mut out = std::collections::BTreeSet::new();
     for y in 0..h {
         for x in 0..w {
             let p = Vector2::new(x as f64 * 2.0 + 0.5, y as f64 * 2.0 + 0.5);
-            if inside(p) {
+            if hulls
+                .iter()
+                .any(|hull| roadtwin::geometry::polygon::convex_contains(hull, p))
+            {
                 out.insert(y * w + x);
             }
         }
@@ -650,7 +661,11 @@ fn set_iou(a: &std::collections::BTreeSet<u32>, b: &[u32]) -> f64 {
 }
 
 /// Two cars queued one behind the other in a lane overlap in the image: the decomposition gives
-/// each its visible part; one car alone, also when it turns across the lanes, stays whole.
+/// each its visible part; one car alone, also when it turns across the lanes, stays whole. The
+/// cars are the simulator's bodies: 0.2 m apart, the near one hides 5 % of the far one (its boot
+/// is lower than its cabin). Drawn as boxes, as this test first drew them, they hid more of each
+/// other, and the decomposition that passed it explained the bodies by two two-wheeler and two
+/// pedestrian boxes (see `masks::decompose::Decomposer::silhouette`).
 #[test]
 fn overlapping_road_users_are_split_by_their_boxes() {
     use roadtwin::masks::decompose::{DecomposeOptions, Decomposer};
@@ -675,22 +690,25 @@ fn overlapping_road_users_are_split_by_their_boxes() {
         let c = cal.camera.center_in_world();
         (p.x - c.x).hypot(p.y - c.y)
     };
-    // The second car 5.5 m behind (farther from the camera) the first.
-    let far = [near + along * 5.5, near - along * 5.5]
+    // The second car 5 m behind (farther from the camera) the first.
+    let far = [near + along * 5.0, near - along * 5.0]
         .into_iter()
         .max_by(|a, b| range(*a).total_cmp(&range(*b)))
         .unwrap();
-    let car = [4.4, 1.8, 1.5];
-    let a = box_pixels(&cal, near, h, car);
-    let b_all = box_pixels(&cal, far, h, car);
+    let a = car_pixels(&cal, near, h);
+    let b_all = car_pixels(&cal, far, h);
     let b: std::collections::BTreeSet<u32> = b_all.difference(&a).copied().collect();
     assert!(
-        b.len() < b_all.len() * 9 / 10,
+        b.len() < b_all.len() * 97 / 100,
         "the cars should overlap in the image ({} of {} hidden)",
         b_all.len() - b.len(),
         b_all.len()
     );
-    let plausible = |n: usize, _: f64, _: f64| n >= 100;
+    // The background model's area prior at half resolution, as the pipeline asks it.
+    let prior = roadtwin::masks::background::AreaPrior::from_calibration(&cal);
+    let plausible = |n: usize, x: f64, y: f64, as_pedestrian: bool| {
+        prior.holds_road_user(n as f64 * 4.0, x * 2.0, y * 2.0, as_pedestrian)
+    };
     let split = |pixels: &std::collections::BTreeSet<u32>| {
         let px: Vec<u32> = pixels.iter().copied().collect();
         let (xs, ys): (Vec<u32>, Vec<u32>) = px.iter().map(|p| (p % 960, p / 960)).unzip();
@@ -713,6 +731,6 @@ fn overlapping_road_users_are_split_by_their_boxes() {
         assert!(best >= 0.8, "{name} car: IoU {best:.3}");
     }
     assert!(split(&a).is_none(), "one car is one road user");
-    let turning = box_pixels(&cal, near, h + 0.6, car);
+    let turning = car_pixels(&cal, near, h + 0.6);
     assert!(split(&turning).is_none(), "a turning car is one road user");
 }

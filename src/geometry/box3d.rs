@@ -128,24 +128,35 @@ impl ShapeModel {
 
     /// [`Self::for_each_point`] with the heading's sine and cosine given (a fit evaluates many
     /// boxes of one heading).
-    fn for_each_point_at(&self, b: &GroundBox, (s, c): (f64, f64), mut f: impl FnMut(Point3<f64>)) {
+    fn for_each_point_at(&self, b: &GroundBox, sc: (f64, f64), mut f: impl FnMut(Point3<f64>)) {
         for part in &self.parts {
-            // A flat part (a roof, the tyres' contact) has one face.
-            let zs = if part.z[0] == part.z[1] {
-                &part.z[..1]
-            } else {
-                &part.z[..]
-            };
-            for &fz in zs {
-                for (i, j) in [(0, 0), (1, 0), (1, 1), (0, 1)] {
-                    let dx = part.x[i] * b.length_m + part.x_m[i];
-                    let dy = part.y[j] * b.width_m;
-                    f(Point3::new(
-                        b.center.x + c * dx - s * dy,
-                        b.center.y + s * dx + c * dy,
-                        fz * b.height_m,
-                    ));
-                }
+            part.for_each_point_at(b, sc, &mut f);
+        }
+    }
+}
+
+impl ShapePart {
+    /// Calls `f` with each of the part's corners for a box (ground frame).
+    pub fn for_each_point(&self, b: &GroundBox, f: impl FnMut(Point3<f64>)) {
+        self.for_each_point_at(b, b.heading_rad.sin_cos(), f)
+    }
+
+    fn for_each_point_at(&self, b: &GroundBox, (s, c): (f64, f64), mut f: impl FnMut(Point3<f64>)) {
+        // A flat part (a roof, the tyres' contact) has one face.
+        let zs = if self.z[0] == self.z[1] {
+            &self.z[..1]
+        } else {
+            &self.z[..]
+        };
+        for &fz in zs {
+            for (i, j) in [(0, 0), (1, 0), (1, 1), (0, 1)] {
+                let dx = self.x[i] * b.length_m + self.x_m[i];
+                let dy = self.y[j] * b.width_m;
+                f(Point3::new(
+                    b.center.x + c * dx - s * dy,
+                    b.center.y + s * dx + c * dy,
+                    fz * b.height_m,
+                ));
             }
         }
     }

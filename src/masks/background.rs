@@ -249,6 +249,24 @@ impl AreaPrior {
         }
     }
 
+    /// Whether `area_px` pixels based at `(x, y)` (full resolution) can be one road user: at
+    /// least 0.8 of the smallest road user's silhouette there and, unless the part is taken for
+    /// a pedestrian (the blob decomposition's pedestrian boxes), of a tenth of a car's, so that
+    /// a piece a car's neck splits off is no road user. Far away a pedestrian is smaller than
+    /// that tenth (the masks test's far pedestrians: 400-530 px, where the smallest road user's
+    /// box shows 520 px and a car 7 490): with the tenth for them too, two pedestrians walking
+    /// abreast could not be split.
+    pub fn holds_road_user(&self, area_px: f64, x: f64, y: f64, as_pedestrian: bool) -> bool {
+        self.at(x, y).is_some_and(|p| {
+            let min = if as_pedestrian {
+                p[0]
+            } else {
+                p[0].max(0.1 * p[1])
+            };
+            area_px >= 0.8 * min
+        })
+    }
+
     /// (smallest, car, largest) areas at a full-resolution pixel; `None` where the pixel does not
     /// see the ground.
     pub fn at(&self, x: f64, y: f64) -> Option<[f64; 3]> {
@@ -618,11 +636,10 @@ impl BackgroundModel {
             let solidity = blob.solidity();
             let suspicious = area_full > 1.3 * large || (area_full > 1.2 * car && solidity < 0.8);
             if self.opts.split_blobs && area_full > 2.0 * small {
-                let plausible = |a: usize, x: f64, y: f64| {
-                    prior
-                        .at(x * f, y * f)
-                        .is_some_and(|p| a as f64 * s2 >= 0.8 * p[0].max(0.1 * p[1]))
+                let plausible_as = |a: usize, x: f64, y: f64, as_pedestrian: bool| {
+                    prior.holds_road_user(a as f64 * s2, x * f, y * f, as_pedestrian)
                 };
+                let plausible = |a: usize, x: f64, y: f64| plausible_as(a, x, y, false);
                 // A convex blob has no neck to split at.
                 let mut parts = if solidity < 0.9 {
                     blob.split(&plausible)
@@ -635,7 +652,7 @@ impl BackgroundModel {
                         .into_iter()
                         .flat_map(|part| {
                             let b = part.bbox;
-                            match d.split(&part.pixels, [b.x0, b.y0, b.x1, b.y1], &plausible) {
+                            match d.split(&part.pixels, [b.x0, b.y0, b.x1, b.y1], &plausible_as) {
                                 Some(pieces) => {
                                     pieces.into_iter().map(|p| Blob::new(p, pw)).collect()
                                 }

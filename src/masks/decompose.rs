@@ -29,18 +29,22 @@
 //!    Last frame's boxes alone are the answer when they leave nothing unexplained that could be
 //!    a road user (most frames of a road user that is already known: no search).
 //! 4. With two or more boxes kept, each blob pixel goes to the nearest box (from the camera) whose
-//!    silhouette holds it (the nearer road user hides the farther one), and the rest to the
-//!    geodesically nearest part. Parts that end up too small for a road user are given back to
-//!    their neighbours.
+//!    road user's shape holds it (the nearer road user hides the farther one; the shape is the
+//!    box stage's class shape model, `boxes::default_shape`, so the pixels over a car's bonnet
+//!    and boot go to the bus behind it), and the rest to the geodesically nearest part. Parts
+//!    that end up too small for a road user, slivers of their box, or pedestrians showing too
+//!    little that no other road user's shape holds, are given back to their neighbours.
 //!
-//! Boxes overestimate a road user's silhouette (a car's cabin is narrower than its body), so a
-//! nearer car's part can take some pixels of the bus behind it. A blob that one box explains is
-//! left whole. The search is greedy, so a queue of several vehicles of similar shapes can come
-//! out with two of them in one part (the default scene's first camera: see the masks test).
+//! Cars and pedestrians are scored by their shapes' silhouettes, the other classes by their
+//! boxes' (see [`Decomposer::silhouette`]). A blob that one box explains is left whole. The
+//! search is greedy, so a queue of several vehicles of similar shapes can come out with two of
+//! them in one part (the default scene's first camera: see the masks test).
 
 use super::background::for_each_xy;
+use crate::boxes::default_shape;
 use crate::calibration::{Calibration, GroundPlane};
 use crate::domain::RoadUserClass;
+use crate::geometry::box3d::{GroundBox, ShapeModel};
 use crate::geometry::camera::Camera;
 use crate::geometry::polygon::convex_hull;
 use nalgebra::{Point3, Vector2};
@@ -58,14 +62,34 @@ use std::collections::{BinaryHeap, VecDeque};
 /// 96.4 % (mean IoU 0.81 and 0.89; all measured while parts under a twelfth of their blob were
 /// given back, see [`MIN_PART_OF_SILHOUETTE`]), at 16.4 ms per 1080p frame at half resolution
 /// against 15.5 ms (`cargo bench --bench masks -- background_model_1080p_frame/half$`).
-pub const SHAPES_M: [([f64; 3], bool); 7] = [
-    (RoadUserClass::Car.typical_size_m(), true),
-    ([12.0, 2.55, 3.2], true),
-    ([8.0, 2.45, 3.3], true),
-    (RoadUserClass::Bus.typical_size_m(), true),
-    (RoadUserClass::Truck.typical_size_m(), true),
-    (RoadUserClass::Pedestrian.typical_size_m(), false),
-    (RoadUserClass::Motorcyclist.typical_size_m(), true),
+pub const SHAPES_M: [([f64; 3], bool, RoadUserClass); 7] = [
+    (
+        RoadUserClass::Car.typical_size_m(),
+        true,
+        RoadUserClass::Car,
+    ),
+    ([12.0, 2.55, 3.2], true, RoadUserClass::Bus),
+    ([8.0, 2.45, 3.3], true, RoadUserClass::Truck),
+    (
+        RoadUserClass::Bus.typical_size_m(),
+        true,
+        RoadUserClass::Bus,
+    ),
+    (
+        RoadUserClass::Truck.typical_size_m(),
+        true,
+        RoadUserClass::Truck,
+    ),
+    (
+        RoadUserClass::Pedestrian.typical_size_m(),
+        false,
+        RoadUserClass::Pedestrian,
+    ),
+    (
+        RoadUserClass::Motorcyclist.typical_size_m(),
+        true,
+        RoadUserClass::Motorcyclist,
+    ),
 ];
 
 /// Settings of the decomposition.
@@ -110,12 +134,20 @@ const SIZE_RANGE: [(f64, f64); 3] = [(0.7, 1.35), (0.85, 1.15), (0.8, 1.2)];
 
 /// A part holding less than this fraction of its box's silhouette (inside the frame) is a
 /// sliver, given back to its neighbours. A road user seen whole fills most of its box's (the
-/// unit test's two queued cars: 1.0 and 0.89); one hidden by a nearer road user fills less.
-/// Before it, a part under a twelfth of its blob was given back, which also took a car cut by the
-/// image's edge and a pedestrian behind a queue into the nearer car's part (the masks test's
-/// first camera: 76.2 -> 84.8 % of its road users found without that rule; with this one, the
-/// same). The unit test's turning car: its sliver holds 0.19 of its box.
+/// unit test's two queued cars, drawn as boxes: 1.0 and 0.89); one hidden by a nearer road user
+/// fills less. Before it, a part under a twelfth of its blob was given back, which also took a
+/// car cut by the image's edge and a pedestrian behind a queue into the nearer car's part (the
+/// masks test's first camera: 76.2 -> 84.8 % of its road users found without that rule; with
+/// this one, the same). The unit test's turning car, when it was drawn as a box: its sliver held
+/// 0.19 of its box.
 const MIN_PART_OF_SILHOUETTE: f64 = 0.3;
+
+/// A pedestrian's part holding fewer pixels that no other road user's shape holds than this
+/// fraction of its own shape's silhouette (inside the frame) is given back: a pedestrian box in
+/// front of a car explains the pixels where the car's shape model and the car differ and,
+/// nearest first, takes a strip of the car (the masks unit test's car alone, near the camera:
+/// a strip of 2 366 of its 9 817 px). Over the masks test's seeds 1-6, 0.3 changed nothing else.
+const MIN_PEDESTRIAN_OWN: f64 = 0.3;
 
 /// Relative spreads of length, width and height within a class, for [`Decomposer::size_cost`].
 const SIZE_SPREAD: [f64; 3] = [0.15, 0.08, 0.1];
@@ -128,8 +160,9 @@ struct Hypothesis {
     heading_rad: f64,
     /// Length, width, height, metres.
     size_m: [f64; 3],
-    /// The class shape it was fitted from.
-    template_m: [f64; 3],
+    /// The class shape it was fitted from: its index in [`SHAPES_M`] (its size is the template
+    /// that refining stretches, [`Decomposer::template_m`]).
+    shape: usize,
 }
 
 /// A convex silhouette as per-row inclusive pixel spans (processing pixels, frame coordinates).
@@ -140,6 +173,28 @@ struct Silhouette {
 }
 
 impl Silhouette {
+    /// Grows it, row by row, to the span from the leftmost to the rightmost pixel of either.
+    fn merge(&mut self, other: &Silhouette) {
+        let end = self.y0 + self.spans.len() as i32;
+        let other_end = other.y0 + other.spans.len() as i32;
+        if other.y0 < self.y0 {
+            let n = (self.y0 - other.y0) as usize;
+            self.spans.splice(0..0, std::iter::repeat_n((1, 0), n));
+            self.y0 = other.y0;
+        }
+        if other_end > end {
+            self.spans.resize((other_end - self.y0) as usize, (1, 0));
+        }
+        for (r, &b) in other.spans.iter().enumerate() {
+            let a = &mut self.spans[(other.y0 - self.y0) as usize + r];
+            *a = match (a.0 <= a.1, b.0 <= b.1) {
+                (true, true) => (a.0.min(b.0), a.1.max(b.1)),
+                (true, false) => *a,
+                _ => b,
+            };
+        }
+    }
+
     fn contains(&self, x: i32, y: i32) -> bool {
         let r = y - self.y0;
         r >= 0
@@ -262,8 +317,11 @@ pub struct Decomposer {
     camera_xy: [f64; 2],
     /// The road's directions (the traffic heading and across it) and the diagonals between.
     headings_rad: [f64; 4],
-    /// Class shapes tried: (size, whether the heading matters).
-    shapes: Vec<([f64; 3], bool)>,
+    /// Class shapes tried: (size, whether the heading matters, class).
+    shapes: Vec<([f64; 3], bool, RoadUserClass)>,
+    /// Per class shape, its class's shape model inside the box (`boxes::default_shape`): the
+    /// pieces whose silhouettes give each box's pixels.
+    models: Vec<ShapeModel>,
     opts: DecomposeOptions,
     /// The boxes of the last frame and of this one so far.
     previous: Vec<Hypothesis>,
@@ -295,6 +353,7 @@ impl Decomposer {
         let c = cal.camera.center_in_world();
         let h = cal.traffic_heading_rad;
         let shapes = SHAPES_M.to_vec();
+        let models = shapes.iter().map(|s| default_shape(s.2)).collect();
         Decomposer {
             camera: cal.camera.clone(),
             plane: cal.plane,
@@ -304,14 +363,34 @@ impl Decomposer {
             camera_xy: [c.x, c.y],
             headings_rad: [0.0, 1.0, 2.0, 3.0].map(|k| h + k * std::f64::consts::FRAC_PI_4),
             shapes,
+            models,
             opts,
             previous: Vec::new(),
             current: Vec::new(),
         }
     }
 
-    /// The box's silhouette in processing pixels; `None` when a corner is behind the camera.
+    /// What the search scores a box by, in processing pixels; `None` when a corner is behind
+    /// the camera. Cars and pedestrians by their shape ([`Self::shape_silhouette`]): a box's
+    /// silhouette overstates a car's by its cabin's corners and a pedestrian's about twice, and
+    /// pixels of a silhouette outside the blob cost, so a car was explained better by two
+    /// slim two-wheeler boxes than by its own (the masks unit test's cars, drawn as the
+    /// simulator's bodies) and a far pedestrian by no box at all. The others by their box: their
+    /// shapes fill it, and scoring buses, trucks and two-wheelers by their shapes too found
+    /// fewer road users (below). Over the masks test's seeds 1-6, both cameras
+    /// (`ROADTWIN_MASKS_SEED=N`), road users found and mean IoU: 78.1 % and 0.825 with boxes
+    /// alone; 79.6 % and 0.829 with the parts assigned by shapes ([`Self::parts`]); 82.2 % and
+    /// 0.834 with pedestrians also scored by their shape and split by their own area rule
+    /// (`plausible`'s last argument); 84.1 % and 0.844 with cars scored by theirs too (this);
+    /// 77.8 % when every class was.
     fn silhouette(&self, h: &Hypothesis) -> Option<Silhouette> {
+        match self.shapes[h.shape].2 {
+            RoadUserClass::Car | RoadUserClass::Pedestrian => self.shape_silhouette(h),
+            _ => self.box_silhouette(h),
+        }
+    }
+
+    fn box_silhouette(&self, h: &Hypothesis) -> Option<Silhouette> {
         let (s, c) = h.heading_rad.sin_cos();
         let (ax, ay) = (Vector2::new(c, s), Vector2::new(-s, c));
         let z0 = self.plane.z_at(h.centre[0], h.centre[1]);
@@ -321,14 +400,24 @@ impl Decomposer {
                 + ax * (i * h.size_m[0] / 2.0)
                 + ay * (j * h.size_m[1] / 2.0);
             for dz in [0.0, h.size_m[2]] {
-                let px = self.camera.project(&Point3::new(g.x, g.y, z0 + dz))?;
-                pts.push(Vector2::new(
-                    (px.x + 0.5) / self.scale - 0.5,
-                    (px.y + 0.5) / self.scale - 0.5,
-                ));
+                pts.push(self.processing_px(&Point3::new(g.x, g.y, z0 + dz))?);
             }
         }
-        let hull = convex_hull(&pts);
+        self.raster(&pts)
+    }
+
+    /// A world point's processing pixel; `None` behind the camera.
+    fn processing_px(&self, p: &Point3<f64>) -> Option<Vector2<f64>> {
+        let px = self.camera.project(p)?;
+        Some(Vector2::new(
+            (px.x + 0.5) / self.scale - 0.5,
+            (px.y + 0.5) / self.scale - 0.5,
+        ))
+    }
+
+    /// The pixels of the convex hull of `pts` (processing pixels); `None` when degenerate.
+    fn raster(&self, pts: &[Vector2<f64>]) -> Option<Silhouette> {
+        let hull = convex_hull(pts);
         if hull.len() < 3 {
             return None;
         }
@@ -367,6 +456,54 @@ impl Decomposer {
         Some(Silhouette { y0, spans })
     }
 
+    /// The silhouette of the road user the box stands for: the union of the convex hulls of each
+    /// two consecutive parts of its class's shape model (`boxes::default_shape`), so that a car's
+    /// cabin is narrower than its body and a pedestrian's legs and head narrower than the box.
+    /// Its rows are spans from the leftmost to the rightmost pixel of any piece.
+    fn shape_silhouette(&self, h: &Hypothesis) -> Option<Silhouette> {
+        let model = &self.models[h.shape];
+        if model.parts.len() < 2 {
+            return self.box_silhouette(h);
+        }
+        let z0 = self.plane.z_at(h.centre[0], h.centre[1]);
+        let b = GroundBox {
+            center: Vector2::new(h.centre[0], h.centre[1]),
+            heading_rad: h.heading_rad,
+            length_m: h.size_m[0],
+            width_m: h.size_m[1],
+            height_m: h.size_m[2],
+        };
+        // Each part's corners in processing pixels (part k's end at `ends[k]`), then the hull
+        // of each two consecutive parts.
+        let mut corners: Vec<Vector2<f64>> = Vec::with_capacity(8 * model.parts.len());
+        let mut ends: Vec<usize> = Vec::with_capacity(model.parts.len());
+        let mut behind = false;
+        for part in &model.parts {
+            part.for_each_point(&b, |p| {
+                match self.processing_px(&Point3::new(p.x, p.y, z0 + p.z)) {
+                    Some(px) => corners.push(px),
+                    None => behind = true,
+                }
+            });
+            if behind {
+                return self.box_silhouette(h);
+            }
+            ends.push(corners.len());
+        }
+        let mut union: Option<Silhouette> = None;
+        for k in 1..ends.len() {
+            let start = if k >= 2 { ends[k - 2] } else { 0 };
+            let Some(sil) = self.raster(&corners[start..ends[k]]) else {
+                continue;
+            };
+            match &mut union {
+                None => union = Some(sil),
+                Some(u) => u.merge(&sil),
+            }
+        }
+        union.or_else(|| self.box_silhouette(h))
+    }
+
     fn fit(&self, sil: &Silhouette, blob: &Raster, left: &Raster) -> Fit {
         let mut f = Fit::default();
         for (r, &(a, b)) in sil.spans.iter().enumerate() {
@@ -396,9 +533,18 @@ impl Decomposer {
     /// one behind it lies inside the blob), the class's typical size decides.
     fn size_cost(&self, h: &Hypothesis, fit: &Fit) -> f64 {
         let z: f64 = (0..3)
-            .map(|d| ((h.size_m[d] / h.template_m[d] - 1.0) / SIZE_SPREAD[d]).powi(2))
+            .map(|d| ((h.size_m[d] / self.template_m(h)[d] - 1.0) / SIZE_SPREAD[d]).powi(2))
             .sum();
         self.opts.size_weight * fit.area_px * z
+    }
+
+    /// The size of the class shape a box was fitted from.
+    fn template_m(&self, h: &Hypothesis) -> [f64; 3] {
+        self.shapes[h.shape].0
+    }
+
+    fn is_pedestrian(&self, h: &Hypothesis) -> bool {
+        self.shapes[h.shape].2 == RoadUserClass::Pedestrian
     }
 
     fn ground_at(&self, x: i32, y: i32) -> Option<[f64; 2]> {
@@ -413,7 +559,7 @@ impl Decomposer {
     fn candidates(&self, blob: &Raster, left: &Raster) -> Vec<Hypothesis> {
         let mut out = Vec::new();
         let mut push = |centre: [f64; 2], toward: Option<Vector2<f64>>| {
-            for &(size, headed) in &self.shapes {
+            for (shape, &(size, headed, _)) in self.shapes.iter().enumerate() {
                 let headings: &[f64] = if headed {
                     &self.headings_rad
                 } else {
@@ -435,7 +581,7 @@ impl Decomposer {
                         centre: c,
                         heading_rad,
                         size_m: size,
-                        template_m: size,
+                        shape,
                     });
                 }
             }
@@ -495,7 +641,8 @@ impl Decomposer {
                         tries.push(t);
                     }
                 }
-                if h.template_m[0] > h.template_m[1] {
+                let template_m = self.template_m(&h);
+                if template_m[0] > template_m[1] {
                     for sign in [-1.0, 1.0] {
                         let mut t = h;
                         t.heading_rad += sign * step * 0.1;
@@ -506,7 +653,7 @@ impl Decomposer {
                     for factor in [1.0 - 0.1 * step, 1.0 + 0.1 * step] {
                         let mut t = h;
                         t.size_m[dim] *= factor;
-                        let r = t.size_m[dim] / t.template_m[dim];
+                        let r = t.size_m[dim] / template_m[dim];
                         if (lo..=hi).contains(&r) {
                             tries.push(t);
                         }
@@ -568,14 +715,16 @@ impl Decomposer {
     }
 
     /// Splits a blob (processing-pixel linear indices `y * width + x`, its box `x0, y0, x1, y1`)
-    /// into road users; `plausible(area, x, y)` says whether a part of `area` processing pixels
-    /// based at processing pixel `(x, y)` can be one road user. `None` when one box explains
+    /// into road users; `plausible(area, x, y, as_pedestrian)` says whether a part of `area`
+    /// processing pixels based at processing pixel `(x, y)` can be one road user, or one
+    /// pedestrian (the background model asks its area prior,
+    /// [`super::background::AreaPrior::holds_road_user`]). `None` when one box explains
     /// the blob (or none does).
     pub fn split(
         &mut self,
         pixels: &[u32],
         bbox: [u32; 4],
-        plausible: &impl Fn(usize, f64, f64) -> bool,
+        plausible: &impl Fn(usize, f64, f64, bool) -> bool,
     ) -> Option<Vec<Vec<u32>>> {
         let width = self.proc.0;
         let [bx0, by0, bx1, by1] = bbox;
@@ -586,6 +735,7 @@ impl Decomposer {
         });
         let blob = Raster::new(bx0 as i32, by0 as i32, w, h, on);
         let kept = self.explain(&blob, plausible);
+
         self.current.extend(kept.iter().map(|k| k.0));
         if kept.len() < 2 {
             return None;
@@ -597,25 +747,28 @@ impl Decomposer {
     /// alone a road user's worth of pixels at its base.
     fn worth(
         &self,
+        hyp: &Hypothesis,
         fit: &Fit,
         sil: &Silhouette,
-        plausible: &impl Fn(usize, f64, f64) -> bool,
+        plausible: &impl Fn(usize, f64, f64, bool) -> bool,
     ) -> bool {
         let base = sil.y0 + sil.spans.len() as i32 - 1;
         let base_x = sil.spans.last().map_or(0.0, |&(a, b)| (a + b) as f64 / 2.0);
+        let pedestrian = self.is_pedestrian(hyp);
         fit.outside_px <= self.opts.max_outside_fraction * fit.area_px
-            && plausible(fit.new_px as usize, base_x, base as f64)
+            && plausible(fit.new_px as usize, base_x, base as f64, pedestrian)
     }
 
     /// Lazy greedy: adds the best of `queue` (by gain; stale gains are upper bounds, since a
     /// candidate's gain only falls as more of the blob is explained) while each is worth a road
-    /// user.
+    /// user and a pedestrian's worth of the blob is left unexplained (a car's worth, before,
+    /// stopped the search with the second of two pedestrians walking abreast still to find).
     fn grow(
         &self,
         blob: &Raster,
         kept: &mut Vec<(Hypothesis, Silhouette)>,
         mut queue: BinaryHeap<Ranked>,
-        plausible: &impl Fn(usize, f64, f64) -> bool,
+        plausible: &impl Fn(usize, f64, f64, bool) -> bool,
     ) {
         let mut left = Self::left_without(blob, kept, None);
         let base = (
@@ -623,7 +776,7 @@ impl Decomposer {
             (blob.y0 + blob.h as i32 - 1) as f64,
         );
         while kept.len() < self.opts.max_parts
-            && (kept.is_empty() || plausible(left.largest_group(), base.0, base.1))
+            && (kept.is_empty() || plausible(left.largest_group(), base.0, base.1, true))
         {
             let mut best: Option<(f64, Hypothesis)> = None;
             while let Some(Ranked(_, c)) = queue.pop() {
@@ -655,7 +808,7 @@ impl Decomposer {
             let Some(sil) = self.silhouette(&hyp) else {
                 break;
             };
-            if !self.worth(&self.fit(&sil, blob, &left), &sil, plausible) {
+            if !self.worth(&hyp, &self.fit(&sil, blob, &left), &sil, plausible) {
                 break;
             }
             kept.push((hyp, sil));
@@ -703,7 +856,7 @@ impl Decomposer {
     fn explain(
         &self,
         blob: &Raster,
-        plausible: &impl Fn(usize, f64, f64) -> bool,
+        plausible: &impl Fn(usize, f64, f64, bool) -> bool,
     ) -> Vec<(Hypothesis, Silhouette)> {
         // Last frame's boxes whose silhouettes lie mostly in this blob, best first.
         let mut seeds: Vec<(f64, Hypothesis)> = self
@@ -730,7 +883,7 @@ impl Decomposer {
                 continue;
             };
             let fit = self.fit(&sil, blob, &left);
-            if self.gain(&fit) > 0.0 && self.worth(&fit, &sil, plausible) {
+            if self.gain(&fit) > 0.0 && self.worth(&hyp, &fit, &sil, plausible) {
                 seeded.push((hyp, sil));
             }
         }
@@ -740,7 +893,7 @@ impl Decomposer {
         );
         if !seeded.is_empty() {
             let left = Self::left_without(blob, &seeded, None).largest_group();
-            if !plausible(left, base.0, base.1) {
+            if !plausible(left, base.0, base.1, true) {
                 self.polish(blob, &mut seeded);
                 return seeded;
             }
@@ -758,10 +911,11 @@ impl Decomposer {
         let mut firsts: Vec<(f64, Hypothesis)> = self
             .shapes
             .iter()
-            .filter_map(|&(shape, _)| {
+            .enumerate()
+            .filter_map(|(shape, _)| {
                 scored
                     .iter()
-                    .filter(|q| q.1.template_m == shape)
+                    .filter(|q| q.1.shape == shape)
                     .max_by(|a, b| a.0.total_cmp(&b.0))
                     .map(|q| (q.0, q.1))
             })
@@ -774,7 +928,7 @@ impl Decomposer {
             let Some(sil) = self.silhouette(&hyp) else {
                 continue;
             };
-            if self.worth(&self.fit(&sil, blob, blob), &sil, plausible) {
+            if self.worth(&hyp, &self.fit(&sil, blob, blob), &sil, plausible) {
                 starts.push(vec![(hyp, sil)]);
             }
         }
@@ -796,7 +950,7 @@ impl Decomposer {
         &self,
         blob: &Raster,
         mut kept: Vec<(Hypothesis, Silhouette)>,
-        plausible: &impl Fn(usize, f64, f64) -> bool,
+        plausible: &impl Fn(usize, f64, f64, bool) -> bool,
     ) -> Option<Vec<Vec<u32>>> {
         let width = self.proc.0;
         let (bx0, by0, w) = (blob.x0 as u32, blob.y0 as u32, blob.w);
@@ -806,9 +960,16 @@ impl Decomposer {
         };
         kept.sort_by(|a, b| range(&a.0).total_cmp(&range(&b.0)));
         let in_frame_px: Vec<f64> = kept.iter().map(|(_, sil)| self.in_frame(sil)).collect();
+        // Pixels go by the road users' shapes, not their boxes: the box over a car's cabin
+        // holds pixels of the bus behind it.
+        let shaped: Vec<(Hypothesis, Silhouette)> = kept
+            .iter()
+            .map(|(h, sil)| (*h, self.shape_silhouette(h).unwrap_or_else(|| sil.clone())))
+            .collect();
+        let shaped_in_frame_px: Vec<f64> = shaped.iter().map(|(_, s)| self.in_frame(s)).collect();
         let mut alive: Vec<bool> = vec![true; kept.len()];
         loop {
-            let owner = self.assign(blob, &kept, &alive);
+            let owner = self.assign(blob, &shaped, &alive);
             let mut parts: Vec<Vec<u32>> = vec![Vec::new(); kept.len()];
             for (i, &o) in owner.iter().enumerate() {
                 if o != u32::MAX {
@@ -834,8 +995,22 @@ impl Decomposer {
                         .map(|&q| (q % width) as f64)
                         .collect();
                     let bx = base.iter().sum::<f64>() / base.len().max(1) as f64;
-                    !plausible(p.len(), bx, ymax as f64)
+                    let pedestrian = self.is_pedestrian(&kept[k].0);
+                    // A pedestrian's part must show pixels no other road user's shape holds.
+                    let own_short = pedestrian && {
+                        let own = p
+                            .iter()
+                            .filter(|&&q| {
+                                let (x, y) = ((q % width) as i32, (q / width) as i32);
+                                !(0..kept.len())
+                                    .any(|o| o != k && alive[o] && shaped[o].1.contains(x, y))
+                            })
+                            .count();
+                        (own as f64) < MIN_PEDESTRIAN_OWN * shaped_in_frame_px[k]
+                    };
+                    !plausible(p.len(), bx, ymax as f64, pedestrian)
                         || (p.len() as f64) < MIN_PART_OF_SILHOUETTE * in_frame_px[k]
+                        || own_short
                 })
                 .min_by_key(|&k| parts[k].len());
             match weak {
@@ -938,5 +1113,28 @@ mod tests {
             spans: vec![(1, 3), (1, 3)],
         };
         assert!(s.contains(2, 3) && !s.contains(0, 2) && !s.contains(2, 4));
+    }
+
+    #[test]
+    fn merged_silhouettes_span_both_row_by_row() {
+        // A cabin (rows 0-1) on a body (rows 3-4, wider), a gap row between, and the body's
+        // first row narrower than a pixel.
+        let mut body = Silhouette {
+            y0: 3,
+            spans: vec![(5, 4), (0, 9)],
+        };
+        let cabin = Silhouette {
+            y0: 0,
+            spans: vec![(3, 6), (2, 7)],
+        };
+        body.merge(&cabin);
+        assert_eq!(body.y0, 0);
+        assert_eq!(body.spans, vec![(3, 6), (2, 7), (1, 0), (5, 4), (0, 9)]);
+        let mut wide = Silhouette {
+            y0: 1,
+            spans: vec![(0, 9)],
+        };
+        wide.merge(&cabin);
+        assert_eq!((wide.y0, wide.spans), (0, vec![(3, 6), (0, 9)]));
     }
 }
