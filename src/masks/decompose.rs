@@ -174,19 +174,25 @@ struct Silhouette {
 
 impl Silhouette {
     /// Grows it, row by row, to the span from the leftmost to the rightmost pixel of either.
+    #[cfg(test)]
     fn merge(&mut self, other: &Silhouette) {
+        self.merge_rows(other.y0, &other.spans);
+    }
+
+    /// [`Self::merge`] with the rows from `y0` on (empty spans are `(1, 0)`).
+    fn merge_rows(&mut self, y0: i32, spans: &[(i32, i32)]) {
         let end = self.y0 + self.spans.len() as i32;
-        let other_end = other.y0 + other.spans.len() as i32;
-        if other.y0 < self.y0 {
-            let n = (self.y0 - other.y0) as usize;
+        let other_end = y0 + spans.len() as i32;
+        if y0 < self.y0 {
+            let n = (self.y0 - y0) as usize;
             self.spans.splice(0..0, std::iter::repeat_n((1, 0), n));
-            self.y0 = other.y0;
+            self.y0 = y0;
         }
         if other_end > end {
             self.spans.resize((other_end - self.y0) as usize, (1, 0));
         }
-        for (r, &b) in other.spans.iter().enumerate() {
-            let a = &mut self.spans[(other.y0 - self.y0) as usize + r];
+        for (r, &b) in spans.iter().enumerate() {
+            let a = &mut self.spans[(y0 - self.y0) as usize + r];
             *a = match (a.0 <= a.1, b.0 <= b.1) {
                 (true, true) => (a.0.min(b.0), a.1.max(b.1)),
                 (true, false) => *a,
@@ -417,6 +423,16 @@ impl Decomposer {
 
     /// The pixels of the convex hull of `pts` (processing pixels); `None` when degenerate.
     fn raster(&self, pts: &[Vector2<f64>]) -> Option<Silhouette> {
+        let mut spans = Vec::new();
+        let y0 = self.hull_rows(pts, &mut spans)?;
+        Some(Silhouette { y0, spans })
+    }
+
+    /// The rows of the convex hull of `pts` into `spans` (cleared first), each the inclusive
+    /// span of the pixel centres inside (`(1, 0)` when none); returns the first row, `None`
+    /// when the hull is degenerate or taller than four frames. Walks each edge over the rows
+    /// it crosses (a row's span is where it meets the hull's edges).
+    fn hull_rows(&self, pts: &[Vector2<f64>], spans: &mut Vec<(i32, i32)>) -> Option<i32> {
         let hull = convex_hull(pts);
         if hull.len() < 3 {
             return None;
@@ -427,33 +443,37 @@ impl Decomposer {
         if y1 < y0 || y1 - y0 > 4 * self.proc.1 as i32 {
             return None;
         }
+        let rows = (y1 - y0 + 1) as usize;
+        let mut extent = vec![(f64::INFINITY, f64::NEG_INFINITY); rows];
         let n = hull.len();
-        let spans = (y0..=y1)
-            .map(|y| {
-                let yf = y as f64;
-                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-                for e in 0..n {
-                    let (p, q) = (hull[e], hull[(e + 1) % n]);
-                    if (p.y <= yf && yf <= q.y) || (q.y <= yf && yf <= p.y) {
-                        let x = if (q.y - p.y).abs() < 1e-12 {
-                            lo = lo.min(p.x.min(q.x));
-                            hi = hi.max(p.x.max(q.x));
-                            continue;
-                        } else {
-                            p.x + (yf - p.y) / (q.y - p.y) * (q.x - p.x)
-                        };
-                        lo = lo.min(x);
-                        hi = hi.max(x);
-                    }
+        for e in 0..n {
+            let (p, q) = (hull[e], hull[(e + 1) % n]);
+            let (ra, rb) = (p.y.min(q.y).ceil() as i32, p.y.max(q.y).floor() as i32);
+            if (q.y - p.y).abs() < 1e-12 {
+                // A horizontal edge: both ends, on the row it lies on (if any).
+                for y in ra..=rb {
+                    let ex = &mut extent[(y - y0) as usize];
+                    ex.0 = ex.0.min(p.x.min(q.x));
+                    ex.1 = ex.1.max(p.x.max(q.x));
                 }
-                if lo > hi {
-                    (1, 0)
-                } else {
-                    (lo.ceil() as i32, hi.floor() as i32)
-                }
-            })
-            .collect();
-        Some(Silhouette { y0, spans })
+                continue;
+            }
+            for y in ra..=rb {
+                let x = p.x + (y as f64 - p.y) / (q.y - p.y) * (q.x - p.x);
+                let ex = &mut extent[(y - y0) as usize];
+                ex.0 = ex.0.min(x);
+                ex.1 = ex.1.max(x);
+            }
+        }
+        spans.clear();
+        spans.extend(extent.iter().map(|&(lo, hi)| {
+            if lo > hi {
+                (1, 0)
+            } else {
+                (lo.ceil() as i32, hi.floor() as i32)
+            }
+        }));
+        Some(y0)
     }
 
     /// The silhouette of the road user the box stands for: the union of the convex hulls of each
@@ -491,14 +511,20 @@ impl Decomposer {
             ends.push(corners.len());
         }
         let mut union: Option<Silhouette> = None;
+        let mut rows = Vec::new();
         for k in 1..ends.len() {
             let start = if k >= 2 { ends[k - 2] } else { 0 };
-            let Some(sil) = self.raster(&corners[start..ends[k]]) else {
+            let Some(y0) = self.hull_rows(&corners[start..ends[k]], &mut rows) else {
                 continue;
             };
             match &mut union {
-                None => union = Some(sil),
-                Some(u) => u.merge(&sil),
+                None => {
+                    union = Some(Silhouette {
+                        y0,
+                        spans: rows.clone(),
+                    })
+                }
+                Some(u) => u.merge_rows(y0, &rows),
             }
         }
         union.or_else(|| self.box_silhouette(h))
