@@ -390,10 +390,19 @@ impl Decomposer {
     /// (`plausible`'s last argument); 84.1 % and 0.844 with cars scored by theirs too (this);
     /// 77.8 % when every class was.
     fn silhouette(&self, h: &Hypothesis) -> Option<Silhouette> {
-        match self.shapes[h.shape].2 {
-            RoadUserClass::Car | RoadUserClass::Pedestrian => self.shape_silhouette(h),
-            _ => self.box_silhouette(h),
+        if self.scored_by_shape(h) {
+            self.shape_silhouette(h)
+        } else {
+            self.box_silhouette(h)
         }
+    }
+
+    /// Whether [`Self::silhouette`] is the box's class shape's (cars, pedestrians), not its box's.
+    fn scored_by_shape(&self, h: &Hypothesis) -> bool {
+        matches!(
+            self.shapes[h.shape].2,
+            RoadUserClass::Car | RoadUserClass::Pedestrian
+        )
     }
 
     fn box_silhouette(&self, h: &Hypothesis) -> Option<Silhouette> {
@@ -987,10 +996,17 @@ impl Decomposer {
         kept.sort_by(|a, b| range(&a.0).total_cmp(&range(&b.0)));
         let in_frame_px: Vec<f64> = kept.iter().map(|(_, sil)| self.in_frame(sil)).collect();
         // Pixels go by the road users' shapes, not their boxes: the box over a car's cabin
-        // holds pixels of the bus behind it.
+        // holds pixels of the bus behind it. A box scored by its shape has it already.
         let shaped: Vec<(Hypothesis, Silhouette)> = kept
             .iter()
-            .map(|(h, sil)| (*h, self.shape_silhouette(h).unwrap_or_else(|| sil.clone())))
+            .map(|(h, sil)| {
+                let shape = if self.scored_by_shape(h) {
+                    None
+                } else {
+                    self.shape_silhouette(h)
+                };
+                (*h, shape.unwrap_or_else(|| sil.clone()))
+            })
             .collect();
         let shaped_in_frame_px: Vec<f64> = shaped.iter().map(|(_, s)| self.in_frame(s)).collect();
         let mut alive: Vec<bool> = vec![true; kept.len()];
