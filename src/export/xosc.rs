@@ -162,6 +162,12 @@ fn vertices(
     Ok(out)
 }
 
+/// Slack of the duration rule, s: frame times are multiples of 1 / fps in floating point, so
+/// 15 frames at 30 fps lie 0.49999999999999994 s apart from some frames on (frames 6 and 21,
+/// 7 and 22, ...), and a road user seen for half a second, as `tracks_summary.csv` writes its
+/// times, was left out of a scenario that keeps road users seen for half a second.
+const DURATION_TOL_S: f64 = 1e-6;
+
 /// The scenario as text.
 pub fn to_string(
     trajectories: &[Trajectory],
@@ -173,7 +179,7 @@ pub fn to_string(
         .filter(|t| {
             let (a, b) = (t.points.first(), t.points.last());
             a.zip(b)
-                .is_some_and(|(a, b)| b.time_s - a.time_s >= opts.min_duration_s)
+                .is_some_and(|(a, b)| b.time_s - a.time_s >= opts.min_duration_s - DURATION_TOL_S)
         })
         .map(|t| vertices(t, scene, opts).map(|v| (t, v)))
         .collect::<Result<_, _>>()?;
