@@ -335,7 +335,9 @@ fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)>
 /// pedestrians walking abreast) does not, so its floors sit just under what it reaches (issue 5
 /// stays open on it). `ROADTWIN_MASKS_SEED=N` scores another seed instead and only prints (the
 /// floors are seed 3's): other scenes are harder (seeds 1-6 in README). `ROADTWIN_MASKS_DEBUG=1`
-/// also prints the road users holding most of the misses and of the IoU lost.
+/// also prints the road users holding most of the misses and of the IoU lost;
+/// `ROADTWIN_MASKS_SCALE=full` processes at full resolution instead (it does not outline better:
+/// seed 3's first camera, isolated road users, mean IoU 0.823 against 0.834 at half).
 #[test]
 fn background_model_finds_separable_road_users_with_good_masks() {
     let dir = tmp("recall");
@@ -349,7 +351,14 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         ..SimConfig::default()
     };
     simulate(&cfg, &dir);
-    for (cam, s) in score_background(&dir, BackgroundOptions::default()) {
+    let scale = std::env::var("ROADTWIN_MASKS_SCALE").map_or(ProcessingScale::Half, |v| {
+        ProcessingScale::parse(&v).expect("ROADTWIN_MASKS_SCALE: full, half or quarter")
+    });
+    let opts = BackgroundOptions {
+        scale,
+        ..BackgroundOptions::default()
+    };
+    for (cam, s) in score_background(&dir, opts) {
         println!("{cam} all road users:      {}", s.all.line());
         println!("{cam} isolated road users: {}", s.isolated.line());
         println!("{cam} misses: {:?}", s.misses);
@@ -660,21 +669,17 @@ fn set_iou(a: &std::collections::BTreeSet<u32>, b: &[u32]) -> f64 {
     inter as f64 / (a.len() + b.len() - inter) as f64
 }
 
-/// Two cars queued one behind the other in a lane overlap in the image: the decomposition gives
-/// each its visible part; one car alone, also when it turns across the lanes, stays whole. The
-/// cars are the simulator's bodies: 0.2 m apart, the near one hides 5 % of the far one (its boot
-/// is lower than its cabin). Drawn as boxes, as this test first drew them, they hid more of each
-/// other, and the decomposition that passed it explained the bodies by two two-wheeler and two
-/// pedestrian boxes (see `masks::decompose::Decomposer::silhouette`).
-#[test]
-fn overlapping_road_users_are_split_by_their_boxes() {
-    use roadtwin::masks::decompose::{DecomposeOptions, Decomposer};
-    let cal = default_calibration();
+/// Two cars queued in a lane, 5 m apart, the first standing under full-resolution pixel `px`:
+/// where they stand, and the heading of the lane (the traffic heading or the road across it)
+/// closer to the view direction. The second is the farther from the camera.
+fn queue_at(
+    cal: &roadtwin::calibration::Calibration,
+    px: (f64, f64),
+) -> (nalgebra::Vector2<f64>, nalgebra::Vector2<f64>, f64) {
     let g = cal
-        .ground_from_ideal_px(nalgebra::Vector2::new(1300.0, 600.0))
+        .ground_from_ideal_px(nalgebra::Vector2::new(px.0, px.1))
         .unwrap();
     let near = nalgebra::Vector2::new(g.x, g.y);
-    // The lane (the traffic heading or the road across it) closer to the view direction.
     let c = cal.camera.center_in_world();
     let view = (near - nalgebra::Vector2::new(c.x, c.y)).normalize();
     let h = [0.0, std::f64::consts::FRAC_PI_2]
@@ -686,15 +691,48 @@ fn overlapping_road_users_are_split_by_their_boxes() {
         })
         .unwrap();
     let along = nalgebra::Vector2::new(h.cos(), h.sin());
-    let range = |p: nalgebra::Vector2<f64>| {
-        let c = cal.camera.center_in_world();
-        (p.x - c.x).hypot(p.y - c.y)
-    };
-    // The second car 5 m behind (farther from the camera) the first.
+    let range = |p: nalgebra::Vector2<f64>| (p.x - c.x).hypot(p.y - c.y);
     let far = [near + along * 5.0, near - along * 5.0]
         .into_iter()
         .max_by(|a, b| range(*a).total_cmp(&range(*b)))
         .unwrap();
+    (near, far, h)
+}
+
+/// Splits a blob of half-resolution pixels (960 wide) of the default camera by a fresh
+/// decomposer, as the background model asks it (its area prior at half resolution).
+fn split_blob(
+    cal: &roadtwin::calibration::Calibration,
+    pixels: &std::collections::BTreeSet<u32>,
+) -> Option<Vec<Vec<u32>>> {
+    use roadtwin::masks::decompose::{DecomposeOptions, Decomposer};
+    let prior = roadtwin::masks::background::AreaPrior::from_calibration(cal);
+    let plausible = |n: usize, x: f64, y: f64, as_pedestrian: bool| {
+        prior.holds_road_user(n as f64 * 4.0, x * 2.0, y * 2.0, as_pedestrian)
+    };
+    let px: Vec<u32> = pixels.iter().copied().collect();
+    let (xs, ys): (Vec<u32>, Vec<u32>) = px.iter().map(|p| (p % 960, p / 960)).unzip();
+    let bbox = [
+        *xs.iter().min().unwrap(),
+        *ys.iter().min().unwrap(),
+        *xs.iter().max().unwrap(),
+        *ys.iter().max().unwrap(),
+    ];
+    let mut d = Decomposer::new(cal, 2, DecomposeOptions::default());
+    d.next_frame();
+    d.split(&px, bbox, &plausible)
+}
+
+/// Two cars queued one behind the other in a lane overlap in the image: the decomposition gives
+/// each its visible part; one car alone, also when it turns across the lanes, stays whole. The
+/// cars are the simulator's bodies: 0.2 m apart, the near one hides 5 % of the far one (its boot
+/// is lower than its cabin). Drawn as boxes, as this test first drew them, they hid more of each
+/// other, and the decomposition that passed it explained the bodies by two two-wheeler and two
+/// pedestrian boxes (see `masks::decompose::Decomposer::silhouette`).
+#[test]
+fn overlapping_road_users_are_split_by_their_boxes() {
+    let cal = default_calibration();
+    let (near, far, h) = queue_at(&cal, (1300.0, 600.0));
     let a = car_pixels(&cal, near, h);
     let b_all = car_pixels(&cal, far, h);
     let b: std::collections::BTreeSet<u32> = b_all.difference(&a).copied().collect();
@@ -704,24 +742,7 @@ fn overlapping_road_users_are_split_by_their_boxes() {
         b_all.len() - b.len(),
         b_all.len()
     );
-    // The background model's area prior at half resolution, as the pipeline asks it.
-    let prior = roadtwin::masks::background::AreaPrior::from_calibration(&cal);
-    let plausible = |n: usize, x: f64, y: f64, as_pedestrian: bool| {
-        prior.holds_road_user(n as f64 * 4.0, x * 2.0, y * 2.0, as_pedestrian)
-    };
-    let split = |pixels: &std::collections::BTreeSet<u32>| {
-        let px: Vec<u32> = pixels.iter().copied().collect();
-        let (xs, ys): (Vec<u32>, Vec<u32>) = px.iter().map(|p| (p % 960, p / 960)).unzip();
-        let bbox = [
-            *xs.iter().min().unwrap(),
-            *ys.iter().min().unwrap(),
-            *xs.iter().max().unwrap(),
-            *ys.iter().max().unwrap(),
-        ];
-        let mut d = Decomposer::new(&cal, 2, DecomposeOptions::default());
-        d.next_frame();
-        d.split(&px, bbox, &plausible)
-    };
+    let split = |pixels: &std::collections::BTreeSet<u32>| split_blob(&cal, pixels);
     let union: std::collections::BTreeSet<u32> = a.union(&b).copied().collect();
     let parts = split(&union).expect("two cars in one blob");
     assert_eq!(parts.len(), 2, "{} parts", parts.len());
@@ -733,4 +754,26 @@ fn overlapping_road_users_are_split_by_their_boxes() {
     assert!(split(&a).is_none(), "one car is one road user");
     let turning = car_pixels(&cal, near, h + 0.6);
     assert!(split(&turning).is_none(), "a turning car is one road user");
+}
+
+/// A car cut by the image's right edge is one road user: the part of its box beyond the frame
+/// is not held against the box where the blob reaches the edge (`Decomposer::in_blob`). Held
+/// against it, as before, the 10 169 and 13 809 px cars below were split in two (IoU 0.57 and
+/// 0.56 for the larger part).
+#[test]
+fn a_car_cut_by_the_image_edge_stays_one_road_user() {
+    let cal = default_calibration();
+    for y in [700.0, 800.0] {
+        let (near, _, h) = queue_at(&cal, (1850.0, y));
+        let car = car_pixels(&cal, near, h);
+        assert!(
+            car.iter().any(|p| p % 960 == 959) && car.len() > 5000,
+            "the car should be large and cut by the edge"
+        );
+        assert!(
+            split_blob(&cal, &car).is_none(),
+            "a car of {} px under y = {y} was split",
+            car.len()
+        );
+    }
 }

@@ -279,6 +279,19 @@ fn exporters_on_known_trajectories() {
     let xosc = d.join("scenario.xosc");
     let n = export::xosc::write(&xosc, &trajectories, &scene, &Default::default()).unwrap();
     assert_eq!(n, 3);
+    // A road user seen for half a second at 30 fps is kept (frames 6 and 21: in floating point
+    // 0.49999999999999994 s apart), another for 14 frames is not.
+    let mut seen = trajectories.clone();
+    for (id, last) in [(4, 21.0), (5, 20.0)] {
+        let mut t = trajectories[1].clone();
+        t.id = TrackId(id);
+        t.points.truncate(2);
+        t.points[0].time_s = 6.0 / 30.0;
+        t.points[1].time_s = last / 30.0;
+        seen.push(t);
+    }
+    let n = export::xosc::write(&d.join("half.xosc"), &seen, &scene, &Default::default());
+    assert_eq!(n.unwrap(), 4);
     if let Some(xsd) = xsd() {
         let expect = json!({
             "entities": 3,

@@ -548,10 +548,34 @@ impl Decomposer {
             let y = sil.y0 + r as i32;
             let len = (b - a + 1) as f64;
             f.area_px += len;
-            f.outside_px += len - blob.in_span(y, a, b) as f64;
+            f.outside_px += len - self.in_blob(blob, y, a, b);
             f.new_px += left.in_span(y, a, b) as f64;
         }
         f
+    }
+
+    /// Blob pixels in columns `a..=b` of row `y`, the blob continued beyond the frame by its
+    /// pixels on the frame's edge: a road user cut by the edge goes on beyond it, so the part
+    /// of its box's silhouette beyond the frame lies in the blob where the blob reaches the edge
+    /// (and outside it where the blob does not). Counted as outside throughout, the box of a
+    /// road user cut by the edge cost as much as a box too large for it, and a smaller box
+    /// within the frame, or one of the neighbour's, won (seeds 1-6 of the masks test: 84.1 % of
+    /// road users found before, 84.4 % with this; cam2 of seed 4 81.4 -> 85.4 %). The
+    /// continued pixels are never explained (`Fit::new_px` counts pixels of the blob only).
+    fn in_blob(&self, blob: &Raster, y: i32, a: i32, b: i32) -> f64 {
+        let (w, h) = (self.proc.0 as i32, self.proc.1 as i32);
+        if a >= 0 && b < w && (0..h).contains(&y) {
+            return blob.in_span(y, a, b) as f64;
+        }
+        let yc = y.clamp(0, h - 1);
+        let mut n = blob.in_span(yc, a.max(0), b.min(w - 1)) as f64;
+        if a < 0 {
+            n += (b.min(-1) - a + 1) as f64 * blob.in_span(yc, 0, 0) as f64;
+        }
+        if b >= w {
+            n += (b - a.max(w) + 1) as f64 * blob.in_span(yc, w - 1, w - 1) as f64;
+        }
+        n
     }
 
     fn gain(&self, f: &Fit) -> f64 {
