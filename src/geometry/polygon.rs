@@ -32,14 +32,13 @@ pub fn convex_hull_sorted(pts: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
         return pts.to_vec();
     }
     let mut hull: Vec<Vector2<f64>> = Vec::with_capacity(pts.len() * 2);
+    let n = pts.len();
     for pass in 0..2 {
         let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> = if pass == 0 {
-            Box::new(pts.iter())
-        } else {
-            Box::new(pts.iter().rev())
-        };
-        for p in iter {
+        // Up the points, then down (indexed: a boxed iterator per pass cost two allocations
+        // and a dynamic call per point, and the blob splitting takes thousands of hulls a frame).
+        for k in 0..n {
+            let p = if pass == 0 { &pts[k] } else { &pts[n - 1 - k] };
             while hull.len() >= start + 2
                 && cross3(hull[hull.len() - 2], hull[hull.len() - 1], *p) <= 0.0
             {

@@ -332,6 +332,35 @@ pub struct Decomposer {
     /// The boxes of the last frame and of this one so far.
     previous: Vec<Hypothesis>,
     current: Vec<Hypothesis>,
+    /// Scratch rows of [`Self::hull_rows`] (one allocation, not one per silhouette).
+    extent: std::cell::RefCell<Vec<(f64, f64)>>,
+    /// Silhouettes computed in this frame and the last ([`Self::with_silhouette`]).
+    cache: std::cell::RefCell<SilhouetteCache>,
+}
+
+/// A box's exact bits: equal keys, equal silhouettes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+struct SilhouetteKey([u64; 7]);
+
+impl SilhouetteKey {
+    fn of(h: &Hypothesis) -> SilhouetteKey {
+        SilhouetteKey([
+            h.centre[0].to_bits(),
+            h.centre[1].to_bits(),
+            h.heading_rad.to_bits(),
+            h.size_m[0].to_bits(),
+            h.size_m[1].to_bits(),
+            h.size_m[2].to_bits(),
+            h.shape as u64,
+        ])
+    }
+}
+
+/// Silhouettes by box (`None`: degenerate or behind the camera), this frame's and last frame's.
+#[derive(Debug, Default)]
+struct SilhouetteCache {
+    current: std::collections::HashMap<SilhouetteKey, Option<Silhouette>>,
+    previous: std::collections::HashMap<SilhouetteKey, Option<Silhouette>>,
 }
 
 impl Decomposer {
@@ -373,6 +402,8 @@ impl Decomposer {
             opts,
             previous: Vec::new(),
             current: Vec::new(),
+            extent: Default::default(),
+            cache: Default::default(),
         }
     }
 
@@ -390,11 +421,31 @@ impl Decomposer {
     /// (`plausible`'s last argument); 84.1 % and 0.844 with cars scored by theirs too (this);
     /// 77.8 % when every class was.
     fn silhouette(&self, h: &Hypothesis) -> Option<Silhouette> {
-        if self.scored_by_shape(h) {
-            self.shape_silhouette(h)
-        } else {
-            self.box_silhouette(h)
+        self.with_silhouette(h, Silhouette::clone)
+    }
+
+    /// `f` of a box's [`Self::silhouette`], from the cache when it holds it. A silhouette
+    /// depends on the box alone (not on the blob), and the search asks for the same boxes many
+    /// times: each blob checks every box of the last frame, the greedy re-scores its candidates
+    /// as the blob is explained, and refining a road user that stands still (a queue at the red
+    /// light) tries the very boxes it tried in the last frame. Entries live for this frame and
+    /// the next ([`Self::next_frame`]).
+    fn with_silhouette<R>(&self, h: &Hypothesis, f: impl FnOnce(&Silhouette) -> R) -> Option<R> {
+        let key = SilhouetteKey::of(h);
+        if let Some(s) = self.cache.borrow().current.get(&key) {
+            return s.as_ref().map(f);
         }
+        let last = self.cache.borrow_mut().previous.remove(&key);
+        let sil = last.unwrap_or_else(|| {
+            if self.scored_by_shape(h) {
+                self.shape_silhouette(h)
+            } else {
+                self.box_silhouette(h)
+            }
+        });
+        let out = sil.as_ref().map(f);
+        self.cache.borrow_mut().current.insert(key, sil);
+        out
     }
 
     /// Whether [`Self::silhouette`] is the box's class shape's (cars, pedestrians), not its box's.
@@ -448,16 +499,18 @@ impl Decomposer {
         }
         let ymin = hull.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
         let ymax = hull.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max);
-        let (y0, y1) = (ymin.ceil() as i32, ymax.floor() as i32);
+        let (y0, y1) = (ceil_px(ymin), floor_px(ymax));
         if y1 < y0 || y1 - y0 > 4 * self.proc.1 as i32 {
             return None;
         }
         let rows = (y1 - y0 + 1) as usize;
-        let mut extent = vec![(f64::INFINITY, f64::NEG_INFINITY); rows];
+        let mut extent = self.extent.borrow_mut();
+        extent.clear();
+        extent.resize(rows, (f64::INFINITY, f64::NEG_INFINITY));
         let n = hull.len();
         for e in 0..n {
             let (p, q) = (hull[e], hull[(e + 1) % n]);
-            let (ra, rb) = (p.y.min(q.y).ceil() as i32, p.y.max(q.y).floor() as i32);
+            let (ra, rb) = (ceil_px(p.y.min(q.y)), floor_px(p.y.max(q.y)));
             if (q.y - p.y).abs() < 1e-12 {
                 // A horizontal edge: both ends, on the row it lies on (if any).
                 for y in ra..=rb {
@@ -479,7 +532,7 @@ impl Decomposer {
             if lo > hi {
                 (1, 0)
             } else {
-                (lo.ceil() as i32, hi.floor() as i32)
+                (ceil_px(lo), floor_px(hi))
             }
         }));
         Some(y0)
@@ -586,10 +639,11 @@ impl Decomposer {
         f.new_px - self.opts.outside_weight * f.outside_px - self.opts.area_cost * f.area_px
     }
 
-    fn score(&self, h: &Hypothesis, blob: &Raster, left: &Raster) -> Option<(f64, Silhouette)> {
-        let sil = self.silhouette(h)?;
-        let fit = self.fit(&sil, blob, left);
-        Some((self.gain(&fit) - self.size_cost(h, &fit), sil))
+    fn score(&self, h: &Hypothesis, blob: &Raster, left: &Raster) -> Option<f64> {
+        self.with_silhouette(h, |sil| {
+            let fit = self.fit(sil, blob, left);
+            self.gain(&fit) - self.size_cost(h, &fit)
+        })
     }
 
     /// The size prior: where the blob does not tell (the boundary between a queued car and the
@@ -723,7 +777,7 @@ impl Decomposer {
                     }
                 }
                 for t in tries {
-                    if let Some((g, _)) = self.score(&t, blob, left) {
+                    if let Some(g) = self.score(&t, blob, left) {
                         if g > best + 1e-9 {
                             best = g;
                             h = t;
@@ -775,6 +829,8 @@ impl Decomposer {
     /// starting points of this frame's (a queue that waits keeps its boxes).
     pub fn next_frame(&mut self) {
         self.previous = std::mem::take(&mut self.current);
+        let cache = self.cache.get_mut();
+        cache.previous = std::mem::take(&mut cache.current);
     }
 
     /// Splits a blob (processing-pixel linear indices `y * width + x`, its box `x0, y0, x1, y1`)
@@ -843,7 +899,7 @@ impl Decomposer {
         {
             let mut best: Option<(f64, Hypothesis)> = None;
             while let Some(Ranked(_, c)) = queue.pop() {
-                let Some((g, _)) = self.score(&c, blob, &left) else {
+                let Some(g) = self.score(&c, blob, &left) else {
                     continue;
                 };
                 if best.as_ref().is_none_or(|b| g > b.0) {
@@ -887,7 +943,7 @@ impl Decomposer {
         }
         for k in 0..kept.len() {
             let others = Self::left_without(blob, kept, Some(k));
-            let Some((g, _)) = self.score(&kept[k].0, blob, &others) else {
+            let Some(g) = self.score(&kept[k].0, blob, &others) else {
                 continue;
             };
             let hyp = self.refine(kept[k].0, blob, &others, g, &[0.5, 0.25]);
@@ -926,8 +982,7 @@ impl Decomposer {
             .previous
             .iter()
             .filter_map(|p| {
-                let sil = self.silhouette(p)?;
-                let f = self.fit(&sil, blob, blob);
+                let f = self.with_silhouette(p, |sil| self.fit(sil, blob, blob))?;
                 (f.new_px >= 0.5 * f.area_px).then(|| (self.gain(&f), *p))
             })
             .collect();
@@ -938,7 +993,7 @@ impl Decomposer {
                 break;
             }
             let left = Self::left_without(blob, &seeded, None);
-            let Some((g, _)) = self.score(&seed, blob, &left) else {
+            let Some(g) = self.score(&seed, blob, &left) else {
                 continue;
             };
             let hyp = self.refine(seed, blob, &left, g, &[0.5, 0.25]);
@@ -964,7 +1019,7 @@ impl Decomposer {
         let scored: Vec<Ranked> = self
             .candidates(blob, blob)
             .into_iter()
-            .filter_map(|c| Some(Ranked(self.score(&c, blob, blob)?.0, c)))
+            .filter_map(|c| Some(Ranked(self.score(&c, blob, blob)?, c)))
             .collect();
         let mut starts: Vec<Vec<(Hypothesis, Silhouette)>> = Vec::new();
         if !seeded.is_empty() {
@@ -1148,6 +1203,32 @@ impl Decomposer {
     }
 }
 
+/// `x.ceil() as i32` without a call: the default x86-64 target has no rounding instruction, so
+/// `f64::ceil` is a call into libm, and the silhouettes' rows took two per row
+/// (`perf record` on `roadtwin masks`: `floor` and `ceil` 1.9 % of the run).
+#[inline]
+fn ceil_px(x: f64) -> i32 {
+    let i = x as i64;
+    let i = if (i as f64) < x {
+        i.saturating_add(1)
+    } else {
+        i
+    };
+    i.clamp(i32::MIN as i64, i32::MAX as i64) as i32
+}
+
+/// `x.floor() as i32` without a call (see [`ceil_px`]).
+#[inline]
+fn floor_px(x: f64) -> i32 {
+    let i = x as i64;
+    let i = if (i as f64) > x {
+        i.saturating_sub(1)
+    } else {
+        i
+    };
+    i.clamp(i32::MIN as i64, i32::MAX as i64) as i32
+}
+
 /// A candidate box ranked by its gain (a stale one: an upper bound).
 #[derive(Clone, Copy, Debug)]
 struct Ranked(f64, Hypothesis);
@@ -1175,6 +1256,28 @@ impl Ord for Ranked {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pixel_rounding_is_ceil_and_floor() {
+        for x in [
+            -3.5,
+            -3.0,
+            -0.2,
+            -0.0,
+            0.0,
+            0.7,
+            2.0,
+            2.000001,
+            1e12,
+            -1e12,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ] {
+            assert_eq!(ceil_px(x), x.ceil() as i32, "ceil {x}");
+            assert_eq!(floor_px(x), x.floor() as i32, "floor {x}");
+        }
+    }
 
     #[test]
     fn silhouette_spans_cover_a_square() {
