@@ -1225,6 +1225,11 @@ impl Blob {
         let step = (dmax / 16.0).max(1.0);
         let mut t = 1.0f32;
         while t < 0.5 * dmax {
+            // Most depths split nothing: counted first by runs, without flooding the cores.
+            if deep_components(&d, bw, t, 2.0 * t + 1.0) < 2 {
+                t += step;
+                continue;
+            }
             // Cores: components of d > t.
             let mut core = vec![0u32; bw * bh];
             let mut cores: Vec<(Vec<usize>, f32)> = Vec::new();
@@ -1295,6 +1300,65 @@ impl Blob {
         }
         vec![self.clone()]
     }
+}
+
+/// The 8-connected components of the pixels where `d > t` (`d` row-major, `width` wide) whose
+/// deepest pixel reaches `min_depth`: what [`Blob::split`]'s flood of the cores finds deep, by
+/// runs of each row joined to the runs of the row above that touch them (a union-find over
+/// runs: a blob's rows are a run or two where the flood visits every pixel and its eight
+/// neighbours).
+fn deep_components(d: &[f32], width: usize, t: f32, min_depth: f32) -> usize {
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let mut parent: Vec<usize> = Vec::new();
+    let mut depth: Vec<f32> = Vec::new();
+    // Runs as (first column, last column, id), of the row above and of this row.
+    let mut above: Vec<(usize, usize, usize)> = Vec::new();
+    let mut this: Vec<(usize, usize, usize)> = Vec::new();
+    for row in d.chunks_exact(width) {
+        this.clear();
+        let mut x = 0;
+        while x < width {
+            if row[x] > t {
+                let (x0, mut deepest) = (x, row[x]);
+                while x < width && row[x] > t {
+                    deepest = deepest.max(row[x]);
+                    x += 1;
+                }
+                let id = parent.len();
+                parent.push(id);
+                depth.push(deepest);
+                this.push((x0, x - 1, id));
+            } else {
+                x += 1;
+            }
+        }
+        // A run touches a run of the row above that reaches within a column of it.
+        let mut first = 0;
+        for &(a, b, id) in &this {
+            while first < above.len() && above[first].1 + 1 < a {
+                first += 1;
+            }
+            let mut k = first;
+            while k < above.len() && above[k].0 <= b + 1 {
+                let (ra, rb) = (root(&mut parent, id), root(&mut parent, above[k].2));
+                if ra != rb {
+                    parent[ra] = rb;
+                    depth[rb] = depth[rb].max(depth[ra]);
+                }
+                k += 1;
+            }
+        }
+        std::mem::swap(&mut above, &mut this);
+    }
+    (0..parent.len())
+        .filter(|&i| root(&mut parent, i) == i && depth[i] >= min_depth)
+        .count()
 }
 
 #[cfg(test)]
@@ -1484,6 +1548,65 @@ mod tests {
         );
         assert_eq!(bin[8], 255);
         assert_eq!(bin[2 * w + 8], 255);
+    }
+
+    /// The runs count the deep cores the flood finds: random depth fields (fixed seed), at
+    /// every threshold.
+    #[test]
+    fn deep_components_by_runs_match_a_flood() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..200 {
+            let (w, h) = (rng.gen_range(3..25usize), rng.gen_range(3..25usize));
+            let mut d = vec![0f32; w * h];
+            for y in 1..h - 1 {
+                for x in 1..w - 1 {
+                    d[y * w + x] = if rng.gen_bool(0.3) {
+                        0.0
+                    } else {
+                        rng.gen_range(0.0..8.0)
+                    };
+                }
+            }
+            for t in [0.5f32, 1.0, 2.0, 3.0] {
+                let min_depth = 2.0 * t + 1.0;
+                let mut seen = vec![false; w * h];
+                let mut deep = 0;
+                for s in 0..w * h {
+                    if d[s] <= t || seen[s] {
+                        continue;
+                    }
+                    seen[s] = true;
+                    let (mut stack, mut deepest) = (vec![s], 0f32);
+                    while let Some(i) = stack.pop() {
+                        deepest = deepest.max(d[i]);
+                        let (x, y) = ((i % w) as i64, (i / w) as i64);
+                        for (dx, dy) in [
+                            (-1, -1),
+                            (0, -1),
+                            (1, -1),
+                            (-1, 0),
+                            (1, 0),
+                            (-1, 1),
+                            (0, 1),
+                            (1, 1),
+                        ] {
+                            let (u, v) = (x + dx, y + dy);
+                            if u < 0 || v < 0 || u >= w as i64 || v >= h as i64 {
+                                continue;
+                            }
+                            let j = v as usize * w + u as usize;
+                            if d[j] > t && !seen[j] {
+                                seen[j] = true;
+                                stack.push(j);
+                            }
+                        }
+                    }
+                    deep += (deepest >= min_depth) as usize;
+                }
+                assert_eq!(deep_components(&d, w, t, min_depth), deep, "{w}x{h} at {t}");
+            }
+        }
     }
 
     #[test]
