@@ -616,9 +616,9 @@ impl Decomposer {
     /// road users found before, 84.4 % with this; cam2 of seed 4 81.4 -> 85.4 %). The
     /// continued pixels are never explained (`Fit::new_px` counts pixels of the blob only).
     /// Not better everywhere: a box may now slide beyond the edge at no cost, and in a queue of
-    /// two cars whose far one the edge cuts (the near one under full-resolution pixel
-    /// (1780, 600) of the masks test's camera), the near car's box slid beyond the edge and a
-    /// pedestrian box took its rear (IoU 0.71 / 0.22, before 0.97 / 0.82).
+    /// two cars that the edge cuts (the near one under full-resolution pixel (1780, 600) of the
+    /// masks test's camera, the far one showing 1 551 px), the near car's box slid beyond the
+    /// edge and a pedestrian box took its rear (IoU 0.71 / 0.22, before 0.97 / 0.82).
     fn in_blob(&self, blob: &Raster, y: i32, a: i32, b: i32) -> f64 {
         let (w, h) = (self.proc.0 as i32, self.proc.1 as i32);
         if a >= 0 && b < w && (0..h).contains(&y) {
