@@ -332,12 +332,15 @@ fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)>
 /// that overlap others in the image (queues at the red light, pedestrians abreast) share blobs,
 /// which the box silhouettes split. On this seed the second camera meets the issue's 95 % / 0.85
 /// for all of them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
-/// pedestrians walking abreast) does not, so its floors sit just under what it reaches (issue 5
-/// stays open on it). `ROADTWIN_MASKS_SEED=N` scores another seed instead and only prints (the
+/// pedestrians walking abreast) does not (recall 89.9 %, mean IoU 0.849), so its floors sit just
+/// under what it reaches (issue 5 stays open on it). `ROADTWIN_MASKS_SEED=N` scores another seed instead and only prints (the
 /// floors are seed 3's): other scenes are harder (seeds 1-6 in README). `ROADTWIN_MASKS_DEBUG=1`
 /// also prints the road users holding most of the misses and of the IoU lost;
 /// `ROADTWIN_MASKS_SCALE=full` processes at full resolution instead (it does not outline better:
-/// seed 3's first camera, isolated road users, mean IoU 0.823 against 0.834 at half).
+/// seed 3's first camera, isolated road users, mean IoU 0.823 against 0.834 at half before the
+/// edges were decided again at full resolution, 0.896 with that). `ROADTWIN_MASKS_EDGES=off`
+/// keeps the half-resolution edges (the first camera's floors then fail: IoU 0.812 of all,
+/// 0.834 of the isolated).
 #[test]
 fn background_model_finds_separable_road_users_with_good_masks() {
     let dir = tmp("recall");
@@ -354,8 +357,14 @@ fn background_model_finds_separable_road_users_with_good_masks() {
     let scale = std::env::var("ROADTWIN_MASKS_SCALE").map_or(ProcessingScale::Half, |v| {
         ProcessingScale::parse(&v).expect("ROADTWIN_MASKS_SCALE: full, half or quarter")
     });
+    let refine_edges = match std::env::var("ROADTWIN_MASKS_EDGES").as_deref() {
+        Err(_) | Ok("on") => true,
+        Ok("off") => false,
+        Ok(v) => panic!("ROADTWIN_MASKS_EDGES={v}: on or off"),
+    };
     let opts = BackgroundOptions {
         scale,
+        refine_edges,
         ..BackgroundOptions::default()
     };
     for (cam, s) in score_background(&dir, opts) {
@@ -374,14 +383,14 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         );
         assert!(s.isolated.recall() >= 0.95, "{cam}: {}", s.isolated.line());
         assert!(
-            s.isolated.mean_iou() >= 0.80,
+            s.isolated.mean_iou() >= 0.85,
             "{cam}: {}",
             s.isolated.line()
         );
         let (recall, iou) = if cam == "cam2" {
             (0.95, 0.85)
         } else {
-            (0.89, 0.80)
+            (0.89, 0.84)
         };
         assert!(
             s.all.recall() >= recall && s.all.mean_iou() >= iou,

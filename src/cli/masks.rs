@@ -46,6 +46,11 @@ pub struct SourceArgs {
     /// splitting them by the silhouettes of class-sized boxes (faster; queues stay one blob).
     #[arg(long)]
     pub no_overlap_split: bool,
+    /// Background model: keep the masks' edges as the processing resolution gives them
+    /// instead of deciding them again at full resolution (then `roadtwin run` decodes
+    /// Motion-JPEG at half size: faster, outlines a pixel too fat).
+    #[arg(long)]
+    pub no_edge_refinement: bool,
     /// Model confidence threshold.
     #[arg(long, default_value_t = 0.25)]
     pub conf: f32,
@@ -84,6 +89,7 @@ impl SourceArgs {
         let background = BackgroundOptions {
             scale,
             decompose_blobs: !self.no_overlap_split,
+            refine_edges: !self.no_edge_refinement,
             ..Default::default()
         };
         let need_model = || {

@@ -40,13 +40,19 @@
 //!    is absorbed at last.
 //!
 //! Masks are brought back to full resolution by bilinear interpolation of the blob's binary
-//! mask, thresholded at one half (smoother than nearest-neighbour blocks).
+//! mask, thresholded at one half (smoother than nearest-neighbour blocks), and their edges are
+//! then decided again pixel by pixel against a full-resolution background ([`super::edges`]:
+//! a half-resolution outline is a pixel too fat; on seed 3's first camera this took the mean
+//! IoU of isolated road users from 0.834 to 0.896). That background learns from the same pixels
+//! as the model, one row in four per step; the refinement needs full frames, so with it on the
+//! model does not take the half-size decode ([`MaskSource::half_frames_suffice`]).
 //!
 //! The model starts from a background image when one is given ([`BackgroundModel::seed`], the
 //! bundle's reference frame of the camera); otherwise from the first frame, and road users present
 //! then are ghosts until `max_stationary_s` passes.
 
 use super::decompose::{DecomposeOptions, Decomposer};
+use super::edges::{self, FullBackground};
 use super::mog2::{Mog2, Mog2Params};
 use super::{CropMask, FrameRef, Instance, MaskError, MaskSource, Provenance};
 use crate::calibration::Calibration;
@@ -135,6 +141,13 @@ pub struct BackgroundOptions {
     pub close_px: u32,
     /// Take shadow pixels enclosed by foreground as foreground ([`sandwich_shadows`]).
     pub fill_enclosed_shadows: bool,
+    /// Re-decide each mask's edge at full resolution against a full-resolution background
+    /// ([`super::edges`]; at half or quarter scale, with full frames).
+    pub refine_edges: bool,
+    /// A full-resolution pixel at a mask's edge is background when its luma is within this of
+    /// the background's (8-bit DN; about 4.5 sigma of the simulator's 2 DN sensor noise under
+    /// Motion-JPEG at quality 90).
+    pub edge_threshold_dn: f64,
 }
 
 impl Default for BackgroundOptions {
@@ -157,6 +170,8 @@ impl Default for BackgroundOptions {
             open_px: 3,
             close_px: 3,
             fill_enclosed_shadows: true,
+            refine_edges: true,
+            edge_threshold_dn: 9.0,
         }
     }
 }
@@ -306,6 +321,12 @@ pub struct BackgroundModel {
     pub last_stats: FrameStats,
     shadows: ShadowDarkness,
     shadow_tau_in_use: f64,
+    /// The full-resolution background for the edge refinement (`None` before the first full
+    /// frame, and when it is off).
+    full_background: Option<FullBackground>,
+    /// Per processing pixel: whether the last learning step learned it from the frame (not
+    /// under a road user), for the full-resolution background's step.
+    learned_from_frame: Vec<bool>,
 }
 
 /// How dark the scene's cast shadows are: a decaying histogram of the brightness ratio (frame
@@ -431,6 +452,8 @@ impl BackgroundModel {
             background_due: false,
             shadows: ShadowDarkness::new(),
             shadow_tau_in_use: opts.shadow_tau,
+            full_background: None,
+            learned_from_frame: Vec::new(),
             opts,
             last_stats: FrameStats::default(),
         })
@@ -440,6 +463,9 @@ impl BackgroundModel {
     /// frame without road users.
     pub fn seed(&mut self, bgr: &[u8]) -> Result<(), MaskError> {
         let small = self.to_processing(bgr)?;
+        if self.refines_edges() {
+            self.full_background = Some(FullBackground::from_image(bgr, self.size.0, self.size.1));
+        }
         let px = small.data_bytes().map_err(cv_err)?;
         // Once at rate 1 (the model becomes the image), then a few times at the warm-up rate so
         // that the modes settle.
@@ -755,11 +781,13 @@ impl BackgroundModel {
         let limit = (self.opts.max_stationary_s * self.opts.fps / k as f64)
             .clamp(1.0, u16::MAX as f64) as u16;
         let mut update = small.data_bytes().map_err(cv_err)?.to_vec();
+        self.learned_from_frame.resize(n, true);
         {
             let fz: &[u8] = frozen.data_typed().map_err(cv_err)?;
             let bg: &[u8] = &self.background;
             let up: &mut [u8] = &mut update;
             for i in 0..n {
+                self.learned_from_frame[i] = true;
                 if fz[i] == 0 {
                     self.stationary[i] = 0;
                     continue;
@@ -767,12 +795,36 @@ impl BackgroundModel {
                 self.stationary[i] = self.stationary[i].saturating_add(1);
                 if self.stationary[i] < limit {
                     up[3 * i..3 * i + 3].copy_from_slice(&bg[3 * i..3 * i + 3]);
+                    self.learned_from_frame[i] = false;
                 }
             }
         }
         // Learned in the next frame's pass over the pixels (the same model as learning now).
         self.pending = Some((update, rate));
         Ok(())
+    }
+
+    /// Whether masks' edges are re-decided at full resolution (an option, and only when the
+    /// model works below it).
+    fn refines_edges(&self) -> bool {
+        self.opts.refine_edges && self.opts.scale != ProcessingScale::Full
+    }
+
+    /// The full-resolution background's learning step, from the same pixels and at the same
+    /// rate as the model's last one.
+    fn learn_full(&mut self, bgr: &[u8]) {
+        let k = self.opts.learn_every_frames.max(1);
+        let rate = (k as f64 * self.rate_per_frame()).min(1.0);
+        let Some(full) = &mut self.full_background else {
+            return;
+        };
+        full.learn(
+            bgr,
+            rate,
+            &self.learned_from_frame,
+            self.proc.0,
+            self.opts.scale.factor(),
+        );
     }
 
     /// A blob's mask at full resolution: bilinear interpolation of its binary mask, at one half.
@@ -837,8 +889,9 @@ impl BackgroundModel {
 impl MaskSource for BackgroundModel {
     fn half_frames_suffice(&self) -> bool {
         // The half-size decode rounds up; the model's half size rounds down: the same for even
-        // sizes only.
-        self.opts.scale == ProcessingScale::Half
+        // sizes only. The edge refinement reads full frames.
+        !self.refines_edges()
+            && self.opts.scale == ProcessingScale::Half
             && self.size.0.div_ceil(2) == self.proc.0
             && self.size.1.div_ceil(2) == self.proc.1
     }
@@ -885,6 +938,15 @@ impl MaskSource for BackgroundModel {
             }
             _ => self.to_processing(frame.bgr)?,
         };
+        let full_frame =
+            self.refines_edges() && frame.bgr.len() == (self.size.0 * self.size.1 * 3) as usize;
+        if full_frame && self.full_background.is_none() {
+            self.full_background = Some(FullBackground::from_image(
+                frame.bgr,
+                self.size.0,
+                self.size.1,
+            ));
+        }
         let blobs = if self.frames == 0 {
             // Nothing to compare with yet: the first frame starts the model.
             self.classify(&small, Some(1.0))?;
@@ -907,6 +969,9 @@ impl MaskSource for BackgroundModel {
                     .is_multiple_of(self.opts.learn_every_frames.max(1) as u64)
             {
                 self.learn(&small, &blobs)?;
+                if full_frame {
+                    self.learn_full(frame.bgr);
+                }
             }
             if self.frames.is_multiple_of(15) {
                 if freeze {
@@ -921,16 +986,46 @@ impl MaskSource for BackgroundModel {
         };
         self.frames += 1;
         self.learned += 1;
-        Ok(blobs
+        let (masks, provenance): (Vec<CropMask>, Vec<Provenance>) = blobs
             .iter()
-            .filter_map(|b| {
+            .filter_map(|b| Some((self.full_mask(b)?, b.provenance)))
+            .unzip();
+        let refined: Vec<Option<CropMask>> = match (&self.full_background, full_frame) {
+            (Some(full), true) => {
+                let f = self.opts.scale.factor();
+                (0..masks.len())
+                    .map(|i| {
+                        let others: Vec<&CropMask> = masks
+                            .iter()
+                            .enumerate()
+                            .filter(|(j, o)| *j != i && boxes_touch(o.bbox, masks[i].bbox, f))
+                            .map(|(_, o)| o)
+                            .collect();
+                        edges::refine(
+                            &masks[i],
+                            &others,
+                            frame.bgr,
+                            full,
+                            f / 2,
+                            self.opts.edge_threshold_dn as f32,
+                            self.shadow_tau_in_use as f32,
+                        )
+                    })
+                    .collect()
+            }
+            _ => masks.into_iter().map(Some).collect(),
+        };
+        Ok(refined
+            .into_iter()
+            .zip(provenance)
+            .filter_map(|(mask, provenance)| {
                 Some(Instance {
                     class: None,
                     label: "foreground".into(),
                     score: 1.0,
-                    mask: self.full_mask(b)?,
+                    mask: mask?,
                     track_id: None,
-                    provenance: b.provenance,
+                    provenance,
                     embedding: None,
                 })
             })
@@ -1057,6 +1152,11 @@ struct Blob {
     width: u32,
     bbox: PixelBox,
     provenance: Provenance,
+}
+
+/// Whether two boxes come within `margin` pixels of each other.
+fn boxes_touch(a: PixelBox, b: PixelBox, margin: u32) -> bool {
+    a.x0 <= b.x1 + margin && b.x0 <= a.x1 + margin && a.y0 <= b.y1 + margin && b.y0 <= a.y1 + margin
 }
 
 /// Calls `f(x, y)` for each of `pixels` (linear indices `y * width + x`) with one division per

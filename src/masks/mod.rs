@@ -20,6 +20,7 @@
 pub mod background;
 pub mod debug;
 pub mod decompose;
+pub mod edges;
 pub mod files;
 pub mod mog2;
 pub mod onnx;
