@@ -117,10 +117,13 @@ fn background(c: &mut Criterion) {
     };
     let mut group = c.benchmark_group("background_model_1080p_frame");
     group.sample_size(20);
-    for scale in [
-        ProcessingScale::Quarter,
-        ProcessingScale::Half,
-        ProcessingScale::Full,
+    // The defaults at each scale (masks' edges decided again at full resolution below full),
+    // and half without that refinement.
+    for (scale, refine_edges, name) in [
+        (ProcessingScale::Quarter, true, "quarter"),
+        (ProcessingScale::Half, true, "half"),
+        (ProcessingScale::Half, false, "half_without_edge_refinement"),
+        (ProcessingScale::Full, true, "full"),
     ] {
         let mut model = BackgroundModel::new(
             w,
@@ -128,31 +131,30 @@ fn background(c: &mut Criterion) {
             Some(&cal),
             BackgroundOptions {
                 scale,
+                refine_edges,
                 ..Default::default()
             },
         )
         .expect("model");
         model.seed(&frames[0]).expect("seed");
         let mut k = 0usize;
-        group.bench_function(
-            BenchmarkId::from_parameter(format!("{scale:?}").to_lowercase()),
-            |b| {
-                b.iter(|| {
-                    let f = &frames[k % frames.len()];
-                    let frame = FrameRef {
-                        index: FrameIdx(k as u32),
-                        width: w,
-                        height: h,
-                        bgr: f,
-                        half_bgr: None,
-                    };
-                    k += 1;
-                    model.instances(&frame).expect("instances")
-                })
-            },
-        );
+        group.bench_function(BenchmarkId::from_parameter(name), |b| {
+            b.iter(|| {
+                let f = &frames[k % frames.len()];
+                let frame = FrameRef {
+                    index: FrameIdx(k as u32),
+                    width: w,
+                    height: h,
+                    bgr: f,
+                    half_bgr: None,
+                };
+                k += 1;
+                model.instances(&frame).expect("instances")
+            })
+        });
     }
-    // Half scale fed the half-size decode (no resize inside the model).
+    // Half scale fed the half-size decode (no resize inside the model; no full frame, so no
+    // edge refinement: what `roadtwin run --no-edge-refinement` does with Motion-JPEG).
     let mut model =
         BackgroundModel::new(w, h, Some(&cal), BackgroundOptions::default()).expect("model");
     model.seed(&frames[0]).expect("seed");
