@@ -118,12 +118,20 @@ fn background(c: &mut Criterion) {
     let mut group = c.benchmark_group("background_model_1080p_frame");
     group.sample_size(20);
     // The defaults at each scale (masks' edges decided again at full resolution below full),
-    // and half without that refinement.
-    for (scale, refine_edges, name) in [
-        (ProcessingScale::Quarter, true, "quarter"),
-        (ProcessingScale::Half, true, "half"),
-        (ProcessingScale::Half, false, "half_without_edge_refinement"),
-        (ProcessingScale::Full, true, "full"),
+    // half without that refinement, and half fed the half-size decode (no resize inside the
+    // model; no full frame, so no edge refinement: what `roadtwin run --no-edge-refinement`
+    // does with Motion-JPEG).
+    for (scale, refine_edges, from_half_decode, name) in [
+        (ProcessingScale::Quarter, true, false, "quarter"),
+        (ProcessingScale::Half, true, false, "half"),
+        (
+            ProcessingScale::Half,
+            false,
+            false,
+            "half_without_edge_refinement",
+        ),
+        (ProcessingScale::Half, true, true, "half_from_half_decode"),
+        (ProcessingScale::Full, true, false, "full"),
     ] {
         let mut model = BackgroundModel::new(
             w,
@@ -140,39 +148,23 @@ fn background(c: &mut Criterion) {
         let mut k = 0usize;
         group.bench_function(BenchmarkId::from_parameter(name), |b| {
             b.iter(|| {
-                let f = &frames[k % frames.len()];
+                let (bgr, half_bgr) = if from_half_decode {
+                    (&[][..], Some(&halves[k % halves.len()][..]))
+                } else {
+                    (&frames[k % frames.len()][..], None)
+                };
                 let frame = FrameRef {
                     index: FrameIdx(k as u32),
                     width: w,
                     height: h,
-                    bgr: f,
-                    half_bgr: None,
+                    bgr,
+                    half_bgr,
                 };
                 k += 1;
                 model.instances(&frame).expect("instances")
             })
         });
     }
-    // Half scale fed the half-size decode (no resize inside the model; no full frame, so no
-    // edge refinement: what `roadtwin run --no-edge-refinement` does with Motion-JPEG).
-    let mut model =
-        BackgroundModel::new(w, h, Some(&cal), BackgroundOptions::default()).expect("model");
-    model.seed(&frames[0]).expect("seed");
-    let mut k = 0usize;
-    group.bench_function(BenchmarkId::from_parameter("half_from_half_decode"), |b| {
-        b.iter(|| {
-            let f = &halves[k % halves.len()];
-            let frame = FrameRef {
-                index: FrameIdx(k as u32),
-                width: w,
-                height: h,
-                bgr: &[],
-                half_bgr: Some(f),
-            };
-            k += 1;
-            model.instances(&frame).expect("instances")
-        })
-    });
     group.finish();
     mog2(c, &halves, (w / 2, h / 2));
 }

@@ -228,6 +228,11 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
+    /// The rectangle of pixels from `(x0, y0)` to `(x1, y1)`, inclusive.
+    fn rect(x0: u32, y0: u32, x1: u32, y1: u32) -> CropMask {
+        CropMask::from_fn(PixelBox { x0, y0, x1, y1 }, |_, _| true).unwrap()
+    }
+
     /// A 40 x 30 frame: textured grey road, a red 10 x 8 box at (12, 9) and its shadow (the road
     /// at 60 %) in the 4 columns right of it; sensor noise of 2 DN (fixed seed).
     fn scene(seed: u64) -> (Vec<u8>, Vec<u8>, CropMask) {
@@ -255,16 +260,7 @@ mod tests {
                 }
             }
         }
-        let truth = CropMask::from_fn(
-            PixelBox {
-                x0: 12,
-                y0: 9,
-                x1: 21,
-                y1: 16,
-            },
-            |_, _| true,
-        )
-        .unwrap();
+        let truth = rect(12, 9, 21, 16);
         (bg, frame, truth)
     }
 
@@ -273,29 +269,11 @@ mod tests {
         let (bg, frame, truth) = scene(5);
         let background = FullBackground::from_image(&bg, 40, 30);
         // One pixel too fat all round, as half resolution makes it.
-        let fat = CropMask::from_fn(
-            PixelBox {
-                x0: 11,
-                y0: 8,
-                x1: 22,
-                y1: 17,
-            },
-            |_, _| true,
-        )
-        .unwrap();
+        let fat = rect(11, 8, 22, 17);
         let refined = refine(&fat, &[], &frame, &background, 1, 9.0, 0.5).unwrap();
         assert_eq!(refined.iou(&truth), 1.0, "{:?}", refined.bbox);
         // One pixel too thin: the ring outside comes back.
-        let thin = CropMask::from_fn(
-            PixelBox {
-                x0: 13,
-                y0: 10,
-                x1: 20,
-                y1: 15,
-            },
-            |_, _| true,
-        )
-        .unwrap();
+        let thin = rect(13, 10, 20, 15);
         let refined = refine(&thin, &[], &frame, &background, 1, 9.0, 0.5).unwrap();
         assert_eq!(refined.iou(&truth), 1.0);
         // Without the shadow test the shadow's first column joins.
@@ -309,39 +287,12 @@ mod tests {
         // The road user looks like the road: only its edge band can go.
         let background = FullBackground::from_image(&bg, 40, 30);
         let refined = refine(&truth, &[], &bg, &background, 1, 9.0, 0.5).unwrap();
-        let inner = CropMask::from_fn(
-            PixelBox {
-                x0: 13,
-                y0: 10,
-                x1: 20,
-                y1: 15,
-            },
-            |_, _| true,
-        )
-        .unwrap();
+        let inner = rect(13, 10, 20, 15);
         assert_eq!(refined.iou(&inner), 1.0);
         // Another road user's pixels beside the mask stay its own.
         let (_, frame, _) = scene(6);
-        let thin = CropMask::from_fn(
-            PixelBox {
-                x0: 13,
-                y0: 10,
-                x1: 20,
-                y1: 15,
-            },
-            |_, _| true,
-        )
-        .unwrap();
-        let left = CropMask::from_fn(
-            PixelBox {
-                x0: 12,
-                y0: 9,
-                x1: 12,
-                y1: 16,
-            },
-            |_, _| true,
-        )
-        .unwrap();
+        let thin = rect(13, 10, 20, 15);
+        let left = rect(12, 9, 12, 16);
         let refined = refine(&thin, &[&left], &frame, &background, 1, 9.0, 0.5).unwrap();
         assert!(!refined.get(12, 12) && refined.get(21, 12));
     }
