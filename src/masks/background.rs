@@ -145,9 +145,12 @@ pub struct BackgroundOptions {
     /// ([`super::edges`]; at half or quarter scale, with full frames).
     pub refine_edges: bool,
     /// A full-resolution pixel at a mask's edge is background when its luma is within this of
-    /// the background's (8-bit DN; about 4.5 sigma of the simulator's 2 DN sensor noise under
-    /// Motion-JPEG at quality 90).
+    /// the background's (8-bit DN; 4.5 sigma of the simulator's luma noise, 1.9-2.4 DN under
+    /// Motion-JPEG at quality 90: tried 7, 9, 11 and 13, best at 9, flat between) or within
+    /// `edge_noise_sigmas` times the noise measured against the full-resolution background
+    /// ([`FullBackground::noise_sigma_dn`]), whichever is larger: noisier video, a wider margin.
     pub edge_threshold_dn: f64,
+    pub edge_noise_sigmas: f64,
 }
 
 impl Default for BackgroundOptions {
@@ -172,6 +175,7 @@ impl Default for BackgroundOptions {
             fill_enclosed_shadows: true,
             refine_edges: true,
             edge_threshold_dn: 9.0,
+            edge_noise_sigmas: 4.5,
         }
     }
 }
@@ -993,6 +997,13 @@ impl MaskSource for BackgroundModel {
         let refined: Vec<Option<CropMask>> = match (&self.full_background, full_frame) {
             (Some(full), true) => {
                 let f = self.opts.scale.factor();
+                let threshold = full
+                    .noise_sigma_dn()
+                    .map_or(self.opts.edge_threshold_dn, |s| {
+                        self.opts
+                            .edge_threshold_dn
+                            .max(self.opts.edge_noise_sigmas * s as f64)
+                    });
                 (0..masks.len())
                     .map(|i| {
                         let others: Vec<&CropMask> = masks
@@ -1007,7 +1018,7 @@ impl MaskSource for BackgroundModel {
                             frame.bgr,
                             full,
                             f / 2,
-                            self.opts.edge_threshold_dn as f32,
+                            threshold as f32,
                             self.shadow_tau_in_use as f32,
                         )
                     })

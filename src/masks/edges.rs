@@ -11,7 +11,9 @@
 //! So each mask's edge band (its pixels within `radius` of the outside, and the outside
 //! pixels within `radius` of it) is decided again, pixel by pixel, against a full-resolution
 //! background ([`FullBackground`]): a pixel is background when it matches the background's
-//! brightness (luma within `threshold_dn`; chroma counts at 1/30, JPEG halves its resolution) or
+//! brightness (luma within `threshold_dn`, which the background model sets to 9 DN or 4.5 times
+//! the noise the background measures, [`FullBackground::noise_sigma_dn`], whichever is larger;
+//! chroma counts at 1/30, JPEG halves its resolution) or
 //! is a darker copy of it (a shadow: the brightness ratio in `[tau, 1]` and the colour
 //! distortion small, the test MOG2 applies). Pixels deeper inside are kept: a road user that
 //! looks like the road there (a grey car) stays whole, as the half-resolution closing made it.
@@ -30,7 +32,13 @@ pub struct FullBackground {
     px: Vec<u16>,
     /// Learning steps so far: each step updates every `ROW_STRIDE`-th row, in turn.
     steps: u64,
+    /// The last step's histogram of |frame - background| luma over the pixels it learned, in
+    /// whole DN (the last bin holds the rest): the noise estimate's sample.
+    residuals: [u32; 64],
 }
+
+/// Fewest residuals for a noise estimate.
+const MIN_NOISE_SAMPLES: u32 = 10_000;
 
 /// Rows updated per learning step: one in four, at four times the rate (a quarter of the work).
 const ROW_STRIDE: u32 = 4;
@@ -44,6 +52,7 @@ impl FullBackground {
             height,
             px: bgr.iter().map(|&v| (v as u16) << 8).collect(),
             steps: 0,
+            residuals: [0; 64],
         }
     }
 
@@ -67,6 +76,7 @@ impl FullBackground {
         let r = ((ROW_STRIDE as f64 * rate).clamp(0.0, 1.0) * 65536.0).round() as i64;
         let phase = (self.steps % ROW_STRIDE as u64) as usize;
         self.steps += 1;
+        self.residuals = [0; 64];
         for y in (phase..h).step_by(ROW_STRIDE as usize) {
             let row = y * w * 3;
             let cells = &learnable[(y / f).min(ch - 1) * cw..][..cw];
@@ -74,15 +84,44 @@ impl FullBackground {
                 if !cells[c] {
                     continue;
                 }
-                for c in 0..3 {
+                let mut luma = 0i64;
+                for (c, weight) in [29i64, 150, 77].into_iter().enumerate() {
                     let i = row + 3 * x + c;
                     let b = self.px[i] as i64;
                     let d = ((bgr[i] as i64) << 8) - b;
+                    luma += weight * d;
                     // Rounded to nearest: small differences still move the background.
                     self.px[i] = (b + ((d * r + (1 << 15)) >> 16)).clamp(0, 65535) as u16;
                 }
+                // Luma weights in 1/256 (0.114, 0.587, 0.299 for B, G, R), on 8.8 values.
+                self.residuals[((luma.abs() + (1 << 15)) >> 16).min(63) as usize] += 1;
             }
         }
+    }
+}
+
+impl FullBackground {
+    /// The frame's luma noise against the background, DN: 1.4826 times the median absolute
+    /// residual of the last learning step's pixels (the standard deviation for Gaussian noise;
+    /// the road users' pixels are not learned, so they do not count). `None` before 10 000
+    /// pixels were learned in one step.
+    pub fn noise_sigma_dn(&self) -> Option<f32> {
+        let n: u32 = self.residuals.iter().sum();
+        if n < MIN_NOISE_SAMPLES {
+            return None;
+        }
+        let mut seen = 0;
+        for (v, &k) in self.residuals.iter().enumerate() {
+            if 2 * (seen + k) >= n {
+                // Within the bin of whole DN, linearly (the bin [v - 0.5, v + 0.5)).
+                let lo = (v as f32 - 0.5).max(0.0);
+                let hi = v as f32 + 0.5;
+                let t = (n as f32 / 2.0 - seen as f32) / k as f32;
+                return Some(1.4826 * (lo + t * (hi - lo)));
+            }
+            seen += k;
+        }
+        None
     }
 }
 
@@ -368,6 +407,31 @@ mod tests {
                 assert_eq!(got, want, "case {case}, radius {radius}");
             }
         }
+    }
+
+    #[test]
+    fn the_noise_is_measured_where_the_background_learns() {
+        use rand_distr::{Distribution, Normal};
+        let (w, h) = (200u32, 400u32);
+        let mut bg = FullBackground::from_image(&vec![100u8; (w * h * 3) as usize], w, h);
+        assert_eq!(bg.noise_sigma_dn(), None);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let normal = Normal::new(0.0, 3.0).unwrap();
+        // Grey noise of 3 DN on the left; a road user (200) on the right, not learned.
+        let frame: Vec<u8> = (0..w * h)
+            .flat_map(|i| {
+                let v = if i % w < 150 {
+                    (100.0 + normal.sample(&mut rng) as f32).round() as u8
+                } else {
+                    200
+                };
+                [v; 3]
+            })
+            .collect();
+        let cells: Vec<bool> = (0..100 * 200).map(|i| i % 100 < 75).collect();
+        bg.learn(&frame, 0.0, &cells, 100, 2);
+        let sigma = bg.noise_sigma_dn().expect("100 rows of 150 learned pixels");
+        assert!((sigma - 3.0).abs() < 0.3, "{sigma}");
     }
 
     #[test]
