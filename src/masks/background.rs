@@ -149,6 +149,10 @@ pub struct BackgroundOptions {
     /// Motion-JPEG at quality 90: tried 7, 9, 11 and 13, best at 9, flat between) or within
     /// `edge_noise_sigmas` times the noise measured against the full-resolution background
     /// ([`FullBackground::noise_sigma_dn`]), whichever is larger: noisier video, a wider margin.
+    /// 3.5 sigma takes Gaussian noise for a road user in 5 of 10 000 pixels (about one pixel per
+    /// road user per frame in its edge band); a wider margin drops the road users' own pixels
+    /// that differ little from the road: 4.5 sigma (9-11.5 DN where the twin test's half-size
+    /// scene reads 2.0-2.6 DN) took that test's MOTA from 68.9 to 58.4 %.
     pub edge_threshold_dn: f64,
     pub edge_noise_sigmas: f64,
 }
@@ -175,7 +179,7 @@ impl Default for BackgroundOptions {
             fill_enclosed_shadows: true,
             refine_edges: true,
             edge_threshold_dn: 9.0,
-            edge_noise_sigmas: 4.5,
+            edge_noise_sigmas: 3.5,
         }
     }
 }

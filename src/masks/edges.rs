@@ -11,7 +11,7 @@
 //! So each mask's edge band (its pixels within `radius` of the outside, and the outside
 //! pixels within `radius` of it) is decided again, pixel by pixel, against a full-resolution
 //! background ([`FullBackground`]): a pixel is background when it matches the background's
-//! brightness (luma within `threshold_dn`, which the background model sets to 9 DN or 4.5 times
+//! brightness (luma within `threshold_dn`, which the background model sets to 9 DN or 3.5 times
 //! the noise the background measures, [`FullBackground::noise_sigma_dn`], whichever is larger;
 //! chroma counts at 1/30, JPEG halves its resolution) or
 //! is a darker copy of it (a shadow: the brightness ratio in `[tau, 1]` and the colour
