@@ -971,12 +971,19 @@ impl MaskSource for BackgroundModel {
             }
             let bin = self.clean(&fg)?;
             let blobs = self.blobs(&bin)?;
-            if freeze
-                && self
-                    .frames
-                    .is_multiple_of(self.opts.learn_every_frames.max(1) as u64)
+            if self
+                .frames
+                .is_multiple_of(self.opts.learn_every_frames.max(1) as u64)
             {
-                self.learn(&small, &blobs)?;
+                if freeze {
+                    self.learn(&small, &blobs)?;
+                } else {
+                    // Plain MOG2 learns from every pixel, road users' too: so does the
+                    // full-resolution background.
+                    let n = (self.proc.0 * self.proc.1) as usize;
+                    self.learned_from_frame.clear();
+                    self.learned_from_frame.resize(n, true);
+                }
                 if full_frame {
                     self.learn_full(frame.bgr);
                 }
