@@ -214,9 +214,6 @@ impl Score {
                 p_used[j] = true;
             }
         }
-        let near = |a: PixelBox, b: PixelBox| {
-            a.x0 <= b.x1 + 3 && b.x0 <= a.x1 + 3 && a.y0 <= b.y1 + 3 && b.y0 <= a.y1 + 3
-        };
         for (i, t) in truth.iter().enumerate() {
             let covered: u64 = pred.iter().map(|p| p.mask.intersection(&t.mask)).sum();
             self.coverage
@@ -229,7 +226,7 @@ impl Score {
             let isolated = !truth
                 .iter()
                 .enumerate()
-                .any(|(k, o)| k != i && near(t.mask.bbox, o.mask.bbox));
+                .any(|(k, o)| k != i && t.mask.bbox.near(&o.mask.bbox, 3));
             if t_used[i].is_none() {
                 let why = self.why_missed(t, truth, pred);
                 *self.misses.entry(why).or_default() += 1;

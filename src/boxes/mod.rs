@@ -586,7 +586,7 @@ fn image_from_ground(cal: &Calibration, z0: f64) -> nalgebra::Matrix3x4<f64> {
 /// Whether two masks touch (share a pixel or are 8-neighbours).
 fn touches(a: &Instance, b: &Instance) -> bool {
     let (p, q) = (a.bbox(), b.bbox());
-    if p.x0 > q.x1 + 1 || q.x0 > p.x1 + 1 || p.y0 > q.y1 + 1 || q.y0 > p.y1 + 1 {
+    if !p.near(&q, 1) {
         return false;
     }
     // Only a's pixels next to b's box can touch b.

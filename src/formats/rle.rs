@@ -44,6 +44,16 @@ pub struct PixelBox {
     pub y1: u32,
 }
 
+impl PixelBox {
+    /// Whether `other` comes within `margin_px` pixels of this box (0: they share a pixel).
+    pub fn near(&self, other: &PixelBox, margin_px: u32) -> bool {
+        self.x0 <= other.x1 + margin_px
+            && other.x0 <= self.x1 + margin_px
+            && self.y0 <= other.y1 + margin_px
+            && other.y0 <= self.y1 + margin_px
+    }
+}
+
 impl Rle {
     /// Encodes the pixels inside `bbox` for which `is_set(x, y)` holds; pixels outside are 0.
     pub fn encode_in_box(
@@ -391,6 +401,27 @@ impl Rle {
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn boxes_are_near_within_the_margin_on_every_side() {
+        let a = PixelBox {
+            x0: 10,
+            y0: 10,
+            x1: 20,
+            y1: 20,
+        };
+        let at = |x0: u32, y0: u32| PixelBox {
+            x0,
+            y0,
+            x1: x0 + 2,
+            y1: y0 + 2,
+        };
+        // One pixel of gap right of a, left, below and above: near at margin 2, not 1.
+        for b in [at(22, 15), at(6, 15), at(15, 22), at(15, 6)] {
+            assert!(!a.near(&b, 1) && a.near(&b, 2) && b.near(&a, 2), "{b:?}");
+        }
+        assert!(a.near(&at(12, 12), 0) && !a.near(&at(21, 15), 0));
+    }
 
     #[test]
     fn encodes_a_known_mask() {

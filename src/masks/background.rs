@@ -1020,7 +1020,7 @@ impl MaskSource for BackgroundModel {
                         let others: Vec<&CropMask> = masks
                             .iter()
                             .enumerate()
-                            .filter(|(j, o)| *j != i && boxes_touch(o.bbox, masks[i].bbox, f))
+                            .filter(|(j, o)| *j != i && o.bbox.near(&masks[i].bbox, f))
                             .map(|(_, o)| o)
                             .collect();
                         edges::refine(
@@ -1174,11 +1174,6 @@ struct Blob {
     width: u32,
     bbox: PixelBox,
     provenance: Provenance,
-}
-
-/// Whether two boxes come within `margin` pixels of each other.
-fn boxes_touch(a: PixelBox, b: PixelBox, margin: u32) -> bool {
-    a.x0 <= b.x1 + margin && b.x0 <= a.x1 + margin && a.y0 <= b.y1 + margin && b.y0 <= a.y1 + margin
 }
 
 /// Calls `f(x, y)` for each of `pixels` (linear indices `y * width + x`) with one division per

@@ -98,9 +98,7 @@ impl FullBackground {
             }
         }
     }
-}
 
-impl FullBackground {
     /// The frame's luma noise against the background, DN: 1.4826 times the median absolute
     /// residual of the last learning step's pixels (the standard deviation for Gaussian noise;
     /// the road users' pixels are not learned, so they do not count). `None` before 10 000
