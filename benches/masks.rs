@@ -173,7 +173,8 @@ fn background(c: &mut Criterion) {
 /// (classification) and at a learning rate, against `masks::mog2` classifying, and learning the
 /// last frame's step then classifying in one pass (what the background model does on every
 /// second frame), with the background image in that pass too (every 15th frame). OpenCV's
-/// passes run on its thread pool (both cores here), ours on one core.
+/// passes run on its thread pool (both cores here); ours in one band (one core, `Mog2::with_bands`)
+/// and in its default bands (`Mog2::new`: one per core), `_in_bands`.
 fn mog2(c: &mut Criterion, halves: &[Vec<u8>], (w, h): (u32, u32)) {
     use opencv::core::Mat;
     use opencv::prelude::*;
@@ -214,35 +215,42 @@ fn mog2(c: &mut Criterion, halves: &[Vec<u8>], (w, h): (u32, u32)) {
             })
         });
     }
-    group.bench_function("classify", |b| {
-        b.iter(|| {
-            k += 1;
-            ours.classify(&halves[k % halves.len()], &mut mask)
-        })
-    });
-    group.bench_function("apply", |b| {
-        b.iter(|| {
-            k += 1;
-            ours.apply(&halves[k % halves.len()], 0.004, &mut mask)
-        })
-    });
-    let mut background = vec![0u8; 3 * n];
-    for (name, with_background) in [
-        ("learn_then_classify", false),
-        ("learn_then_classify_background", true),
-    ] {
-        group.bench_function(name, |b| {
+    // Ours in one band (one core) and in its default bands (one per core, both here).
+    let mut one = Mog2::with_bands(n, p, 1);
+    for (k, f) in halves.iter().enumerate().take(30) {
+        one.apply(f, if k == 0 { 1.0 } else { -1.0 }, &mut mask);
+    }
+    for (suffix, model) in [("", &mut one), ("_in_bands", &mut ours)] {
+        group.bench_function(format!("classify{suffix}"), |b| {
             b.iter(|| {
                 k += 1;
-                let learn = (halves[(k + 1) % halves.len()].as_slice(), 0.004);
-                ours.learn_then_classify(
-                    Some(learn),
-                    &halves[k % halves.len()],
-                    &mut mask,
-                    with_background.then_some(background.as_mut_slice()),
-                )
+                model.classify(&halves[k % halves.len()], &mut mask)
             })
         });
+        group.bench_function(format!("apply{suffix}"), |b| {
+            b.iter(|| {
+                k += 1;
+                model.apply(&halves[k % halves.len()], 0.004, &mut mask)
+            })
+        });
+        let mut background = vec![0u8; 3 * n];
+        for (name, with_background) in [
+            ("learn_then_classify", false),
+            ("learn_then_classify_background", true),
+        ] {
+            group.bench_function(format!("{name}{suffix}"), |b| {
+                b.iter(|| {
+                    k += 1;
+                    let learn = (halves[(k + 1) % halves.len()].as_slice(), 0.004);
+                    model.learn_then_classify(
+                        Some(learn),
+                        &halves[k % halves.len()],
+                        &mut mask,
+                        with_background.then_some(background.as_mut_slice()),
+                    )
+                })
+            });
+        }
     }
     group.finish();
 }

@@ -82,9 +82,209 @@ impl Default for Mog2Params {
 /// Most modes per pixel.
 pub const MAX_MIXTURES: usize = 8;
 
-/// The per-pixel mixtures of one image size.
+/// The per-pixel mixtures of one image size, in bands of rows that are learned and classified
+/// on threads of their own (each pixel's update reads and writes that pixel's modes only, so the
+/// bands are independent: the result is the same, bit for bit, for any number of bands; a unit
+/// test checks it).
 #[derive(Clone, Debug)]
 pub struct Mog2 {
+    pixels: usize,
+    /// The bands, in pixel order.
+    bands: Vec<Band>,
+}
+
+/// Fewest pixels for a band of its own: below it a thread costs more than it saves (a thread's
+/// start is some tens of microseconds, a pass over 64 Ki pixels about a millisecond).
+const MIN_BAND_PX: usize = 1 << 16;
+
+/// Runs `f` on each work item, the first on this thread and the others on threads of their own.
+fn on_threads<W: Send>(work: Vec<W>, f: impl Fn(W) + Sync) {
+    let mut work = work.into_iter();
+    let Some(first) = work.next() else {
+        return;
+    };
+    std::thread::scope(|s| {
+        let f = &f;
+        let handles: Vec<_> = work.map(|w| s.spawn(move || f(w))).collect();
+        f(first);
+        for h in handles {
+            if let Err(e) = h.join() {
+                std::panic::resume_unwind(e);
+            }
+        }
+    });
+}
+
+impl Mog2 {
+    /// A model for images of `pixels` pixels (3 channels each), empty until the first frame, in
+    /// as many bands as the machine has cores (at most 4; none under [`MIN_BAND_PX`] pixels).
+    /// `params.mixtures` is taken within 1 to [`MAX_MIXTURES`].
+    pub fn new(pixels: usize, params: Mog2Params) -> Mog2 {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        Mog2::with_bands(pixels, params, cores.min(4).min(pixels / MIN_BAND_PX))
+    }
+
+    /// [`Mog2::new`] in `bands` bands (at least 1; 1 runs on the caller's thread only).
+    pub fn with_bands(pixels: usize, params: Mog2Params, bands: usize) -> Mog2 {
+        let k = bands.clamp(1, pixels.max(1));
+        let bands = (0..k)
+            .map(|b| Band::new((b + 1) * pixels / k - b * pixels / k, params))
+            .collect();
+        Mog2 { pixels, bands }
+    }
+
+    /// Each pixel's modes in use, strongest first (for comparing models of different bands).
+    #[cfg(test)]
+    fn pixel_modes(&self) -> Vec<Vec<Mode>> {
+        self.bands
+            .iter()
+            .flat_map(|b| {
+                (0..b.pixels).map(move |i| {
+                    let px = b.pixel(i);
+                    (0..px.len()).map(|k| *px.get(k)).collect()
+                })
+            })
+            .collect()
+    }
+
+    /// How many bands the model runs in.
+    pub fn bands(&self) -> usize {
+        self.bands.len()
+    }
+
+    fn check(&self, image: &[u8], mask_len: Option<usize>) {
+        assert_eq!(image.len(), 3 * self.pixels, "MOG2: image size");
+        if let Some(n) = mask_len {
+            assert_eq!(n, self.pixels, "MOG2: mask size");
+        }
+    }
+
+    /// `data` (`per` bytes per pixel) cut into the bands' pieces.
+    fn pieces<'a>(&self, data: &'a [u8], per: usize) -> Vec<&'a [u8]> {
+        let mut rest = data;
+        self.bands
+            .iter()
+            .map(|b| {
+                let (a, r) = rest.split_at(per * b.pixels);
+                rest = r;
+                a
+            })
+            .collect()
+    }
+
+    fn pieces_mut<'a>(lens: &[usize], data: &'a mut [u8], per: usize) -> Vec<&'a mut [u8]> {
+        let mut rest = data;
+        lens.iter()
+            .map(|&n| {
+                let (a, r) = std::mem::take(&mut rest).split_at_mut(per * n);
+                rest = r;
+                a
+            })
+            .collect()
+    }
+
+    fn lens(&self) -> Vec<usize> {
+        self.bands.iter().map(|b| b.pixels).collect()
+    }
+
+    /// Sets the shadow threshold `tau` (OpenCV's `setShadowThreshold`).
+    pub fn set_shadow_tau(&mut self, tau: f32) {
+        for b in &mut self.bands {
+            b.set_shadow_tau(tau);
+        }
+    }
+
+    /// OpenCV's `apply`: classifies `image` into `mask` (0 background, `shadow_value` shadow,
+    /// 255 foreground) and learns from it at `rate` (negative: automatic).
+    pub fn apply(&mut self, image: &[u8], rate: f64, mask: &mut [u8]) {
+        self.check(image, Some(mask.len()));
+        let lens = self.lens();
+        let images = self.pieces(image, 3);
+        let masks = Self::pieces_mut(&lens, mask, 1);
+        let work: Vec<_> = self.bands.iter_mut().zip(images).zip(masks).collect();
+        on_threads(work, |((b, i), m)| b.apply(i, rate, m));
+    }
+
+    /// Classifies `image` against the model as it is (OpenCV's `apply` at rate 0, without its
+    /// rounding of the weights).
+    pub fn classify(&self, image: &[u8], mask: &mut [u8]) {
+        self.check(image, Some(mask.len()));
+        let images = self.pieces(image, 3);
+        let masks = Self::pieces_mut(&self.lens(), mask, 1);
+        let work: Vec<_> = self.bands.iter().zip(images).zip(masks).collect();
+        on_threads(work, |((b, i), m)| b.classify(i, m));
+    }
+
+    /// Learns from `image` at `rate` (negative: automatic) without classifying it.
+    pub fn learn(&mut self, image: &[u8], rate: f64) {
+        self.check(image, None);
+        let images = self.pieces(image, 3);
+        let work: Vec<_> = self.bands.iter_mut().zip(images).collect();
+        on_threads(work, |(b, i)| b.learn(i, rate));
+    }
+
+    /// [`Mog2::learn`] from `learn_from` (image and rate), if given, then [`Mog2::classify`] of
+    /// `image`, and, if asked for, the [`Mog2::background_image`] of the model as learned, in
+    /// one pass over the pixels; the same result as the separate calls.
+    pub fn learn_then_classify(
+        &mut self,
+        learn_from: Option<(&[u8], f64)>,
+        image: &[u8],
+        mask: &mut [u8],
+        background: Option<&mut [u8]>,
+    ) {
+        self.check(image, Some(mask.len()));
+        if let Some((l, _)) = learn_from {
+            self.check(l, None);
+        }
+        if let Some(b) = &background {
+            assert_eq!(b.len(), 3 * self.pixels, "MOG2: background size");
+        }
+        let lens = self.lens();
+        let learns: Vec<Option<(&[u8], f64)>> = match learn_from {
+            Some((l, r)) => self
+                .pieces(l, 3)
+                .into_iter()
+                .map(|p| Some((p, r)))
+                .collect(),
+            None => vec![None; lens.len()],
+        };
+        let backgrounds: Vec<Option<&mut [u8]>> = match background {
+            Some(b) => Self::pieces_mut(&lens, b, 3)
+                .into_iter()
+                .map(Some)
+                .collect(),
+            None => (0..lens.len()).map(|_| None).collect(),
+        };
+        let images = self.pieces(image, 3);
+        let masks = Self::pieces_mut(&lens, mask, 1);
+        let work: Vec<_> = self
+            .bands
+            .iter_mut()
+            .zip(learns)
+            .zip(images)
+            .zip(masks)
+            .zip(backgrounds)
+            .collect();
+        on_threads(work, |((((b, l), i), m), bg)| {
+            b.learn_then_classify(l, i, m, bg)
+        });
+    }
+
+    /// The background image (OpenCV's `getBackgroundImage`): per pixel the weighted mean of the
+    /// strongest modes up to `background_ratio` of the weight, rounded; packed like the input.
+    pub fn background_image(&self) -> Vec<u8> {
+        let mut out = vec![0u8; 3 * self.pixels];
+        let outs = Self::pieces_mut(&self.lens(), &mut out, 3);
+        let work: Vec<_> = self.bands.iter().zip(outs).collect();
+        on_threads(work, |(b, o)| b.background_image_into(o));
+        out
+    }
+}
+
+/// The mixtures of a band of pixels.
+#[derive(Clone, Debug)]
+struct Band {
     params: Mog2Params,
     pixels: usize,
     /// `mixtures` modes per pixel, strongest first, plane by plane: mode `k` of pixel `i` at
@@ -117,12 +317,12 @@ impl Rate {
     }
 }
 
-impl Mog2 {
-    /// A model for images of `pixels` pixels (3 channels each), empty until the first frame.
+impl Band {
+    /// A band of `pixels` pixels (3 channels each), empty until the first frame.
     /// `params.mixtures` is taken within 1 to [`MAX_MIXTURES`].
-    pub fn new(pixels: usize, params: Mog2Params) -> Mog2 {
+    fn new(pixels: usize, params: Mog2Params) -> Band {
         let k = params.mixtures.clamp(1, MAX_MIXTURES);
-        Mog2 {
+        Band {
             params: Mog2Params {
                 mixtures: k,
                 ..params
@@ -135,7 +335,7 @@ impl Mog2 {
     }
 
     /// Sets the shadow threshold `tau` (OpenCV's `setShadowThreshold`).
-    pub fn set_shadow_tau(&mut self, tau: f32) {
+    fn set_shadow_tau(&mut self, tau: f32) {
         self.params.shadow_tau = tau;
     }
 
@@ -165,7 +365,7 @@ impl Mog2 {
 
     /// OpenCV's `apply`: classifies `image` into `mask` (0 background, `shadow_value` shadow,
     /// 255 foreground) and learns from it at `rate` (negative: automatic).
-    pub fn apply(&mut self, image: &[u8], rate: f64, mask: &mut [u8]) {
+    fn apply(&mut self, image: &[u8], rate: f64, mask: &mut [u8]) {
         self.check(image, Some(mask.len()));
         let r = self.next_rate(rate);
         let n = self.pixels;
@@ -186,7 +386,7 @@ impl Mog2 {
 
     /// Classifies `image` against the model as it is (OpenCV's `apply` at rate 0, without its
     /// rounding of the weights).
-    pub fn classify(&self, image: &[u8], mask: &mut [u8]) {
+    fn classify(&self, image: &[u8], mask: &mut [u8]) {
         self.check(image, Some(mask.len()));
         for (i, (px, m)) in image.chunks_exact(3).zip(mask.iter_mut()).enumerate() {
             let data = [px[0] as f32, px[1] as f32, px[2] as f32];
@@ -206,7 +406,7 @@ impl Mog2 {
     }
 
     /// Learns from `image` at `rate` (negative: automatic) without classifying it.
-    pub fn learn(&mut self, image: &[u8], rate: f64) {
+    fn learn(&mut self, image: &[u8], rate: f64) {
         self.check(image, None);
         let r = self.next_rate(rate);
         let n = self.pixels;
@@ -227,7 +427,7 @@ impl Mog2 {
     /// [`Mog2::learn`] from `learn_from` (image and rate), if given, then [`Mog2::classify`] of
     /// `image`, and, if asked for, the [`Mog2::background_image`] of the model as learned, in
     /// one pass over the pixels; the same result as the separate calls.
-    pub fn learn_then_classify(
+    fn learn_then_classify(
         &mut self,
         learn_from: Option<(&[u8], f64)>,
         image: &[u8],
@@ -287,12 +487,10 @@ impl Mog2 {
 
     /// The background image (OpenCV's `getBackgroundImage`): per pixel the weighted mean of the
     /// strongest modes up to `background_ratio` of the weight, rounded; packed like the input.
-    pub fn background_image(&self) -> Vec<u8> {
-        let mut out = vec![0u8; 3 * self.pixels];
+    fn background_image_into(&self, out: &mut [u8]) {
         for (i, o) in out.chunks_exact_mut(3).enumerate() {
             o.copy_from_slice(&background_pixel(&self.params, self.pixel(i)));
         }
-        out
     }
 }
 
@@ -770,8 +968,57 @@ mod tests {
             b.learn_then_classify(pending, &fs[t], &mut mb, Some(&mut bg_b));
             assert_eq!(a.background_image(), bg_b, "frame {t}");
             assert_eq!(ma, mb, "frame {t}");
-            assert_eq!(a.modes, b.modes);
-            assert_eq!(a.used, b.used);
+            assert_eq!(a.pixel_modes(), b.pixel_modes());
         }
+    }
+
+    /// Bands change nothing: 1, 3 and 7 bands (uneven sizes) through every pass, with a
+    /// re-initialisation and a new shadow threshold, give the same masks, background images
+    /// and modes bit for bit.
+    #[test]
+    fn bands_give_the_same_model_as_one() {
+        let p = Mog2Params {
+            mixtures: 3,
+            ..Mog2Params::default()
+        };
+        let fs = frames(60, 11);
+        let mut models: Vec<Mog2> = [1, 3, 7]
+            .iter()
+            .map(|&k| Mog2::with_bands(W * H, p, k))
+            .collect();
+        assert_eq!(
+            models.iter().map(Mog2::bands).collect::<Vec<_>>(),
+            [1, 3, 7]
+        );
+        let mut foreground_frames = 0;
+        for (t, f) in fs.iter().enumerate() {
+            let mut outs = Vec::new();
+            for m in &mut models {
+                let mut mask = vec![0u8; W * H];
+                let mut bg = vec![0u8; 3 * W * H];
+                if t == 20 {
+                    m.set_shadow_tau(0.7);
+                }
+                match t % 4 {
+                    0 => m.apply(f, rate_at(t), &mut mask),
+                    1 => {
+                        m.learn(f, rate_at(t));
+                        m.classify(f, &mut mask);
+                    }
+                    2 => {
+                        m.learn_then_classify(Some((&fs[t - 1], 0.05)), f, &mut mask, Some(&mut bg))
+                    }
+                    _ => m.learn_then_classify(None, f, &mut mask, None),
+                }
+                outs.push((mask, bg, m.background_image(), m.pixel_modes()));
+            }
+            // Not a test of nothing: the road users show as foreground.
+            foreground_frames += usize::from(outs[0].0.contains(&255));
+            for o in &outs[1..] {
+                assert!(o == &outs[0], "frame {t}");
+            }
+        }
+        eprintln!("{foreground_frames} of {} frames with foreground", fs.len());
+        assert!(foreground_frames >= fs.len() / 2, "{foreground_frames} frames");
     }
 }
