@@ -241,8 +241,15 @@ impl Raster {
 
     /// Pixels in the largest 4-connected group of pixels on.
     fn largest_group(&self) -> usize {
+        self.largest_group_pixels().len()
+    }
+
+    /// The largest 4-connected group of pixels on (indices into `on`; the first found of equal
+    /// groups).
+    fn largest_group_pixels(&self) -> Vec<usize> {
         let mut seen = vec![false; self.on.len()];
-        let mut best = 0;
+        let mut best: Vec<usize> = Vec::new();
+        let mut group = Vec::new();
         let mut stack = Vec::new();
         for s in 0..self.on.len() {
             if !self.on[s] || seen[s] {
@@ -250,9 +257,9 @@ impl Raster {
             }
             seen[s] = true;
             stack.push(s);
-            let mut n = 0;
+            group.clear();
             while let Some(i) = stack.pop() {
-                n += 1;
+                group.push(i);
                 let (r, c) = (i / self.w, i % self.w);
                 let mut visit = |j: usize| {
                     if self.on[j] && !seen[j] {
@@ -273,7 +280,9 @@ impl Raster {
                     visit(i + self.w);
                 }
             }
-            best = best.max(n);
+            if group.len() > best.len() {
+                std::mem::swap(&mut best, &mut group);
+            }
         }
         best
     }
@@ -935,6 +944,111 @@ impl Decomposer {
         }
     }
 
+    /// A pedestrian standing beyond the road users already explained: the search stops when
+    /// what is left is no pedestrian's worth of pixels at the blob's base, but a pedestrian
+    /// beyond a nearer vehicle (its feet hidden by the vehicle's roof in the image) is smaller
+    /// than a pedestrian there. When the largest group left is a pedestrian's worth where it
+    /// stands (at its own lowest row), pedestrian boxes standing under that row, and on a grid
+    /// of its pixels, are scored against what is left; the best is kept when it is worth a road
+    /// user ([`Decomposer::worth`]) and the set then explains the blob better
+    /// ([`Decomposer::objective`]); all boxes are then polished together, so that a box that
+    /// stretched over the pedestrian gives it up. Without it, the masks test's pedestrian on the
+    /// far sidewalk above a car cut by the image's edge (seed 3, first camera, 62 frames) was
+    /// never found: the car's part held it. With it (`cargo test --release --test masks
+    /// separable -- --nocapture`, `ROADTWIN_MASKS_SEED=N` for the others): seed 3's first camera
+    /// 89.9 -> 93.4 % found (that pedestrian in 37 of its 62 frames, outlined at IoU 0.66:
+    /// green clothes on grass), mean IoU 0.849 -> 0.836 (two queued cars' parts lost 0.05 and
+    /// 0.02 as the boxes were polished with the pedestrian's); seed 1 87.3 -> 100 %, seed 4
+    /// 93.6 -> 95.3 %, seed 6 43.4 -> 52.8 % (first cameras; the second cameras' recall
+    /// unchanged); over seeds 1-6 and both cameras 84.5 -> 87.0 % at mean IoU 0.879 -> 0.875.
+    /// Adding the pedestrian after the polish instead kept the other boxes but found it in 12
+    /// frames (91.0 %, IoU 0.844). No measurable cost: the 1080p benchmark at half resolution
+    /// read 12.5 and 12.7 ms per frame without it, 11.5 and 12.4 ms with it, alternated.
+    fn add_pedestrian_beyond(
+        &self,
+        blob: &Raster,
+        kept: &mut Vec<(Hypothesis, Silhouette)>,
+        plausible: &impl Fn(usize, f64, f64, bool) -> bool,
+    ) {
+        if kept.is_empty() || kept.len() >= self.opts.max_parts {
+            return;
+        }
+        let Some(ped) = self
+            .shapes
+            .iter()
+            .position(|s| s.2 == RoadUserClass::Pedestrian)
+        else {
+            return;
+        };
+        let left = Self::left_without(blob, kept, None);
+        let group = left.largest_group_pixels();
+        let Some(&low) = group.iter().max_by_key(|&&i| i / left.w) else {
+            return;
+        };
+        let low_r = low / left.w;
+        let cols: Vec<usize> = group
+            .iter()
+            .filter(|&&i| i / left.w == low_r)
+            .map(|&i| i % left.w)
+            .collect();
+        let mid_c = cols.iter().sum::<usize>() as f64 / cols.len() as f64;
+        let (gx, gy) = (left.x0 as f64 + mid_c, (left.y0 + low_r as i32) as f64);
+        if !plausible(group.len(), gx, gy, true) {
+            return;
+        }
+        let mut on = vec![false; left.on.len()];
+        for &i in &group {
+            on[i] = true;
+        }
+        let only = Raster::new(left.x0, left.y0, left.w, left.h, on);
+        let size = self.shapes[ped].0;
+        let mut cands: Vec<Hypothesis> = self
+            .candidates(&only, &only)
+            .into_iter()
+            .filter(|c| c.shape == ped)
+            .collect();
+        // Standing under the group's lowest row: its feet lie below it, behind the road user
+        // that hides them.
+        for dy in [1, 3, 6, 10] {
+            let (x, y) = (gx.round() as i32, left.y0 + (low_r as i32) + dy);
+            if let Some(g) = self.ground_at(x, y) {
+                let v = Vector2::new(g[0] - self.camera_xy[0], g[1] - self.camera_xy[1]);
+                let n = v.norm();
+                if n > 1e-6 {
+                    let e = 0.5 * size[0].max(size[1]);
+                    cands.push(Hypothesis {
+                        centre: [g[0] + v.x / n * e, g[1] + v.y / n * e],
+                        heading_rad: self.headings_rad[0],
+                        size_m: size,
+                        shape: ped,
+                    });
+                }
+            }
+        }
+        let Some((g, c)) = cands
+            .into_iter()
+            .filter_map(|c| Some((self.score(&c, blob, &left)?, c)))
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+        else {
+            return;
+        };
+        if g <= 0.0 {
+            return;
+        }
+        let hyp = self.refine(c, blob, &left, g, &[0.5, 0.25]);
+        let Some(sil) = self.silhouette(&hyp) else {
+            return;
+        };
+        if !self.worth(&hyp, &self.fit(&sil, blob, &left), &sil, plausible) {
+            return;
+        }
+        let before = self.objective(blob, kept);
+        kept.push((hyp, sil));
+        if self.objective(blob, kept) <= before {
+            kept.pop();
+        }
+    }
+
     /// Each box refined again with the others fixed: a box found first no longer claims what a
     /// later one explains.
     fn polish(&self, blob: &Raster, kept: &mut [(Hypothesis, Silhouette)]) {
@@ -1012,6 +1126,7 @@ impl Decomposer {
         if !seeded.is_empty() {
             let left = Self::left_without(blob, &seeded, None).largest_group();
             if !plausible(left, base.0, base.1, true) {
+                self.add_pedestrian_beyond(blob, &mut seeded, plausible);
                 self.polish(blob, &mut seeded);
                 return seeded;
             }
@@ -1054,6 +1169,7 @@ impl Decomposer {
         let queue = BinaryHeap::from(scored);
         for mut kept in starts {
             self.grow(blob, &mut kept, queue.clone(), plausible);
+            self.add_pedestrian_beyond(blob, &mut kept, plausible);
             self.polish(blob, &mut kept);
             let j = self.objective(blob, &kept);
             if best.as_ref().is_none_or(|b| j > b.0) {

@@ -1019,6 +1019,9 @@ mod tests {
             }
         }
         eprintln!("{foreground_frames} of {} frames with foreground", fs.len());
-        assert!(foreground_frames >= fs.len() / 2, "{foreground_frames} frames");
+        assert!(
+            foreground_frames >= fs.len() / 2,
+            "{foreground_frames} frames"
+        );
     }
 }
