@@ -255,6 +255,25 @@ fn background_model(
     Ok(m)
 }
 
+impl SourceSpec {
+    /// The same source with each background model's MOG2 in `threads` bands, where its options
+    /// leave the count to the model (`mog2_threads` 0): for cameras that run at once, each
+    /// model's share of the cores.
+    pub fn with_mog2_threads(&self, threads: usize) -> SourceSpec {
+        let mut s = self.clone();
+        match &mut s {
+            SourceSpec::Background(b)
+            | SourceSpec::DetectorWithBackground { background: b, .. }
+                if b.mog2_threads == 0 =>
+            {
+                b.mog2_threads = threads.max(1);
+            }
+            _ => {}
+        }
+        s
+    }
+}
+
 /// Opens a camera's mask source (`cam` of `bundle`, its video `w` x `h` at `fps`).
 pub fn open_source(
     bundle: &crate::scene::SceneBundle,
@@ -386,4 +405,42 @@ pub fn run_bundle(
         results.push(result);
     }
     Ok(results)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::masks::background::BackgroundOptions;
+
+    fn threads(s: &SourceSpec) -> Option<usize> {
+        match s {
+            SourceSpec::Background(b)
+            | SourceSpec::DetectorWithBackground { background: b, .. } => Some(b.mog2_threads),
+            _ => None,
+        }
+    }
+
+    #[test]
+    fn cameras_share_the_cores_unless_the_options_say_otherwise() {
+        let auto = SourceSpec::Background(BackgroundOptions::default());
+        assert_eq!(threads(&auto), Some(0));
+        assert_eq!(threads(&auto.with_mog2_threads(2)), Some(2));
+        assert_eq!(threads(&auto.with_mog2_threads(0)), Some(1));
+        let fixed = SourceSpec::Background(BackgroundOptions {
+            mog2_threads: 3,
+            ..Default::default()
+        });
+        assert_eq!(threads(&fixed.with_mog2_threads(1)), Some(3));
+        let detector = SourceSpec::DetectorWithBackground {
+            model: PathBuf::from("m.onnx"),
+            options: Default::default(),
+            background: BackgroundOptions::default(),
+        };
+        assert_eq!(threads(&detector.with_mog2_threads(1)), Some(1));
+        let coco = SourceSpec::Coco {
+            file: None,
+            classes: Default::default(),
+        };
+        assert_eq!(threads(&coco.with_mog2_threads(1)), None);
+    }
 }

@@ -506,6 +506,11 @@ pub fn run(
         .map(|r| (r.image_scale, r.jpeg_quality));
     let mut rxs = Vec::new();
     let mut handles = Vec::new();
+    // The cameras run at once: each background model's MOG2 gets its share of the cores.
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let spec = opts
+        .masks
+        .with_mog2_threads((cores / cfg.cameras.len().max(1)).clamp(1, 4));
     for (k, c) in cfg.cameras.iter().enumerate() {
         let (tx, rx) = mpsc::sync_channel(opts.queue_frames.max(1));
         let job = CamJob {
@@ -518,7 +523,7 @@ pub fn run(
                 .seed_from_reference
                 .then(|| bundle.resolve(&c.image))
                 .filter(|p| p.exists()),
-            spec: opts.masks.clone(),
+            spec: spec.clone(),
             filter: opts.filter.clone(),
             max_frames: opts.max_frames,
             preview,
