@@ -339,11 +339,13 @@ impl Band {
         self.params.shadow_tau = tau;
     }
 
+    /// A band's pieces are cut to its size by [`Mog2`], which checks the whole images.
     fn check(&self, image: &[u8], mask_len: Option<usize>) {
-        assert_eq!(image.len(), 3 * self.pixels, "MOG2: image size");
-        if let Some(n) = mask_len {
-            assert_eq!(n, self.pixels, "MOG2: mask size");
-        }
+        debug_assert_eq!(image.len(), 3 * self.pixels, "MOG2 band: image size");
+        debug_assert!(
+            mask_len.is_none_or(|n| n == self.pixels),
+            "MOG2 band: mask size"
+        );
     }
 
     /// The learning rate of a frame as OpenCV's `apply(image, mask, rate)` takes it (negative:
@@ -424,9 +426,7 @@ impl Band {
         }
     }
 
-    /// [`Mog2::learn`] from `learn_from` (image and rate), if given, then [`Mog2::classify`] of
-    /// `image`, and, if asked for, the [`Mog2::background_image`] of the model as learned, in
-    /// one pass over the pixels; the same result as the separate calls.
+    /// One band's [`Mog2::learn_then_classify`], in one pass over its pixels.
     fn learn_then_classify(
         &mut self,
         learn_from: Option<(&[u8], f64)>,
@@ -438,9 +438,9 @@ impl Band {
         if let Some((l, _)) = learn_from {
             self.check(l, None);
         }
-        if let Some(b) = &background {
-            assert_eq!(b.len(), 3 * self.pixels, "MOG2: background size");
-        }
+        debug_assert!(background
+            .as_ref()
+            .is_none_or(|b| b.len() == 3 * self.pixels));
         match (learn_from, background) {
             (Some((l, rate)), Some(b)) => {
                 let r = self.next_rate(rate);
