@@ -324,24 +324,23 @@ fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)>
     out
 }
 
-/// The default scene at full size (1080p, processed at half resolution, the default), default
-/// noise and shadows. Road users with no other near them are found and well outlined; road users
-/// that overlap others in the image (queues at the red light, pedestrians abreast) share blobs,
-/// which the box silhouettes split. On this seed the second camera meets the issue's 95 % / 0.85
-/// for all of them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
+/// The default scene at full size (1080p, processed at half resolution, the default), default noise
+/// and shadows. Road users with no other near them are found and well outlined; road users that
+/// overlap others in the image (queues at the red light, pedestrians abreast) share blobs, which
+/// the box silhouettes split. On this seed the second camera meets the issue's 95 % / 0.85 for all
+/// of them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
 /// pedestrians walking abreast) does not (recall 93.4 %, mean IoU 0.836), so its floors sit just
 /// under what it reaches (issue 5 stays open on it). Its IoU floor fell from 0.84 to 0.83 when
-/// pedestrians beyond nearer road users got their own boxes
-/// (`Decomposer::add_pedestrian_beyond`: recall 89.9 -> 93.4 %, IoU 0.849 -> 0.836): the
-/// pedestrian found in 37 more frames, green on grass, is outlined at 0.66, and two queued cars'
-/// parts lost 0.05 and 0.02. `ROADTWIN_MASKS_SEED=N` scores another seed instead and only prints (the
-/// floors are seed 3's): other scenes are harder (seeds 1-6 in README). `ROADTWIN_MASKS_DEBUG=1`
-/// also prints the road users holding most of the misses and of the IoU lost;
-/// `ROADTWIN_MASKS_SCALE=full` processes at full resolution instead (it does not outline better:
-/// seed 3's first camera, isolated road users, mean IoU 0.823 against 0.834 at half before the
-/// edges were decided again at full resolution, 0.896 with that). `ROADTWIN_MASKS_EDGES=off`
-/// keeps the half-resolution edges (the first camera's floors then fail: IoU 0.812 of all,
-/// 0.834 of the isolated).
+/// pedestrians beyond nearer road users got their own boxes (`Decomposer::add_pedestrian_beyond`:
+/// recall 89.9 -> 93.4 %, IoU 0.849 -> 0.836): the pedestrian found in 37 more frames, green on
+/// grass, is outlined at 0.66, and two queued cars' parts lost 0.05 and 0.02.
+/// `ROADTWIN_MASKS_SEED=N` scores another seed instead and only prints (the floors are seed 3's):
+/// other scenes are harder (seeds 1-6 in README). `ROADTWIN_MASKS_DEBUG=1` also prints the road
+/// users holding most of the misses and of the IoU lost; `ROADTWIN_MASKS_SCALE=full` processes at
+/// full resolution instead (it does not outline better: seed 3's first camera, isolated road users,
+/// mean IoU 0.823 against 0.834 at half before the edges were decided again at full resolution,
+/// 0.896 with that). `ROADTWIN_MASKS_EDGES=off` keeps the half-resolution edges (the first camera's
+/// floors then fail: IoU 0.812 of all, 0.834 of the isolated).
 #[test]
 fn background_model_finds_separable_road_users_with_good_masks() {
     let dir = tmp("recall");

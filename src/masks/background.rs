@@ -155,11 +155,11 @@ pub struct BackgroundOptions {
     /// scene reads 2.0-2.6 DN) took that test's MOTA from 68.9 to 58.4 %.
     pub edge_threshold_dn: f64,
     pub edge_noise_sigmas: f64,
-    /// MOG2's passes run in this many bands of the frame, one thread each (0: one per core, at
-    /// most 4, [`Mog2::new`]; the model is the same bit for bit). `roadtwin run` gives each
-    /// camera's model its share of the cores: its cameras run at once, and two cameras' models
-    /// in two bands each on two cores were slower than in one (the default 20 s demo's dynamic
-    /// stage 30.8 and 33.1 s against 29.5 and 29.9 s), while one camera alone gains (16.4
+    /// MOG2's passes run on at most this many threads, a band of the frame each (0: one per core;
+    /// [`Mog2::with_threads`] caps the bands; the model is the same bit for bit). `roadtwin run`
+    /// gives each camera's model its share of the cores: its cameras run at once, and two cameras'
+    /// models in two bands each on two cores were slower than in one (the default 20 s demo's
+    /// dynamic stage 30.8 and 33.1 s against 29.5 and 29.9 s), while one camera alone gains (16.4
     /// against 18.3 s for `--camera cam1`).
     pub mog2_threads: usize,
 }
@@ -441,7 +441,7 @@ impl BackgroundModel {
         let pixels = (proc.0 * proc.1) as usize;
         let mog = match opts.mog2_threads {
             0 => Mog2::new(pixels, params),
-            k => Mog2::with_bands(pixels, params, k),
+            k => Mog2::with_threads(pixels, params, k),
         };
         let ellipse = |d: i32| {
             imgproc::get_structuring_element(

@@ -944,30 +944,32 @@ impl Decomposer {
         }
     }
 
-    /// A pedestrian standing beyond the road users already explained: the search stops when
-    /// what is left is no pedestrian's worth of pixels at the blob's base, but a pedestrian
-    /// beyond a nearer vehicle (its feet hidden by the vehicle's roof in the image) is smaller
-    /// than a pedestrian there. When the largest group left is a pedestrian's worth where it
-    /// stands (at its own lowest row), pedestrian boxes standing under that row, and on a grid
-    /// of its pixels, are scored against what is left; the best is kept when it is worth a road
-    /// user ([`Decomposer::worth`]) and the set then explains the blob better
+    /// A pedestrian standing beyond the road users already explained: the search stops when what is
+    /// left is no pedestrian's worth of pixels at the blob's base, but a pedestrian beyond a nearer
+    /// vehicle (its feet hidden by the vehicle's roof in the image) is smaller than a pedestrian
+    /// there. When the largest group left is a pedestrian's worth where it stands (at its own
+    /// lowest row; `left` is what `kept` leaves of the blob, `group` its largest 4-connected group,
+    /// both the caller's), pedestrian boxes standing under that row, and on a grid of its pixels,
+    /// are scored against what is left; the best is kept when it is worth a road user
+    /// ([`Decomposer::worth`]) and the set then explains the blob better
     /// ([`Decomposer::objective`]); all boxes are then polished together, so that a box that
     /// stretched over the pedestrian gives it up. Without it, the masks test's pedestrian on the
-    /// far sidewalk above a car cut by the image's edge (seed 3, first camera, 62 frames) was
-    /// never found: the car's part held it. With it (`cargo test --release --test masks
-    /// separable -- --nocapture`, `ROADTWIN_MASKS_SEED=N` for the others): seed 3's first camera
-    /// 89.9 -> 93.4 % found (that pedestrian in 37 of its 62 frames, outlined at IoU 0.66:
-    /// green clothes on grass), mean IoU 0.849 -> 0.836 (two queued cars' parts lost 0.05 and
-    /// 0.02 as the boxes were polished with the pedestrian's); seed 1 87.3 -> 100 %, seed 4
-    /// 93.6 -> 95.3 %, seed 6 43.4 -> 52.8 % (first cameras; the second cameras' recall
-    /// unchanged); over seeds 1-6 and both cameras 84.5 -> 87.0 % at mean IoU 0.879 -> 0.875.
-    /// Adding the pedestrian after the polish instead kept the other boxes but found it in 12
-    /// frames (91.0 %, IoU 0.844). No measurable cost: the 1080p benchmark at half resolution
-    /// read 12.5 and 12.7 ms per frame without it, 11.5 and 12.4 ms with it, alternated.
+    /// far sidewalk above a car cut by the image's edge (seed 3, first camera, 62 frames) was never
+    /// found: the car's part held it. With it (`cargo test --release --test masks separable --
+    /// --nocapture`, `ROADTWIN_MASKS_SEED=N` for the others): seed 3's first camera 89.9 -> 93.4 %
+    /// found (that pedestrian in 37 of its 62 frames, outlined at IoU 0.66: green clothes on
+    /// grass), mean IoU 0.849 -> 0.836 (two queued cars' parts lost 0.05 and 0.02 as the boxes were
+    /// polished with the pedestrian's); seed 1 87.3 -> 100 %, seed 4 93.6 -> 95.3 %, seed 6 43.4 ->
+    /// 52.8 % (first cameras; the second cameras' recall unchanged); over seeds 1-6 and both
+    /// cameras 84.5 -> 87.0 % at mean IoU 0.879 -> 0.875. Adding the pedestrian after the polish
+    /// instead kept the other boxes but found it in 12 frames (91.0 %, IoU 0.844). No measurable
+    /// cost: the 1080p benchmark at half resolution read 12.5 and 12.7 ms per frame without it,
+    /// 11.5 and 12.4 ms with it, alternated.
     fn add_pedestrian_beyond(
         &self,
         blob: &Raster,
         kept: &mut Vec<(Hypothesis, Silhouette)>,
+        (left, group): (&Raster, &[usize]),
         plausible: &impl Fn(usize, f64, f64, bool) -> bool,
     ) {
         if kept.is_empty() || kept.len() >= self.opts.max_parts {
@@ -980,8 +982,6 @@ impl Decomposer {
         else {
             return;
         };
-        let left = Self::left_without(blob, kept, None);
-        let group = left.largest_group_pixels();
         let Some(&low) = group.iter().max_by_key(|&&i| i / left.w) else {
             return;
         };
@@ -997,7 +997,7 @@ impl Decomposer {
             return;
         }
         let mut on = vec![false; left.on.len()];
-        for &i in &group {
+        for &i in group {
             on[i] = true;
         }
         let only = Raster::new(left.x0, left.y0, left.w, left.h, on);
@@ -1027,7 +1027,7 @@ impl Decomposer {
         }
         let Some((g, c)) = cands
             .into_iter()
-            .filter_map(|c| Some((self.score(&c, blob, &left)?, c)))
+            .filter_map(|c| Some((self.score(&c, blob, left)?, c)))
             .max_by(|a, b| a.0.total_cmp(&b.0))
         else {
             return;
@@ -1035,11 +1035,11 @@ impl Decomposer {
         if g <= 0.0 {
             return;
         }
-        let hyp = self.refine(c, blob, &left, g, &[0.5, 0.25]);
+        let hyp = self.refine(c, blob, left, g, &[0.5, 0.25]);
         let Some(sil) = self.silhouette(&hyp) else {
             return;
         };
-        if !self.worth(&hyp, &self.fit(&sil, blob, &left), &sil, plausible) {
+        if !self.worth(&hyp, &self.fit(&sil, blob, left), &sil, plausible) {
             return;
         }
         let before = self.objective(blob, kept);
@@ -1124,9 +1124,10 @@ impl Decomposer {
             (blob.y0 + blob.h as i32 - 1) as f64,
         );
         if !seeded.is_empty() {
-            let left = Self::left_without(blob, &seeded, None).largest_group();
-            if !plausible(left, base.0, base.1, true) {
-                self.add_pedestrian_beyond(blob, &mut seeded, plausible);
+            let left = Self::left_without(blob, &seeded, None);
+            let group = left.largest_group_pixels();
+            if !plausible(group.len(), base.0, base.1, true) {
+                self.add_pedestrian_beyond(blob, &mut seeded, (&left, &group), plausible);
                 self.polish(blob, &mut seeded);
                 return seeded;
             }
@@ -1169,7 +1170,9 @@ impl Decomposer {
         let queue = BinaryHeap::from(scored);
         for mut kept in starts {
             self.grow(blob, &mut kept, queue.clone(), plausible);
-            self.add_pedestrian_beyond(blob, &mut kept, plausible);
+            let left = Self::left_without(blob, &kept, None);
+            let group = left.largest_group_pixels();
+            self.add_pedestrian_beyond(blob, &mut kept, (&left, &group), plausible);
             self.polish(blob, &mut kept);
             let j = self.objective(blob, &kept);
             if best.as_ref().is_none_or(|b| j > b.0) {

@@ -82,10 +82,10 @@ impl Default for Mog2Params {
 /// Most modes per pixel.
 pub const MAX_MIXTURES: usize = 8;
 
-/// The per-pixel mixtures of one image size, in bands of rows that are learned and classified
-/// on threads of their own (each pixel's update reads and writes that pixel's modes only, so the
-/// bands are independent: the result is the same, bit for bit, for any number of bands; a unit
-/// test checks it).
+/// The per-pixel mixtures of one image size, in bands of consecutive pixels that are learned and
+/// classified on threads of their own (each pixel's update reads and writes that pixel's modes
+/// only, so the bands are independent: the result is the same, bit for bit, for any number of
+/// bands; a unit test checks it).
 #[derive(Clone, Debug)]
 pub struct Mog2 {
     pixels: usize,
@@ -96,6 +96,9 @@ pub struct Mog2 {
 /// Fewest pixels for a band of its own: below it a thread costs more than it saves (a thread's
 /// start is some tens of microseconds, a pass over 64 Ki pixels about a millisecond).
 const MIN_BAND_PX: usize = 1 << 16;
+
+/// Most bands: a 960x540 pass splits into bands of 130 Ki pixels.
+pub const MAX_BANDS: usize = 4;
 
 /// Runs `f` on each work item, the first on this thread and the others on threads of their own.
 fn on_threads<W: Send>(work: Vec<W>, f: impl Fn(W) + Sync) {
@@ -116,12 +119,22 @@ fn on_threads<W: Send>(work: Vec<W>, f: impl Fn(W) + Sync) {
 }
 
 impl Mog2 {
-    /// A model for images of `pixels` pixels (3 channels each), empty until the first frame, in
-    /// as many bands as the machine has cores (at most 4; none under [`MIN_BAND_PX`] pixels).
+    /// A model for images of `pixels` pixels (3 channels each), empty until the first frame, on
+    /// as many threads as the machine has cores ([`Mog2::with_threads`]).
     /// `params.mixtures` is taken within 1 to [`MAX_MIXTURES`].
     pub fn new(pixels: usize, params: Mog2Params) -> Mog2 {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        Mog2::with_bands(pixels, params, cores.min(4).min(pixels / MIN_BAND_PX))
+        Mog2::with_threads(pixels, params, cores)
+    }
+
+    /// [`Mog2::new`] on at most `threads` threads: a band each, at most [`MAX_BANDS`], none
+    /// under [`MIN_BAND_PX`] pixels.
+    pub fn with_threads(pixels: usize, params: Mog2Params, threads: usize) -> Mog2 {
+        Mog2::with_bands(
+            pixels,
+            params,
+            threads.min(MAX_BANDS).min(pixels / MIN_BAND_PX),
+        )
     }
 
     /// [`Mog2::new`] in `bands` bands (at least 1; 1 runs on the caller's thread only).
@@ -969,6 +982,26 @@ mod tests {
             assert_eq!(a.background_image(), bg_b, "frame {t}");
             assert_eq!(ma, mb, "frame {t}");
             assert_eq!(a.pixel_modes(), b.pixel_modes());
+        }
+    }
+
+    /// Threads become bands of at least 64 Ki pixels, at most 4.
+    #[test]
+    fn threads_are_capped_by_the_band_size_and_count() {
+        let p = Mog2Params {
+            mixtures: 1,
+            ..Mog2Params::default()
+        };
+        for (pixels, threads, bands) in [
+            (W * H, 8, 1),
+            (3 << 16, 8, 3),
+            (5 << 16, 8, MAX_BANDS),
+            (5 << 16, 2, 2),
+            (5 << 16, 1, 1),
+            (5 << 16, 0, 1),
+        ] {
+            let m = Mog2::with_threads(pixels, p, threads);
+            assert_eq!(m.bands(), bands, "{pixels} px on {threads} threads");
         }
     }
 

@@ -256,7 +256,7 @@ fn background_model(
 }
 
 impl SourceSpec {
-    /// The same source with each background model's MOG2 in `threads` bands, where its options
+    /// The same source with each background model's MOG2 on `threads` threads, where its options
     /// leave the count to the model (`mog2_threads` 0): for cameras that run at once, each
     /// model's share of the cores.
     pub fn with_mog2_threads(&self, threads: usize) -> SourceSpec {

@@ -510,7 +510,7 @@ pub fn run(
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let spec = opts
         .masks
-        .with_mog2_threads((cores / cfg.cameras.len().max(1)).clamp(1, 4));
+        .with_mog2_threads((cores / cfg.cameras.len().max(1)).max(1));
     for (k, c) in cfg.cameras.iter().enumerate() {
         let (tx, rx) = mpsc::sync_channel(opts.queue_frames.max(1));
         let job = CamJob {
