@@ -118,20 +118,29 @@ fn background(c: &mut Criterion) {
     let mut group = c.benchmark_group("background_model_1080p_frame");
     group.sample_size(20);
     // The defaults at each scale (masks' edges decided again at full resolution below full),
-    // half without that refinement, and half fed the half-size decode (no resize inside the
-    // model; no full frame, so no edge refinement: what `roadtwin run --no-edge-refinement`
-    // does with Motion-JPEG).
-    for (scale, refine_edges, from_half_decode, name) in [
-        (ProcessingScale::Quarter, true, false, "quarter"),
-        (ProcessingScale::Half, true, false, "half"),
+    // half with MOG2 on one thread (what each of two cameras gets in `roadtwin run` on two
+    // cores), half without the edge refinement, and half fed the half-size decode (no resize
+    // inside the model; no full frame, so no edge refinement: what `roadtwin run
+    // --no-edge-refinement` does with Motion-JPEG). MOG2 threads 0: one per core.
+    for (scale, refine_edges, from_half_decode, mog2_threads, name) in [
+        (ProcessingScale::Quarter, true, false, 0, "quarter"),
+        (ProcessingScale::Half, true, false, 0, "half"),
+        (ProcessingScale::Half, true, false, 1, "half_one_thread"),
         (
             ProcessingScale::Half,
             false,
             false,
+            0,
             "half_without_edge_refinement",
         ),
-        (ProcessingScale::Half, true, true, "half_from_half_decode"),
-        (ProcessingScale::Full, true, false, "full"),
+        (
+            ProcessingScale::Half,
+            true,
+            true,
+            0,
+            "half_from_half_decode",
+        ),
+        (ProcessingScale::Full, true, false, 0, "full"),
     ] {
         let mut model = BackgroundModel::new(
             w,
@@ -140,6 +149,7 @@ fn background(c: &mut Criterion) {
             BackgroundOptions {
                 scale,
                 refine_edges,
+                mog2_threads,
                 ..Default::default()
             },
         )
