@@ -315,6 +315,7 @@ fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)>
                     let t = truth.get(&f).map_or(&[][..], |v| v);
                     score.add(f, t, inst);
                     score.add_shadows(frame, &reference_grey, t, inst);
+                    dump_tracks(&cam.name, frame, t, inst);
                 }
             },
         )
@@ -322,6 +323,67 @@ fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)>
         out.push((cam.name.clone(), score));
     }
     out
+}
+
+/// `ROADTWIN_MASKS_DUMP=cam1:9,15` writes, every 8th frame, a crop around each listed track of
+/// the named camera to `$TMPDIR/roadtwin-masks-dump/`: the frame, the exact masks (one colour per
+/// track) and the predicted instances (one colour per instance), side by side.
+fn dump_tracks(cam: &str, frame: &FrameRef, truth: &[Truth], pred: &[Instance]) {
+    let Ok(spec) = std::env::var("ROADTWIN_MASKS_DUMP") else {
+        return;
+    };
+    let Some((c, tracks)) = spec.split_once(':') else {
+        panic!("ROADTWIN_MASKS_DUMP={spec}: camera:track,track");
+    };
+    if c != cam || !frame.index.0.is_multiple_of(8) {
+        return;
+    }
+    let out = std::env::temp_dir().join("roadtwin-masks-dump");
+    std::fs::create_dir_all(&out).unwrap();
+    let colour = |k: u32| -> [u8; 3] {
+        let h = k.wrapping_mul(2_654_435_761);
+        [
+            (h >> 24) as u8 | 0x40,
+            (h >> 16) as u8 | 0x40,
+            (h >> 8) as u8 | 0x40,
+        ]
+    };
+    let (w, h) = (frame.width, frame.height);
+    for id in tracks
+        .split(',')
+        .map(|t| t.parse::<u32>().expect("a track id"))
+    {
+        let Some(t) = truth.iter().find(|t| t.track == id) else {
+            continue;
+        };
+        let b = t.mask.bbox;
+        let m = 60;
+        let (x0, y0) = (b.x0.saturating_sub(m), b.y0.saturating_sub(m));
+        let (x1, y1) = ((b.x1 + m).min(w - 1), (b.y1 + m).min(h - 1));
+        let cw = x1 - x0 + 1;
+        let mut img = image::RgbImage::new(3 * cw, y1 - y0 + 1);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let i = 3 * (y * w + x) as usize;
+                let px = [frame.bgr[i + 2], frame.bgr[i + 1], frame.bgr[i]];
+                let dim = px.map(|v| v / 3);
+                let tr = truth
+                    .iter()
+                    .find(|t| t.mask.get(x, y))
+                    .map(|t| colour(t.track));
+                let pr = pred
+                    .iter()
+                    .position(|p| p.mask.get(x, y))
+                    .map(|k| colour(k as u32 + 1000));
+                let (u, v) = (x - x0, y - y0);
+                img.put_pixel(u, v, image::Rgb(px));
+                img.put_pixel(cw + u, v, image::Rgb(tr.unwrap_or(dim)));
+                img.put_pixel(2 * cw + u, v, image::Rgb(pr.unwrap_or(dim)));
+            }
+        }
+        img.save(out.join(format!("{cam}-{id}-{:04}.png", frame.index.0)))
+            .unwrap();
+    }
 }
 
 /// The default scene at full size (1080p, processed at half resolution, the default), default noise
@@ -340,7 +402,8 @@ fn score_background(dir: &Path, opts: BackgroundOptions) -> Vec<(String, Score)>
 /// full resolution instead (it does not outline better: seed 3's first camera, isolated road users,
 /// mean IoU 0.823 against 0.834 at half before the edges were decided again at full resolution,
 /// 0.896 with that). `ROADTWIN_MASKS_EDGES=off` keeps the half-resolution edges (the first camera's
-/// floors then fail: IoU 0.812 of all, 0.834 of the isolated).
+/// floors then fail: IoU 0.812 of all, 0.834 of the isolated). `ROADTWIN_MASKS_DUMP=cam1:9,15`
+/// writes crops of those tracks' frames, exact and predicted masks beside them ([`dump_tracks`]).
 #[test]
 fn background_model_finds_separable_road_users_with_good_masks() {
     let dir = tmp("recall");
