@@ -891,13 +891,14 @@ impl Decomposer {
     /// candidate's gain only falls as more of the blob is explained) while each is worth a road
     /// user and a pedestrian's worth of the blob is left unexplained (a car's worth, before,
     /// stopped the search with the second of two pedestrians walking abreast still to find).
+    /// Returns what the boxes leave of the blob.
     fn grow(
         &self,
         blob: &Raster,
         kept: &mut Vec<(Hypothesis, Silhouette)>,
         mut queue: BinaryHeap<Ranked>,
         plausible: &impl Fn(usize, f64, f64, bool) -> bool,
-    ) {
+    ) -> Raster {
         let mut left = Self::left_without(blob, kept, None);
         let base = (
             blob.x0 as f64 + blob.w as f64 / 2.0,
@@ -942,6 +943,7 @@ impl Decomposer {
             kept.push((hyp, sil));
             left = Self::left_without(blob, kept, None);
         }
+        left
     }
 
     /// A pedestrian standing beyond the road users already explained: the search stops when what is
@@ -1169,8 +1171,7 @@ impl Decomposer {
         let mut best: Option<(f64, Vec<(Hypothesis, Silhouette)>)> = None;
         let queue = BinaryHeap::from(scored);
         for mut kept in starts {
-            self.grow(blob, &mut kept, queue.clone(), plausible);
-            let left = Self::left_without(blob, &kept, None);
+            let left = self.grow(blob, &mut kept, queue.clone(), plausible);
             let group = left.largest_group_pixels();
             self.add_pedestrian_beyond(blob, &mut kept, (&left, &group), plausible);
             self.polish(blob, &mut kept);
