@@ -119,18 +119,28 @@ fn background(c: &mut Criterion) {
     group.sample_size(20);
     // The defaults at each scale (masks' edges decided again at full resolution below full),
     // half with MOG2 on one thread (what each of two cameras gets in `roadtwin run` on two
-    // cores), half without the edge refinement, and half fed the half-size decode (no resize
+    // cores), half without the edge refinement, half fed the half-size decode (no resize
     // inside the model; no full frame, so no edge refinement: what `roadtwin run
-    // --no-edge-refinement` does with Motion-JPEG). MOG2 threads 0: one per core.
-    for (scale, refine_edges, from_half_decode, mog2_threads, name) in [
-        (ProcessingScale::Quarter, true, false, 0, "quarter"),
-        (ProcessingScale::Half, true, false, 0, "half"),
-        (ProcessingScale::Half, true, false, 1, "half_one_thread"),
+    // --no-edge-refinement` does with Motion-JPEG), and half with the boundaries between a
+    // split blob's parts drawn by shapes alone (`--no-colour-boundaries`). MOG2 threads 0: one
+    // per core.
+    for (scale, refine_edges, from_half_decode, mog2_threads, colour_boundaries, name) in [
+        (ProcessingScale::Quarter, true, false, 0, true, "quarter"),
+        (ProcessingScale::Half, true, false, 0, true, "half"),
+        (
+            ProcessingScale::Half,
+            true,
+            false,
+            1,
+            true,
+            "half_one_thread",
+        ),
         (
             ProcessingScale::Half,
             false,
             false,
             0,
+            true,
             "half_without_edge_refinement",
         ),
         (
@@ -138,9 +148,18 @@ fn background(c: &mut Criterion) {
             true,
             true,
             0,
+            true,
             "half_from_half_decode",
         ),
-        (ProcessingScale::Full, true, false, 0, "full"),
+        (
+            ProcessingScale::Half,
+            true,
+            false,
+            0,
+            false,
+            "half_without_colour_boundaries",
+        ),
+        (ProcessingScale::Full, true, false, 0, true, "full"),
     ] {
         let mut model = BackgroundModel::new(
             w,
@@ -150,6 +169,7 @@ fn background(c: &mut Criterion) {
                 scale,
                 refine_edges,
                 mog2_threads,
+                colour_boundaries,
                 ..Default::default()
             },
         )

@@ -229,6 +229,18 @@ impl Score {
                 .any(|(k, o)| k != i && t.mask.bbox.near(&o.mask.bbox, 3));
             if t_used[i].is_none() {
                 let why = self.why_missed(t, truth, pred);
+                if std::env::var("ROADTWIN_MASKS_DEBUG").as_deref() == Ok("misses") {
+                    let b = t.mask.bbox;
+                    println!(
+                        "miss: frame {frame}, track {}, box x {}-{} y {}-{}, {} px, {why}",
+                        t.track,
+                        b.x0,
+                        b.x1,
+                        b.y0,
+                        b.y1,
+                        t.mask.area()
+                    );
+                }
                 *self.misses.entry(why).or_default() += 1;
             }
             let track = self.by_track.entry(t.track).or_default();
@@ -391,14 +403,18 @@ fn dump_tracks(cam: &str, frame: &FrameRef, truth: &[Truth], pred: &[Instance]) 
 /// overlap others in the image (queues at the red light, pedestrians abreast) share blobs, which
 /// the box silhouettes split. On this seed the second camera meets the issue's 95 % / 0.85 for all
 /// of them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
-/// pedestrians walking abreast) does not (recall 93.4 %, mean IoU 0.836), so its floors sit just
-/// under what it reaches (issue 5 stays open on it). Its IoU floor fell from 0.84 to 0.83 when
-/// pedestrians beyond nearer road users got their own boxes (`Decomposer::add_pedestrian_beyond`:
-/// recall 89.9 -> 93.4 %, IoU 0.849 -> 0.836): the pedestrian found in 37 more frames, green on
-/// grass, is outlined at 0.66, and two queued cars' parts lost 0.05 and 0.02.
-/// `ROADTWIN_MASKS_SEED=N` scores another seed instead and only prints (the floors are seed 3's):
-/// other scenes are harder (seeds 1-6 in README). `ROADTWIN_MASKS_DEBUG=1` also prints the road
-/// users holding most of the misses and of the IoU lost; `ROADTWIN_MASKS_SCALE=full` processes at
+/// pedestrians walking abreast) meets the recall, not the IoU (95.1 %, mean IoU 0.842), so its
+/// floors sit just under what it reaches (issue 5 stays open on it). Its IoU floor fell from 0.84
+/// to 0.83 when pedestrians beyond nearer road users got their own boxes
+/// (`Decomposer::add_pedestrian_beyond`: recall 89.9 -> 93.4 %, IoU 0.849 -> 0.836): the
+/// pedestrian found in 37 more frames, green on grass, is outlined at 0.66, and two queued cars'
+/// parts lost 0.05 and 0.02; its floors rose to 94.5 % and 0.835 when the boundaries between a
+/// blob's parts were decided by colour as well (`masks::decompose::colour_boundaries`; 93.4 % and
+/// 0.836 before, `ROADTWIN_MASKS_COLOUR=off`). `ROADTWIN_MASKS_SEED=N` scores another seed
+/// instead and only prints (the floors are seed 3's): other scenes are harder (seeds 1-6 in
+/// README). `ROADTWIN_MASKS_DEBUG=1` also prints the road users holding most of the misses and of
+/// the IoU lost (`ROADTWIN_MASKS_DEBUG=misses` also each miss: frame, track, box, area and why);
+/// `ROADTWIN_MASKS_SCALE=full` processes at
 /// full resolution instead (it does not outline better: seed 3's first camera, isolated road users,
 /// mean IoU 0.823 against 0.834 at half before the edges were decided again at full resolution,
 /// 0.896 with that). `ROADTWIN_MASKS_EDGES=off` keeps the half-resolution edges (the first camera's
@@ -425,9 +441,15 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         Ok("off") => false,
         Ok(v) => panic!("ROADTWIN_MASKS_EDGES={v}: on or off"),
     };
+    let colour_boundaries = match std::env::var("ROADTWIN_MASKS_COLOUR").as_deref() {
+        Err(_) | Ok("on") => true,
+        Ok("off") => false,
+        Ok(v) => panic!("ROADTWIN_MASKS_COLOUR={v}: on or off"),
+    };
     let opts = BackgroundOptions {
         scale,
         refine_edges,
+        colour_boundaries,
         ..BackgroundOptions::default()
     };
     for (cam, s) in score_background(&dir, opts) {
@@ -453,7 +475,7 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         let (recall, iou) = if cam == "cam2" {
             (0.95, 0.85)
         } else {
-            (0.93, 0.83)
+            (0.945, 0.835)
         };
         assert!(
             s.all.recall() >= recall && s.all.mean_iou() >= iou,

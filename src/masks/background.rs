@@ -132,6 +132,9 @@ pub struct BackgroundOptions {
     /// Split blobs of road users that overlap in the image by the boxes the calibration
     /// predicts ([`super::decompose`]; needs a calibration).
     pub decompose_blobs: bool,
+    /// Decide the pixels between a split blob's parts again by their colours
+    /// ([`super::decompose::DecomposeOptions::colour_boundaries`]).
+    pub colour_boundaries: bool,
     /// Smallest blob without a calibration (full-resolution pixels).
     pub min_area_px: u64,
     /// Diameter of the opening (speckle removal) and closing (gap filling) disks, processing
@@ -180,6 +183,7 @@ impl Default for BackgroundOptions {
             learn_every_frames: 2,
             split_blobs: true,
             decompose_blobs: true,
+            colour_boundaries: true,
             min_area_px: 64,
             open_px: 3,
             close_px: 3,
@@ -453,9 +457,13 @@ impl BackgroundModel {
         let (open, close) = (opts.open_px as i32, opts.close_px as i32);
         Ok(BackgroundModel {
             prior: calibration.map(AreaPrior::from_calibration),
-            decomposer: calibration
-                .filter(|_| opts.decompose_blobs)
-                .map(|c| Decomposer::new(c, f, DecomposeOptions::default())),
+            decomposer: calibration.filter(|_| opts.decompose_blobs).map(|c| {
+                let d = DecomposeOptions {
+                    colour_boundaries: opts.colour_boundaries,
+                    ..DecomposeOptions::default()
+                };
+                Decomposer::new(c, f, d)
+            }),
             size: (width, height),
             proc,
             frames: 0,
@@ -619,10 +627,8 @@ impl BackgroundModel {
     }
 
     /// Blobs of the cleaned foreground as processing-resolution pixel lists, split and checked.
+    /// Call the decomposer's `next_frame` and `set_colours` first.
     fn blobs(&mut self, bin: &Mat) -> Result<Vec<Blob>, MaskError> {
-        if let Some(d) = &mut self.decomposer {
-            d.next_frame();
-        }
         let (labels, boxes) = components(bin)?;
         let (pw, ph) = self.proc;
         let lab: &[i32] = labels.data_typed().map_err(cv_err)?;
@@ -980,6 +986,10 @@ impl MaskSource for BackgroundModel {
                 self.observe_shadows(&small, &fg)?;
             }
             let bin = self.clean(&fg)?;
+            if let Some(d) = &mut self.decomposer {
+                d.next_frame();
+                d.set_colours(small.data_bytes().map_err(cv_err)?);
+            }
             let blobs = self.blobs(&bin)?;
             if self
                 .frames

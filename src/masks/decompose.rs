@@ -31,7 +31,8 @@
 //! 4. With two or more boxes kept, each blob pixel goes to the nearest box (from the camera) whose
 //!    road user's shape holds it (the nearer road user hides the farther one; the shape is the
 //!    box stage's class shape model, `boxes::default_shape`, so the pixels over a car's bonnet
-//!    and boot go to the bus behind it), and the rest to the geodesically nearest part. Parts
+//!    and boot go to the bus behind it), and the rest to the geodesically nearest part; the
+//!    boundaries between parts are then decided again by colour ([`colour_boundaries`]). Parts
 //!    that end up too small for a road user, slivers of their box, or pedestrians showing too
 //!    little that no other road user's shape holds, are given back to their neighbours.
 //!
@@ -111,6 +112,9 @@ pub struct DecomposeOptions {
     pub grid_px: u32,
     /// Step between the lower-edge columns that anchor candidates, processing pixels.
     pub edge_step_px: u32,
+    /// Decide the pixels between parts again by their colours ([`colour_boundaries`]; needs
+    /// the frame, [`Decomposer::set_colours`]).
+    pub colour_boundaries: bool,
 }
 
 impl Default for DecomposeOptions {
@@ -124,6 +128,7 @@ impl Default for DecomposeOptions {
             max_parts: 8,
             grid_px: 10,
             edge_step_px: 4,
+            colour_boundaries: true,
         }
     }
 }
@@ -199,6 +204,17 @@ impl Silhouette {
                 _ => b,
             };
         }
+    }
+
+    /// Whether a pixel lies within `d` pixels (along rows and columns) of the silhouette.
+    fn contains_within(&self, x: i32, y: i32, d: i32) -> bool {
+        (y - d..=y + d).any(|yy| {
+            let r = yy - self.y0;
+            r >= 0 && (r as usize) < self.spans.len() && {
+                let (a, b) = self.spans[r as usize];
+                a <= b && (a - d..=b + d).contains(&x)
+            }
+        })
     }
 
     fn contains(&self, x: i32, y: i32) -> bool {
@@ -345,6 +361,8 @@ pub struct Decomposer {
     extent: std::cell::RefCell<Vec<(f64, f64)>>,
     /// Silhouettes computed in this frame and the last ([`Self::with_silhouette`]).
     cache: std::cell::RefCell<SilhouetteCache>,
+    /// This frame at the processing size, packed BGR ([`Self::set_colours`]; empty: unknown).
+    colours: Vec<u8>,
 }
 
 /// A box's exact bits: equal keys, equal silhouettes.
@@ -413,6 +431,7 @@ impl Decomposer {
             current: Vec::new(),
             extent: Default::default(),
             cache: Default::default(),
+            colours: Vec::new(),
         }
     }
 
@@ -834,9 +853,20 @@ impl Decomposer {
         Raster::new(blob.x0, blob.y0, blob.w, blob.h, on)
     }
 
+    /// This frame's colours at the processing size (packed BGR), for [`colour_boundaries`];
+    /// call after [`Self::next_frame`], before the frame's blobs. A frame of another size is
+    /// ignored (the parts are then decided by their shapes alone).
+    pub fn set_colours(&mut self, bgr: &[u8]) {
+        self.colours.clear();
+        if bgr.len() == 3 * (self.proc.0 * self.proc.1) as usize {
+            self.colours.extend_from_slice(bgr);
+        }
+    }
+
     /// Call once per frame before its blobs: the boxes found in the last frame become the
     /// starting points of this frame's (a queue that waits keeps its boxes).
     pub fn next_frame(&mut self) {
+        self.colours.clear();
         self.previous = std::mem::take(&mut self.current);
         let cache = self.cache.get_mut();
         cache.previous = std::mem::take(&mut cache.current);
@@ -1214,7 +1244,19 @@ impl Decomposer {
         let shaped_in_frame_px: Vec<f64> = shaped.iter().map(|(_, s)| self.in_frame(s)).collect();
         let mut alive: Vec<bool> = vec![true; kept.len()];
         loop {
-            let owner = self.assign(blob, &shaped, &alive);
+            let mut owner = self.assign(blob, &shaped, &alive);
+            if self.opts.colour_boundaries && !self.colours.is_empty() {
+                let shapes: Vec<&Silhouette> = shaped.iter().map(|(_, s)| s).collect();
+                // Full-resolution pixels per processing pixel, squared for areas.
+                let f = self.scale;
+                let params = ColourParams {
+                    reach_px: (COLOUR_REACH_FULL_PX / f).round() as i32,
+                    min_own_px: COLOUR_MIN_OWN_FULL_PX / (f * f),
+                    ..ColourParams::default()
+                };
+                let frame = (self.colours.as_slice(), self.proc.0 as usize);
+                colour_boundaries(frame, blob, &shapes, &alive, &mut owner, &params);
+            }
             let mut parts: Vec<Vec<u32>> = vec![Vec::new(); kept.len()];
             for (i, &o) in owner.iter().enumerate() {
                 if o != u32::MAX {
@@ -1320,6 +1362,178 @@ impl Decomposer {
             }
         }
         owner
+    }
+}
+
+/// How far a pixel may move to a part by its colour: within this many full-resolution pixels
+/// of that part's shape ([`colour_boundaries`]).
+const COLOUR_REACH_FULL_PX: f64 = 12.0;
+
+/// A part needs this many pixels of its own (full-resolution pixels) for a colour model.
+const COLOUR_MIN_OWN_FULL_PX: f64 = 80.0;
+
+/// Settings of [`colour_boundaries`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ColourParams {
+    /// Bits kept of each of B, G, R: a histogram of `2^(3 bits)` bins.
+    bits: u32,
+    /// Weight of a uniform colour in each part's model: a colour that neither part shows is
+    /// equally likely under both, so it moves nothing (Laplace counts instead gave a small part
+    /// every colour it had not seen).
+    uniform_weight: f64,
+    /// A pixel moves to a nearer part when that part's model makes its colour this many times
+    /// likelier than its own part's does ...
+    margin: f64,
+    /// ... and to a farther part (which the nearer one hides) only at this many times.
+    margin_farther: f64,
+    /// A pixel moves to a part only within this many processing pixels of that part's shape.
+    reach_px: i32,
+    /// Pixels of its own a part needs (processing pixels) to have a model.
+    min_own_px: f64,
+    /// At most this many sweeps over the blob's boundaries between parts.
+    rounds: usize,
+}
+
+impl Default for ColourParams {
+    fn default() -> Self {
+        ColourParams {
+            bits: 3,
+            uniform_weight: 0.1,
+            margin: 2.0,
+            margin_farther: 8.0,
+            reach_px: 6,
+            min_own_px: 20.0,
+            rounds: 30,
+        }
+    }
+}
+
+/// The pixels between a blob's parts decided again by their colours: each part's colours are
+/// a histogram of the pixels that only its shape holds (the ones geometry gives it for
+/// certain); a pixel that two parts' shapes hold, then in sweeps every pixel on the boundary
+/// between two parts, moves to the other part when that part's histogram makes its colour
+/// `margin` times likelier (`margin_farther` toward the farther of the two: the nearer road
+/// user hides it), within `reach_px` of the other part's shape. A region competition (Zhu &
+/// Yuille 1996) with the colour models held fixed. `frame` is the processing frame (packed BGR
+/// and its width), `shapes` the parts' silhouettes nearest first, `owner` each blob pixel's part
+/// (index into `shapes`; `u32::MAX` none), as [`Decomposer::assign`] gives it.
+///
+/// Geometry alone draws the boundary between a queued car and the road user behind it where
+/// their class shapes meet, and a shape that is too large takes pixels of its neighbour
+/// (the masks test's blue car, its box stretched to 5.6 m, takes the visible top of the cream
+/// car behind it). Colour tells them apart where they differ and moves nothing where they do
+/// not (two grey cars). Measured (`cargo test --release --test masks separable -- --nocapture`,
+/// `ROADTWIN_MASKS_SEED=N`, `ROADTWIN_MASKS_COLOUR=off` for before; found, mean IoU): seed 3's
+/// first camera 93.4 % / 0.836 -> 95.1 % / 0.842 (the pedestrian on the far sidewalk above a car
+/// cut by the image's edge, track 40, found in 55 of its 62 frames, from 37: green on grass
+/// against the car's colours), its second 100 % / 0.919 -> 0.921; over seeds 1-6 and both
+/// cameras 87.04 % / 0.875 -> 87.21 % / 0.884, every camera's IoU the same or up (by up to
+/// 0.03) but seed 2's first, 0.889 -> 0.855: a white car before a dark bus, whose windows the
+/// bus's histogram (its own windows) claims. Tried: only the pixels two shapes hold, no sweeps,
+/// 93.4 % / 0.841 on seed 3's first camera; sweeps without the reach, 95.6 % / 0.836 and its
+/// second camera 0.918 (a bus's windows took a truck's cab); the same margin both ways (2), over
+/// all 86.65 % / 0.884 (seed 6's first camera 52.8 -> 47.5 %, a beige car's top to the beige car
+/// behind it); never toward the farther part, 87.23 % / 0.878; histograms from all the pixels
+/// geometry gives each part, 93.6 % on seed 3's first camera (the car's histogram then holds
+/// the pedestrian's colours).
+fn colour_boundaries(
+    (colours, width): (&[u8], usize),
+    blob: &Raster,
+    shapes: &[&Silhouette],
+    alive: &[bool],
+    owner: &mut [u32],
+    c: &ColourParams,
+) {
+    let n = shapes.len();
+    if !(2..=64).contains(&n) || colours.len() < 3 * width {
+        return;
+    }
+    let bins = 1usize << (3 * c.bits);
+    let bin_of = |x: i32, y: i32| {
+        let i = 3 * (y as usize * width + x as usize);
+        let q = |v: u8| (v >> (8 - c.bits)) as usize;
+        (q(colours[i]) << (2 * c.bits)) | (q(colours[i + 1]) << c.bits) | q(colours[i + 2])
+    };
+    let xy = |i: usize| (blob.x0 + (i % blob.w) as i32, blob.y0 + (i / blob.w) as i32);
+    let mut hist = vec![0f64; n * bins];
+    let mut own = vec![0f64; n];
+    let mut contested: Vec<(usize, u64)> = Vec::new();
+    for i in (0..blob.on.len()).filter(|&i| blob.on[i]) {
+        let (x, y) = xy(i);
+        let holders = (0..n)
+            .filter(|&k| alive[k] && shapes[k].contains(x, y))
+            .fold(0u64, |m, k| m | 1 << k);
+        match holders.count_ones() {
+            0 => {}
+            1 => {
+                let k = holders.trailing_zeros() as usize;
+                hist[k * bins + bin_of(x, y)] += 1.0;
+                own[k] += 1.0;
+            }
+            _ => contested.push((i, holders)),
+        }
+    }
+    let modelled = |k: usize| k < n && alive[k] && own[k] >= c.min_own_px;
+    let likelihood = |k: usize, b: usize| {
+        (1.0 - c.uniform_weight) * hist[k * bins + b] / own[k] + c.uniform_weight / bins as f64
+    };
+    // Whether a pixel of colour bin `b` owned by `cur` goes to `k` (parts are nearest first).
+    let moves = |cur: usize, k: usize, b: usize| {
+        let m = if k > cur { c.margin_farther } else { c.margin };
+        likelihood(k, b) > m * likelihood(cur, b)
+    };
+    for (i, holders) in contested {
+        let cur = owner[i] as usize;
+        if !modelled(cur) {
+            continue;
+        }
+        let (x, y) = xy(i);
+        let b = bin_of(x, y);
+        let best = (0..n)
+            .filter(|&k| k != cur && holders & (1 << k) != 0 && modelled(k))
+            .max_by(|&p, &q| likelihood(p, b).total_cmp(&likelihood(q, b)));
+        if let Some(k) = best.filter(|&k| moves(cur, k, b)) {
+            owner[i] = k as u32;
+        }
+    }
+    let (w, h) = (blob.w as i64, blob.h as i64);
+    for _ in 0..c.rounds {
+        let before = owner.to_vec();
+        let mut changed = false;
+        for i in (0..blob.on.len()).filter(|&i| blob.on[i]) {
+            let cur = before[i] as usize;
+            if !modelled(cur) {
+                continue;
+            }
+            let (r, col) = ((i / blob.w) as i64, (i % blob.w) as i64);
+            let (x, y) = xy(i);
+            let b = bin_of(x, y);
+            let mut best: Option<usize> = None;
+            for (dr, dc) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
+                let (rr, cc) = (r + dr, col + dc);
+                if rr < 0 || cc < 0 || rr >= h || cc >= w {
+                    continue;
+                }
+                let j = (rr * w + cc) as usize;
+                let k = before[j] as usize;
+                if !blob.on[j] || k == cur || !modelled(k) {
+                    continue;
+                }
+                if !shapes[k].contains_within(x, y, c.reach_px) {
+                    continue;
+                }
+                if best.is_none_or(|q| likelihood(k, b) > likelihood(q, b)) {
+                    best = Some(k);
+                }
+            }
+            if let Some(k) = best.filter(|&k| moves(cur, k, b)) {
+                owner[i] = k as u32;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
     }
 }
 
@@ -1429,5 +1643,122 @@ mod tests {
         };
         wide.merge(&cabin);
         assert_eq!((wide.y0, wide.spans), (0, vec![(3, 6), (0, 9)]));
+    }
+
+    /// A blob `w` x 6 pixels wide, every pixel on, its frame coloured by column (packed BGR).
+    fn coloured_blob(w: usize, colour_of: impl Fn(usize) -> [u8; 3]) -> (Raster, Vec<u8>) {
+        let h = 6;
+        let blob = Raster::new(0, 0, w, h, vec![true; w * h]);
+        let frame = (0..w * h).flat_map(|i| colour_of(i % w)).collect();
+        (blob, frame)
+    }
+
+    fn columns(a: i32, b: i32) -> Silhouette {
+        Silhouette {
+            y0: 0,
+            spans: vec![(a, b); 6],
+        }
+    }
+
+    /// Each pixel's part by column: the first of `shapes` (nearest first) holding it.
+    fn geometric_owner(blob: &Raster, shapes: &[&Silhouette]) -> Vec<u32> {
+        (0..blob.on.len())
+            .map(|i| {
+                let (x, y) = ((i % blob.w) as i32, (i / blob.w) as i32);
+                shapes.iter().position(|s| s.contains(x, y)).unwrap() as u32
+            })
+            .collect()
+    }
+
+    fn owners_of_row(owner: &[u32], w: usize) -> Vec<u32> {
+        owner[..w].to_vec()
+    }
+
+    const BLUE: [u8; 3] = [200, 60, 40];
+    const CREAM: [u8; 3] = [180, 220, 240];
+
+    #[test]
+    fn colour_gives_back_what_a_nearer_shape_overreaches() {
+        // The near road user (blue) shows in columns 0-9, its shape reaches to 14; the far one
+        // (cream) shows in 10-24, its shape from 10 on.
+        let (blob, frame) = coloured_blob(25, |c| if c < 10 { BLUE } else { CREAM });
+        let (near, far) = (columns(0, 14), columns(10, 24));
+        let shapes = [&near, &far];
+        let mut owner = geometric_owner(&blob, &shapes);
+        let params = ColourParams::default();
+        colour_boundaries(
+            (&frame, 25),
+            &blob,
+            &shapes,
+            &[true, true],
+            &mut owner,
+            &params,
+        );
+        let want: Vec<u32> = (0..25).map(|c| u32::from(c >= 10)).collect();
+        for r in 0..6 {
+            assert_eq!(owners_of_row(&owner[r * 25..], 25), want, "row {r}");
+        }
+    }
+
+    #[test]
+    fn colour_moves_nothing_between_parts_of_one_colour() {
+        // Two grey road users: the boundary stays where the shapes put it, also with the
+        // frame's noise.
+        let (blob, frame) = coloured_blob(25, |c| {
+            let v = 120 + (c * 7 % 5) as u8;
+            [v, v, v + 1]
+        });
+        let (near, far) = (columns(0, 14), columns(10, 24));
+        let shapes = [&near, &far];
+        let mut owner = geometric_owner(&blob, &shapes);
+        let before = owner.clone();
+        let params = ColourParams::default();
+        colour_boundaries(
+            (&frame, 25),
+            &blob,
+            &shapes,
+            &[true, true],
+            &mut owner,
+            &params,
+        );
+        assert_eq!(owner, before);
+    }
+
+    #[test]
+    fn colour_moves_pixels_only_within_reach_of_their_new_parts_shape() {
+        // The near part's shape ends at column 9; the far part's own pixels, columns 10-29,
+        // are blue in 10-14 like the near part. Toward the nearer part at the near margin:
+        // all five columns within 6 pixels of its shape, two within 2.
+        let (blob, frame) = coloured_blob(30, |c| if c < 15 { BLUE } else { CREAM });
+        let (near, far) = (columns(0, 9), columns(10, 29));
+        let shapes = [&near, &far];
+        for (reach_px, last_moved) in [(6, 14), (2, 11)] {
+            let mut owner = geometric_owner(&blob, &shapes);
+            let params = ColourParams {
+                reach_px,
+                ..ColourParams::default()
+            };
+            colour_boundaries(
+                (&frame, 30),
+                &blob,
+                &shapes,
+                &[true, true],
+                &mut owner,
+                &params,
+            );
+            let want: Vec<u32> = (0..30).map(|c| u32::from(c > last_moved)).collect();
+            assert_eq!(owners_of_row(&owner, 30), want, "reach {reach_px}");
+        }
+    }
+
+    #[test]
+    fn silhouette_within_a_distance() {
+        let s = Silhouette {
+            y0: 5,
+            spans: vec![(10, 12), (1, 0), (10, 12)],
+        };
+        assert!(s.contains_within(14, 5, 2) && !s.contains_within(15, 5, 2));
+        assert!(s.contains_within(11, 3, 2) && !s.contains_within(11, 2, 2));
+        assert!(!s.contains_within(11, 6, 0) && s.contains_within(11, 6, 1));
     }
 }
