@@ -1670,6 +1670,32 @@ mod tests {
             .collect()
     }
 
+    /// [`colour_boundaries`] over two live parts whose shapes span columns `spans` (nearest
+    /// first), from the parts their shapes give.
+    fn recoloured(
+        blob: &Raster,
+        frame: &[u8],
+        spans: [(i32, i32); 2],
+        params: ColourParams,
+    ) -> Vec<u32> {
+        let (near, far) = (
+            columns(spans[0].0, spans[0].1),
+            columns(spans[1].0, spans[1].1),
+        );
+        let shapes = [&near, &far];
+        let mut owner = geometric_owner(blob, &shapes);
+        let frame_w = blob.w;
+        colour_boundaries(
+            (frame, frame_w),
+            blob,
+            &shapes,
+            &[true, true],
+            &mut owner,
+            &params,
+        );
+        owner
+    }
+
     fn owners_of_row(owner: &[u32], w: usize) -> Vec<u32> {
         owner[..w].to_vec()
     }
@@ -1682,18 +1708,7 @@ mod tests {
         // The near road user (blue) shows in columns 0-9, its shape reaches to 14; the far one
         // (cream) shows in 10-24, its shape from 10 on.
         let (blob, frame) = coloured_blob(25, |c| if c < 10 { BLUE } else { CREAM });
-        let (near, far) = (columns(0, 14), columns(10, 24));
-        let shapes = [&near, &far];
-        let mut owner = geometric_owner(&blob, &shapes);
-        let params = ColourParams::default();
-        colour_boundaries(
-            (&frame, 25),
-            &blob,
-            &shapes,
-            &[true, true],
-            &mut owner,
-            &params,
-        );
+        let owner = recoloured(&blob, &frame, [(0, 14), (10, 24)], ColourParams::default());
         let want: Vec<u32> = (0..25).map(|c| u32::from(c >= 10)).collect();
         for r in 0..6 {
             assert_eq!(owners_of_row(&owner[r * 25..], 25), want, "row {r}");
@@ -1709,18 +1724,8 @@ mod tests {
             [v, v, v + 1]
         });
         let (near, far) = (columns(0, 14), columns(10, 24));
-        let shapes = [&near, &far];
-        let mut owner = geometric_owner(&blob, &shapes);
-        let before = owner.clone();
-        let params = ColourParams::default();
-        colour_boundaries(
-            (&frame, 25),
-            &blob,
-            &shapes,
-            &[true, true],
-            &mut owner,
-            &params,
-        );
+        let before = geometric_owner(&blob, &[&near, &far]);
+        let owner = recoloured(&blob, &frame, [(0, 14), (10, 24)], ColourParams::default());
         assert_eq!(owner, before);
     }
 
@@ -1730,22 +1735,12 @@ mod tests {
         // are blue in 10-14 like the near part. Toward the nearer part at the near margin:
         // all five columns within 6 pixels of its shape, two within 2.
         let (blob, frame) = coloured_blob(30, |c| if c < 15 { BLUE } else { CREAM });
-        let (near, far) = (columns(0, 9), columns(10, 29));
-        let shapes = [&near, &far];
         for (reach_px, last_moved) in [(6, 14), (2, 11)] {
-            let mut owner = geometric_owner(&blob, &shapes);
             let params = ColourParams {
                 reach_px,
                 ..ColourParams::default()
             };
-            colour_boundaries(
-                (&frame, 30),
-                &blob,
-                &shapes,
-                &[true, true],
-                &mut owner,
-                &params,
-            );
+            let owner = recoloured(&blob, &frame, [(0, 9), (10, 29)], params);
             let want: Vec<u32> = (0..30).map(|c| u32::from(c > last_moved)).collect();
             assert_eq!(owners_of_row(&owner, 30), want, "reach {reach_px}");
         }
