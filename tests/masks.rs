@@ -403,14 +403,14 @@ fn dump_tracks(cam: &str, frame: &FrameRef, truth: &[Truth], pred: &[Instance]) 
 /// overlap others in the image (queues at the red light, pedestrians abreast) share blobs, which
 /// the box silhouettes split. On this seed the second camera meets the issue's 95 % / 0.85 for all
 /// of them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
-/// pedestrians walking abreast) meets the recall, not the IoU (95.1 %, mean IoU 0.842), so its
-/// floors sit just under what it reaches (issue 5 stays open on it). Its IoU floor fell from 0.84
+/// pedestrians walking abreast) does not (recall 93.4 %, mean IoU 0.836), so its floors sit just
+/// under what it reaches (issue 5 stays open on it). Its IoU floor fell from 0.84
 /// to 0.83 when pedestrians beyond nearer road users got their own boxes
 /// (`Decomposer::add_pedestrian_beyond`: recall 89.9 -> 93.4 %, IoU 0.849 -> 0.836): the
 /// pedestrian found in 37 more frames, green on grass, is outlined at 0.66, and two queued cars'
-/// parts lost 0.05 and 0.02; its floors rose to 94.5 % and 0.835 when the boundaries between a
-/// blob's parts were decided by colour as well (`masks::decompose::colour_boundaries`; 93.4 % and
-/// 0.836 before, `ROADTWIN_MASKS_COLOUR=off`). `ROADTWIN_MASKS_SEED=N` scores another seed
+/// parts lost 0.05 and 0.02. `ROADTWIN_MASKS_COLOUR=on` decides the boundaries between a blob's
+/// parts by colour as well (`masks::decompose::colour_boundaries`, not the default: the tracks
+/// are worse with it): 95.1 % at mean IoU 0.842. `ROADTWIN_MASKS_SEED=N` scores another seed
 /// instead and only prints (the floors are seed 3's): other scenes are harder (seeds 1-6 in
 /// README). `ROADTWIN_MASKS_DEBUG=1` also prints the road users holding most of the misses and of
 /// the IoU lost (`ROADTWIN_MASKS_DEBUG=misses` also each miss: frame, track, box, area and why);
@@ -442,8 +442,8 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         Ok(v) => panic!("ROADTWIN_MASKS_EDGES={v}: on or off"),
     };
     let colour_boundaries = match std::env::var("ROADTWIN_MASKS_COLOUR").as_deref() {
-        Err(_) | Ok("on") => true,
-        Ok("off") => false,
+        Ok("on") => true,
+        Err(_) | Ok("off") => false,
         Ok(v) => panic!("ROADTWIN_MASKS_COLOUR={v}: on or off"),
     };
     let opts = BackgroundOptions {
@@ -475,7 +475,7 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         let (recall, iou) = if cam == "cam2" {
             (0.95, 0.85)
         } else {
-            (0.945, 0.835)
+            (0.93, 0.83)
         };
         assert!(
             s.all.recall() >= recall && s.all.mean_iou() >= iou,

@@ -51,10 +51,10 @@ pub struct SourceArgs {
     /// Motion-JPEG at half size: faster, outlines a pixel too fat).
     #[arg(long)]
     pub no_edge_refinement: bool,
-    /// Background model: draw the boundaries between the parts of a split blob by the boxes'
-    /// shapes alone, without their colours.
+    /// Background model: decide the boundaries between the parts of a split blob again by
+    /// their colours (better masks, worse tracks so far: off by default).
     #[arg(long)]
-    pub no_colour_boundaries: bool,
+    pub colour_boundaries: bool,
     /// Model confidence threshold.
     #[arg(long, default_value_t = 0.25)]
     pub conf: f32,
@@ -94,7 +94,7 @@ impl SourceArgs {
             scale,
             decompose_blobs: !self.no_overlap_split,
             refine_edges: !self.no_edge_refinement,
-            colour_boundaries: !self.no_colour_boundaries,
+            colour_boundaries: self.colour_boundaries,
             ..Default::default()
         };
         let need_model = || {

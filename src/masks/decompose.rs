@@ -32,7 +32,8 @@
 //!    road user's shape holds it (the nearer road user hides the farther one; the shape is the
 //!    box stage's class shape model, `boxes::default_shape`, so the pixels over a car's bonnet
 //!    and boot go to the bus behind it), and the rest to the geodesically nearest part; the
-//!    boundaries between parts are then decided again by colour ([`colour_boundaries`]). Parts
+//!    boundaries between parts can then be decided again by colour ([`colour_boundaries`], off
+//!    by default). Parts
 //!    that end up too small for a road user, slivers of their box, or pedestrians showing too
 //!    little that no other road user's shape holds, are given back to their neighbours.
 //!
@@ -113,7 +114,8 @@ pub struct DecomposeOptions {
     /// Step between the lower-edge columns that anchor candidates, processing pixels.
     pub edge_step_px: u32,
     /// Decide the pixels between parts again by their colours ([`colour_boundaries`]; needs
-    /// the frame, [`Decomposer::set_colours`]).
+    /// the frame, [`Decomposer::set_colours`]). Off by default: the masks score better with it,
+    /// the tracks worse (see there).
     pub colour_boundaries: bool,
 }
 
@@ -128,7 +130,7 @@ impl Default for DecomposeOptions {
             max_parts: 8,
             grid_px: 10,
             edge_step_px: 4,
-            colour_boundaries: true,
+            colour_boundaries: false,
         }
     }
 }
@@ -1436,6 +1438,15 @@ impl Default for ColourParams {
 /// behind it); never toward the farther part, 87.23 % / 0.878; histograms from all the pixels
 /// geometry gives each part, 93.6 % on seed 3's first camera (the car's histogram then holds
 /// the pedestrian's colours).
+///
+/// **Not the default**, because the tracks are worse with it: `roadtwin run` then `roadtwin
+/// eval` on `roadtwin simulate --seed N --duration-s 4 --cloud-points 10000` bundles (off -> on):
+/// seed 3 MOTA 35.9 -> 30.8 %, HOTA 62.5 -> 60.7 %; seed 1 MOTA 38.4 -> 40.9 %, HOTA 54.7 ->
+/// 49.8 %, IDF1 70.2 -> 67.1 %; and the twin test's scene (`tests/outputs.rs`, seed 5, 3 s)
+/// MOTA 67.4 -> 55.5 %, HOTA 70.3 -> 66.7 %. A mask's IoU barely counts a ragged outline or a few
+/// pixels moved across a boundary; the box stage's tangent lines do. Reverting moved pixels that
+/// are not connected to a pixel their new part kept (tried) left the twin test's MOTA at 54.5 %.
+/// Why the boxes suffer is not yet known; until it is, `--colour-boundaries` turns it on.
 fn colour_boundaries(
     (colours, width): (&[u8], usize),
     blob: &Raster,
