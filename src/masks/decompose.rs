@@ -1443,10 +1443,14 @@ impl Default for ColourParams {
 /// eval` on `roadtwin simulate --seed N --duration-s 4 --cloud-points 10000` bundles (off -> on):
 /// seed 3 MOTA 35.9 -> 30.8 %, HOTA 62.5 -> 60.7 %; seed 1 MOTA 38.4 -> 40.9 %, HOTA 54.7 ->
 /// 49.8 %, IDF1 70.2 -> 67.1 %; and the twin test's scene (`tests/outputs.rs`, seed 5, 3 s)
-/// MOTA 67.4 -> 55.5 %, HOTA 70.3 -> 66.7 %. A mask's IoU barely counts a ragged outline or a few
-/// pixels moved across a boundary; the box stage's tangent lines do. Reverting moved pixels that
-/// are not connected to a pixel their new part kept (tried) left the twin test's MOTA at 54.5 %.
-/// Why the boxes suffer is not yet known; until it is, `--colour-boundaries` turns it on.
+/// MOTA 67.4 -> 55.5 %, HOTA 70.3 -> 66.7 %. On seed 3 `roadtwin eval`'s tables show how:
+/// precision 64.4 -> 61.9 % at the same recall (false positives 1031 -> 1149, those sized as
+/// trucks 402 -> 759), a truck taken for a car in 118 of its 238 frames, car localization 93.7 ->
+/// 112.1 cm. The box stage reads each road user's 3D size, and so its class, from its mask's
+/// outline (the tangent lines), and a part that lost its cab or gained a neighbour's pixels along
+/// a boundary is boxed at another size, while the mask's IoU hardly moves. Reverting moved pixels
+/// that are not connected to a pixel their new part kept (tried) left the twin test's MOTA at
+/// 54.5 %. Until the moves are safe for the boxes, `--colour-boundaries` turns it on.
 fn colour_boundaries(
     (colours, width): (&[u8], usize),
     blob: &Raster,
