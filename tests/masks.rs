@@ -398,17 +398,26 @@ fn dump_tracks(cam: &str, frame: &FrameRef, truth: &[Truth], pred: &[Instance]) 
     }
 }
 
+/// An `on` / `off` environment switch, `default` when unset.
+fn switch(name: &str, default: bool) -> bool {
+    match std::env::var(name).as_deref() {
+        Err(_) => default,
+        Ok("on") => true,
+        Ok("off") => false,
+        Ok(v) => panic!("{name}={v}: on or off"),
+    }
+}
+
 /// The default scene at full size (1080p, processed at half resolution, the default), default noise
 /// and shadows. Road users with no other near them are found and well outlined; road users that
 /// overlap others in the image (queues at the red light, pedestrians abreast) share blobs, which
 /// the box silhouettes split. On this seed the second camera meets the issue's 95 % / 0.85 for all
 /// of them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
 /// pedestrians walking abreast) does not (recall 93.4 %, mean IoU 0.836), so its floors sit just
-/// under what it reaches (issue 5 stays open on it). Its IoU floor fell from 0.84
-/// to 0.83 when pedestrians beyond nearer road users got their own boxes
-/// (`Decomposer::add_pedestrian_beyond`: recall 89.9 -> 93.4 %, IoU 0.849 -> 0.836): the
-/// pedestrian found in 37 more frames, green on grass, is outlined at 0.66, and two queued cars'
-/// parts lost 0.05 and 0.02. `ROADTWIN_MASKS_COLOUR=on` decides the boundaries between a blob's
+/// under what it reaches (issue 5 stays open on it). Its IoU floor fell from 0.84 to 0.83 when
+/// pedestrians beyond nearer road users got their own boxes (`Decomposer::add_pedestrian_beyond`:
+/// recall 89.9 -> 93.4 %, IoU 0.849 -> 0.836): the pedestrian found in 37 more frames, green on
+/// grass, is outlined at 0.66, and two queued cars' parts lost 0.05 and 0.02. `ROADTWIN_MASKS_COLOUR=on` decides the boundaries between a blob's
 /// parts by colour as well (`masks::decompose::colour_boundaries`, not the default: the tracks
 /// are worse with it): 95.1 % at mean IoU 0.842. `ROADTWIN_MASKS_SEED=N` scores another seed
 /// instead and only prints (the floors are seed 3's): other scenes are harder (seeds 1-6 in
@@ -436,16 +445,8 @@ fn background_model_finds_separable_road_users_with_good_masks() {
     let scale = std::env::var("ROADTWIN_MASKS_SCALE").map_or(ProcessingScale::Half, |v| {
         ProcessingScale::parse(&v).expect("ROADTWIN_MASKS_SCALE: full, half or quarter")
     });
-    let refine_edges = match std::env::var("ROADTWIN_MASKS_EDGES").as_deref() {
-        Err(_) | Ok("on") => true,
-        Ok("off") => false,
-        Ok(v) => panic!("ROADTWIN_MASKS_EDGES={v}: on or off"),
-    };
-    let colour_boundaries = match std::env::var("ROADTWIN_MASKS_COLOUR").as_deref() {
-        Ok("on") => true,
-        Err(_) | Ok("off") => false,
-        Ok(v) => panic!("ROADTWIN_MASKS_COLOUR={v}: on or off"),
-    };
+    let refine_edges = switch("ROADTWIN_MASKS_EDGES", true);
+    let colour_boundaries = switch("ROADTWIN_MASKS_COLOUR", false);
     let opts = BackgroundOptions {
         scale,
         refine_edges,

@@ -33,9 +33,9 @@
 //!    box stage's class shape model, `boxes::default_shape`, so the pixels over a car's bonnet
 //!    and boot go to the bus behind it), and the rest to the geodesically nearest part; the
 //!    boundaries between parts can then be decided again by colour ([`colour_boundaries`], off
-//!    by default). Parts
-//!    that end up too small for a road user, slivers of their box, or pedestrians showing too
-//!    little that no other road user's shape holds, are given back to their neighbours.
+//!    by default). Parts that end up too small for a road user, slivers of their box, or
+//!    pedestrians showing too little that no other road user's shape holds, are given back to
+//!    their neighbours.
 //!
 //! Cars and pedestrians are scored by their shapes' silhouettes, the other classes by their
 //! boxes' (see [`Decomposer::silhouette`]). A blob that one box explains is left whole. The
@@ -856,11 +856,12 @@ impl Decomposer {
     }
 
     /// This frame's colours at the processing size (packed BGR), for [`colour_boundaries`];
-    /// call after [`Self::next_frame`], before the frame's blobs. A frame of another size is
-    /// ignored (the parts are then decided by their shapes alone).
+    /// call after [`Self::next_frame`], before the frame's blobs. Kept only when
+    /// [`DecomposeOptions::colour_boundaries`] is on (no copy of every frame otherwise); a frame
+    /// of another size is ignored (the parts are then decided by their shapes alone).
     pub fn set_colours(&mut self, bgr: &[u8]) {
         self.colours.clear();
-        if bgr.len() == 3 * (self.proc.0 * self.proc.1) as usize {
+        if self.opts.colour_boundaries && bgr.len() == 3 * (self.proc.0 * self.proc.1) as usize {
             self.colours.extend_from_slice(bgr);
         }
     }
@@ -1245,19 +1246,19 @@ impl Decomposer {
             .collect();
         let shaped_in_frame_px: Vec<f64> = shaped.iter().map(|(_, s)| self.in_frame(s)).collect();
         let mut alive: Vec<bool> = vec![true; kept.len()];
+        // `set_colours` keeps a frame only with the colour boundaries on.
+        let shapes: Vec<&Silhouette> = shaped.iter().map(|(_, s)| s).collect();
+        let colour_params = ColourParams {
+            // Full-resolution pixels per processing pixel, squared for areas.
+            reach_px: (COLOUR_REACH_FULL_PX / self.scale).round() as i32,
+            min_own_px: COLOUR_MIN_OWN_FULL_PX / (self.scale * self.scale),
+            ..ColourParams::default()
+        };
         loop {
             let mut owner = self.assign(blob, &shaped, &alive);
-            if self.opts.colour_boundaries && !self.colours.is_empty() {
-                let shapes: Vec<&Silhouette> = shaped.iter().map(|(_, s)| s).collect();
-                // Full-resolution pixels per processing pixel, squared for areas.
-                let f = self.scale;
-                let params = ColourParams {
-                    reach_px: (COLOUR_REACH_FULL_PX / f).round() as i32,
-                    min_own_px: COLOUR_MIN_OWN_FULL_PX / (f * f),
-                    ..ColourParams::default()
-                };
+            if !self.colours.is_empty() {
                 let frame = (self.colours.as_slice(), self.proc.0 as usize);
-                colour_boundaries(frame, blob, &shapes, &alive, &mut owner, &params);
+                colour_boundaries(frame, blob, &shapes, &alive, &mut owner, &colour_params);
             }
             let mut parts: Vec<Vec<u32>> = vec![Vec::new(); kept.len()];
             for (i, &o) in owner.iter().enumerate() {
@@ -1425,7 +1426,7 @@ impl Default for ColourParams {
 /// (the masks test's blue car, its box stretched to 5.6 m, takes the visible top of the cream
 /// car behind it). Colour tells them apart where they differ and moves nothing where they do
 /// not (two grey cars). Measured (`cargo test --release --test masks separable -- --nocapture`,
-/// `ROADTWIN_MASKS_SEED=N`, `ROADTWIN_MASKS_COLOUR=off` for before; found, mean IoU): seed 3's
+/// `ROADTWIN_MASKS_SEED=N`, `ROADTWIN_MASKS_COLOUR=on` for after; found, mean IoU): seed 3's
 /// first camera 93.4 % / 0.836 -> 95.1 % / 0.842 (the pedestrian on the far sidewalk above a car
 /// cut by the image's edge, track 40, found in 55 of its 62 frames, from 37: green on grass
 /// against the car's colours), its second 100 % / 0.919 -> 0.921; over seeds 1-6 and both
