@@ -1443,8 +1443,8 @@ impl Default for ColourParams {
 /// **Not the default**, because the tracks are worse with it: `roadtwin run` then `roadtwin
 /// eval` on `roadtwin simulate --seed N --duration-s 4 --cloud-points 10000` bundles (off -> on):
 /// seed 3 MOTA 35.9 -> 30.8 %, HOTA 62.5 -> 60.7 %; seed 1 MOTA 38.4 -> 40.9 %, HOTA 54.7 ->
-/// 49.8 %, IDF1 70.2 -> 67.1 %; and the twin test's scene (`tests/outputs.rs`, seed 5, 3 s)
-/// MOTA 67.4 -> 55.5 %, HOTA 70.3 -> 66.7 %. On seed 3 `roadtwin eval`'s tables show how:
+/// 49.8 %, IDF1 70.2 -> 67.1 %; and the twin test's scene (`tests/outputs.rs`, seed 5, 3 s,
+/// through a temporary switch) MOTA 67.4 -> 55.5 %, HOTA 70.3 -> 66.7 %. On seed 3 `roadtwin eval`'s tables show how:
 /// precision 64.4 -> 61.9 % at the same recall (false positives 1031 -> 1149, those sized as
 /// trucks 402 -> 759), a truck taken for a car in 118 of its 238 frames, car localization 93.7 ->
 /// 112.1 cm. The box stage reads each road user's 3D size, and so its class, from its mask's
