@@ -413,13 +413,16 @@ fn switch(name: &str, default: bool) -> bool {
 /// overlap others in the image (queues at the red light, pedestrians abreast) share blobs, which
 /// the box silhouettes split. On this seed the second camera meets the issue's 95 % / 0.85 for all
 /// of them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
-/// pedestrians walking abreast) does not (recall 93.4 %, mean IoU 0.836), so its floors sit just
-/// under what it reaches (issue 5 stays open on it). Its IoU floor fell from 0.84 to 0.83 when
-/// pedestrians beyond nearer road users got their own boxes (`Decomposer::add_pedestrian_beyond`:
-/// recall 89.9 -> 93.4 %, IoU 0.849 -> 0.836): the pedestrian found in 37 more frames, green on
-/// grass, is outlined at 0.66, and two queued cars' parts lost 0.05 and 0.02. `ROADTWIN_MASKS_COLOUR=on` decides the boundaries between a blob's
-/// parts by colour as well (`masks::decompose::colour_boundaries`, not the default: the tracks
-/// are worse with it): 95.1 % at mean IoU 0.842. `ROADTWIN_MASKS_SEED=N` scores another seed
+/// pedestrians walking abreast) meets the recall (95.3 %) but not the mean IoU (0.834), so its
+/// IoU floor sits just under what it reaches (issue 5 stays open on it). Its recall was 93.4 %
+/// (IoU 0.836) before a road user cut by the image's edge that no box explains was left out of
+/// the pedestrian's part beside it (`masks::decompose::unglue_cut_groups`: that pedestrian, green
+/// on grass, found in 57 of its 62 frames from 37, outlined at 0.68). Its IoU floor fell from
+/// 0.84 to 0.83 when pedestrians beyond nearer road users got their own boxes
+/// (`Decomposer::add_pedestrian_beyond`: recall 89.9 -> 93.4 %, IoU 0.849 -> 0.836): two queued
+/// cars' parts lost 0.05 and 0.02. `ROADTWIN_MASKS_COLOUR=on` decides the boundaries between a
+/// blob's parts by colour as well (`masks::decompose::colour_boundaries`, not the default: the
+/// tracks are worse with it): 95.3 % at mean IoU 0.845. `ROADTWIN_MASKS_SEED=N` scores another seed
 /// instead and only prints (the floors are seed 3's): other scenes are harder (seeds 1-6 in
 /// README). `ROADTWIN_MASKS_DEBUG=1` also prints the road users holding most of the misses and of
 /// the IoU lost (`ROADTWIN_MASKS_DEBUG=misses` also each miss: frame, track, box, area and why);
@@ -427,7 +430,7 @@ fn switch(name: &str, default: bool) -> bool {
 /// full resolution instead (it does not outline better: seed 3's first camera, isolated road users,
 /// mean IoU 0.823 against 0.834 at half before the edges were decided again at full resolution,
 /// 0.896 with that). `ROADTWIN_MASKS_EDGES=off` keeps the half-resolution edges (the first camera's
-/// floors then fail: IoU 0.812 of all, 0.834 of the isolated). `ROADTWIN_MASKS_DUMP=cam1:9,15`
+/// floors then fail: IoU 0.797 of all, 0.835 of the isolated). `ROADTWIN_MASKS_DUMP=cam1:9,15`
 /// writes crops of those tracks' frames, exact and predicted masks beside them ([`dump_tracks`]).
 #[test]
 fn background_model_finds_separable_road_users_with_good_masks() {
@@ -476,7 +479,7 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         let (recall, iou) = if cam == "cam2" {
             (0.95, 0.85)
         } else {
-            (0.93, 0.83)
+            (0.95, 0.83)
         };
         assert!(
             s.all.recall() >= recall && s.all.mean_iou() >= iou,

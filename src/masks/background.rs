@@ -340,6 +340,15 @@ pub struct BackgroundModel {
     freeze_kernel: Mat,
     /// Blobs from the last frame that were split or kept unsplit (for statistics).
     pub last_stats: FrameStats,
+    /// Pixels of this frame's blobs that no part of their split took (a road user cut by the
+    /// image's edge that no box explains, left out of the pedestrian's part beside it:
+    /// [`super::decompose`]): still road users' pixels, so the model does not learn them
+    /// ([`Self::learn`]). Learned, they fade into the background within the scene, and the
+    /// blobs around them, and the following frames' splits, change with them: the tracks of
+    /// the eval's six scenes (README, the masks row) came out with mean MOTA 45.4 % against
+    /// 46.3 % with them frozen (seed 3: 30.2 against 35.1 %; measured on a first version of the
+    /// cut rule, which left a group out when its first pixel had gone to a pedestrian).
+    unassigned: Vec<u32>,
     shadows: ShadowDarkness,
     shadow_tau_in_use: f64,
     /// The full-resolution background for the edge refinement (`None` before the first full
@@ -483,6 +492,7 @@ impl BackgroundModel {
             learned_from_frame: Vec::new(),
             opts,
             last_stats: FrameStats::default(),
+            unassigned: Vec::new(),
         })
     }
 
@@ -637,6 +647,7 @@ impl BackgroundModel {
         let s2 = f * f;
         let mut out = Vec::new();
         let mut st = FrameStats::default();
+        let mut unassigned = Vec::new();
         for (k, bbox) in boxes.into_iter().enumerate() {
             if bbox.x1 < bbox.x0 {
                 continue;
@@ -705,6 +716,13 @@ impl BackgroundModel {
                             let b = part.bbox;
                             match d.split(&part.pixels, [b.x0, b.y0, b.x1, b.y1], &plausible_as) {
                                 Some(pieces) => {
+                                    let mut taken: Vec<u32> = pieces.concat();
+                                    taken.sort_unstable();
+                                    unassigned.extend(
+                                        part.pixels
+                                            .iter()
+                                            .filter(|p| taken.binary_search(p).is_err()),
+                                    );
                                     pieces.into_iter().map(|p| Blob::new(p, pw)).collect()
                                 }
                                 None => vec![part],
@@ -730,6 +748,7 @@ impl BackgroundModel {
             out.push(blob);
         }
         self.last_stats = st;
+        self.unassigned = unassigned;
         Ok(out)
     }
 
@@ -785,10 +804,8 @@ impl BackgroundModel {
             .map_err(cv_err)?;
         {
             let c: &mut [u8] = cover.data_typed_mut().map_err(cv_err)?;
-            for b in blobs {
-                for &p in &b.pixels {
-                    c[p as usize] = 255;
-                }
+            for &p in blobs.iter().flat_map(|b| &b.pixels).chain(&self.unassigned) {
+                c[p as usize] = 255;
             }
         }
         let mut frozen = Mat::default();

@@ -35,7 +35,9 @@
 //!    boundaries between parts can then be decided again by colour ([`colour_boundaries`], off
 //!    by default). Parts that end up too small for a road user, slivers of their box, or
 //!    pedestrians showing too little that no other road user's shape holds, are given back to
-//!    their neighbours.
+//!    their neighbours. Pixels that no shape holds and that join the image's edge, as many as a
+//!    road user cut by it shows, are then left out of a pedestrian's part ([`unglue_cut_groups`]:
+//!    no box explains such a road user, and the pedestrian beside it took it).
 //!
 //! Cars and pedestrians are scored by their shapes' silhouettes, the other classes by their
 //! boxes' (see [`Decomposer::silhouette`]). A blob that one box explains is left whole. The
@@ -1260,13 +1262,17 @@ impl Decomposer {
                 let frame = (self.colours.as_slice(), self.proc.0 as usize);
                 colour_boundaries(frame, blob, &shapes, &alive, &mut owner, &colour_params);
             }
-            let mut parts: Vec<Vec<u32>> = vec![Vec::new(); kept.len()];
-            for (i, &o) in owner.iter().enumerate() {
-                if o != u32::MAX {
-                    let (c, r) = (i % w, i / w);
-                    parts[o as usize].push((by0 + r as u32) * width + bx0 + c as u32);
+            let parts_of = |owner: &[u32]| {
+                let mut parts: Vec<Vec<u32>> = vec![Vec::new(); kept.len()];
+                for (i, &o) in owner.iter().enumerate() {
+                    if o != u32::MAX {
+                        let (c, r) = (i % w, i / w);
+                        parts[o as usize].push((by0 + r as u32) * width + bx0 + c as u32);
+                    }
                 }
-            }
+                parts
+            };
+            let parts = parts_of(&owner);
             // The smallest weak part goes back to its neighbours: too few pixels for one road
             // user at its base (the calibration's area prior), or a sliver of its box (under
             // [`MIN_PART_OF_SILHOUETTE`] of its silhouette in the frame: the corners of a car
@@ -1311,6 +1317,29 @@ impl Decomposer {
                     }
                 }
                 None => {
+                    let held: Vec<bool> = (0..blob.on.len())
+                        .map(|i| {
+                            let (x, y) = (blob.x0 + (i % w) as i32, blob.y0 + (i / w) as i32);
+                            (0..kept.len()).any(|k| alive[k] && shaped[k].1.contains(x, y))
+                        })
+                        .collect();
+                    let pedestrian: Vec<bool> =
+                        kept.iter().map(|(h, _)| self.is_pedestrian(h)).collect();
+                    let frame = (self.proc.0 as i32, self.proc.1 as i32);
+                    let cut_road_user = |n: usize, x: f64, y: f64| {
+                        plausible((n as f64 * CUT_GROUP_AREA_SCALE) as usize, x, y, true)
+                    };
+                    let parts = if unglue_cut_groups(
+                        &mut owner,
+                        blob,
+                        frame,
+                        (&held, &pedestrian),
+                        cut_road_user,
+                    ) {
+                        parts_of(&owner)
+                    } else {
+                        parts
+                    };
                     let mut out: Vec<Vec<u32>> =
                         parts.into_iter().filter(|p| !p.is_empty()).collect();
                     for p in &mut out {
@@ -1366,6 +1395,93 @@ impl Decomposer {
         }
         owner
     }
+}
+
+/// A group of blob pixels that no road user's shape holds, joined to the image's edge, is taken
+/// for a road user cut by the edge when this many times its pixels would be a pedestrian's worth
+/// where it stands (the area prior's rule: so at least 0.32 of the smallest road user's
+/// silhouette there); [`unglue_cut_groups`]. Over the masks test's seeds 1-6 (both cameras) only
+/// seed 3's first camera changed: 93.4 % of its road users found without the rule, 94.8 % at 1,
+/// 95.3 % at 2.5.
+const CUT_GROUP_AREA_SCALE: f64 = 2.5;
+
+/// Leaves out of pedestrians' parts the groups of a split blob's pixels that no road user's
+/// shape holds (`held`), that join the image's edge (a frame of `frame` processing pixels) and
+/// that `cut_road_user(pixels, base_x, base_y)` takes for a road user cut by that edge: each
+/// pixel's part is `owner` (index into `pedestrian`, which says whether that part is a
+/// pedestrian's; `u32::MAX` for none), raster order over `blob`. Returns whether any left.
+///
+/// Such a road user has no box (its box would lie mostly beyond the edge, and what it shows is
+/// no road user's worth), so its pixels went to the nearest part, and beside a pedestrian that
+/// made the pedestrian's part twice its size: the masks test's pedestrian on the far sidewalk
+/// beside a vehicle cut by the image's edge (seed 3, first camera), outlined at IoU under 0.5
+/// in 20 of its 62 frames (found in 57 with this, from 37). The pixels go to no part: made parts
+/// of their own, the box stage boxed them metres off, and the six eval scenes' tracks (`roadtwin
+/// simulate --seed N --duration-s 4 --cloud-points 10000`, `run`, `eval`) had 1114 more false
+/// positives (mean MOTA 45.3 -> 35.9 %; seed 4 52.7 -> 1.7 %); left out of vehicles' parts too,
+/// 41.9 %. Left out of pedestrians' parts alone: 46.3 %, 152 fewer false positives. The
+/// background model still keeps them out of what it learns
+/// ([`super::background::BackgroundModel`]).
+fn unglue_cut_groups(
+    owner: &mut [u32],
+    blob: &Raster,
+    (fw, fh): (i32, i32),
+    (held, pedestrian): (&[bool], &[bool]),
+    cut_road_user: impl Fn(usize, f64, f64) -> bool,
+) -> bool {
+    let (w, h) = (blob.w, blob.h);
+    let free: Vec<bool> = (0..w * h)
+        .map(|i| owner[i] != u32::MAX && !held[i])
+        .collect();
+    let mut seen = vec![false; w * h];
+    let mut queue = VecDeque::new();
+    let mut left_out = false;
+    for start in 0..w * h {
+        if seen[start] || !free[start] {
+            continue;
+        }
+        seen[start] = true;
+        queue.push_back(start);
+        let mut group = Vec::new();
+        let mut edge = false;
+        while let Some(i) = queue.pop_front() {
+            group.push(i);
+            let (r, c) = (i / w, i % w);
+            let (x, y) = (blob.x0 + c as i32, blob.y0 + r as i32);
+            edge |= x == 0 || y == 0 || x == fw - 1 || y == fh - 1;
+            let up = r.checked_sub(1).map(|r| r * w + c);
+            let down = (r + 1 < h).then(|| (r + 1) * w + c);
+            let west = c.checked_sub(1).map(|c| r * w + c);
+            let east = (c + 1 < w).then(|| r * w + c + 1);
+            for j in [up, down, west, east].into_iter().flatten() {
+                if !seen[j] && free[j] {
+                    seen[j] = true;
+                    queue.push_back(j);
+                }
+            }
+        }
+        if !edge {
+            continue;
+        }
+        let low = group.iter().map(|&i| i / w).max().unwrap_or(0);
+        let cols: Vec<usize> = group
+            .iter()
+            .filter(|&&i| i / w == low)
+            .map(|&i| i % w)
+            .collect();
+        let base_x = blob.x0 as f64 + cols.iter().sum::<usize>() as f64 / cols.len() as f64;
+        let base_y = (blob.y0 + low as i32) as f64;
+        if !cut_road_user(group.len(), base_x, base_y) {
+            continue;
+        }
+        for i in group {
+            if pedestrian.get(owner[i] as usize).copied().unwrap_or(false) {
+                owner[i] = u32::MAX;
+                left_out = true;
+            }
+        }
+    }
+    left_out
 }
 
 /// How far a pixel may move to a part by its colour: within this many full-resolution pixels
@@ -1606,6 +1722,59 @@ impl Ord for Ranked {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A blob cut by the frame's right edge when the frame is `frame_w` wide: 12 x 8 pixels, all
+    /// first given to part 0; its shape holds the 4 columns on the left.
+    fn glued(frame_w: i32) -> (Raster, Vec<u32>, Vec<bool>) {
+        let (w, h) = (12, 8);
+        let blob = Raster::new(frame_w - w as i32, 10, w, h, vec![true; w * h]);
+        let held = (0..w * h).map(|i| i % w < 4).collect();
+        (blob, vec![0; w * h], held)
+    }
+
+    #[test]
+    fn a_road_user_cut_by_the_edge_leaves_the_pedestrian_part_it_was_glued_to() {
+        let (blob, mut owner, held) = glued(100);
+        let asked = std::cell::Cell::new(None);
+        let cut = |n: usize, x: f64, y: f64| {
+            asked.set(Some((n, x, y)));
+            true
+        };
+        assert!(unglue_cut_groups(
+            &mut owner,
+            &blob,
+            (100, 60),
+            (&held, &[true]),
+            cut
+        ));
+        // The group: 8 columns by 8 rows, based on its lowest row's middle.
+        assert_eq!(asked.get(), Some((64, 88.0 + 7.5, 17.0)));
+        for (i, &o) in owner.iter().enumerate() {
+            assert_eq!(o == u32::MAX, !held[i], "pixel {i}");
+        }
+    }
+
+    #[test]
+    fn groups_off_the_edge_too_small_or_in_a_vehicles_part_stay() {
+        let (blob, mut owner, held) = glued(100);
+        let before = owner.clone();
+        // The frame reaching beyond the blob; a group too small for a cut road user; a vehicle's.
+        for (frame, min_px, pedestrian) in [
+            ((140, 60), 0, true),
+            ((100, 60), 65, true),
+            ((100, 60), 0, false),
+        ] {
+            let cut = |n: usize, _: f64, _: f64| n >= min_px;
+            assert!(!unglue_cut_groups(
+                &mut owner,
+                &blob,
+                frame,
+                (&held, &[pedestrian]),
+                cut
+            ));
+        }
+        assert_eq!(owner, before);
+    }
 
     #[test]
     fn pixel_rounding_is_ceil_and_floor() {
