@@ -413,8 +413,9 @@ fn switch(name: &str, default: bool) -> bool {
 /// overlap others in the image (queues at the red light, pedestrians abreast) share blobs, which
 /// the box silhouettes split. On this seed the second camera meets the issue's 95 % / 0.85 for all
 /// of them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
-/// pedestrians walking abreast) meets the recall (95.3 %) but not the mean IoU (0.834), so its
-/// IoU floor sits just under what it reaches (issue 5 stays open on it). Its recall was 93.4 %
+/// pedestrians walking abreast) meets the recall (95.3 %) but not the mean IoU (0.842; 0.834
+/// before a car's pixels went by its nominal shape, `Decomposer::nominal_at_most`), so its IoU
+/// floor sits under what it reaches (issue 5 stays open on it). Its recall was 93.4 %
 /// (IoU 0.836) before a road user cut by the image's edge that no box explains was left out of
 /// the pedestrian's part beside it (`masks::decompose::unglue_cut_groups`: that pedestrian, green
 /// on grass, found in 57 of its 62 frames from 37, outlined at 0.68). Its IoU floor fell from
@@ -422,7 +423,7 @@ fn switch(name: &str, default: bool) -> bool {
 /// (`Decomposer::add_pedestrian_beyond`: recall 89.9 -> 93.4 %, IoU 0.849 -> 0.836): two queued
 /// cars' parts lost 0.05 and 0.02. `ROADTWIN_MASKS_COLOUR=on` decides the boundaries between a
 /// blob's parts by colour as well (`masks::decompose::colour_boundaries`, not the default: the
-/// tracks are worse with it): 95.3 % at mean IoU 0.845. `ROADTWIN_MASKS_SEED=N` scores another seed
+/// tracks are worse with it): 95.3 % at mean IoU 0.852. `ROADTWIN_MASKS_SEED=N` scores another seed
 /// instead and only prints (the floors are seed 3's): other scenes are harder (seeds 1-6 in
 /// README). `ROADTWIN_MASKS_DEBUG=1` also prints the road users holding most of the misses and of
 /// the IoU lost (`ROADTWIN_MASKS_DEBUG=misses` also each miss: frame, track, box, area and why);
@@ -479,7 +480,7 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         let (recall, iou) = if cam == "cam2" {
             (0.95, 0.85)
         } else {
-            (0.95, 0.83)
+            (0.95, 0.84)
         };
         assert!(
             s.all.recall() >= recall && s.all.mean_iou() >= iou,

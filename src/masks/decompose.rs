@@ -31,7 +31,8 @@
 //! 4. With two or more boxes kept, each blob pixel goes to the nearest box (from the camera) whose
 //!    road user's shape holds it (the nearer road user hides the farther one; the shape is the
 //!    box stage's class shape model, `boxes::default_shape`, so the pixels over a car's bonnet
-//!    and boot go to the bus behind it), and the rest to the geodesically nearest part; the
+//!    and boot go to the bus behind it; a car's at no more than its nominal length and height,
+//!    [`Decomposer::nominal_at_most`]), and the rest to the geodesically nearest part; the
 //!    boundaries between parts can then be decided again by colour ([`colour_boundaries`], off
 //!    by default). Parts that end up too small for a road user, slivers of their box, or
 //!    pedestrians showing too little that no other road user's shape holds, are given back to
@@ -692,6 +693,25 @@ impl Decomposer {
         self.shapes[h.shape].0
     }
 
+    /// The box no longer nor taller than its class shape's nominal size ([`Self::template_m`]),
+    /// where a car's pixels are assigned ([`Self::parts`]). Refining stretches a car's box up to
+    /// [`SIZE_RANGE`]'s bounds to explain the road users behind it that no box explains as often
+    /// as for its own length: on seed 3's first camera the queued blue car's box came out 5.86 x
+    /// 1.99 x 1.78 m (the car: 4.53 x 1.87 x 1.45), and its shape held 2 099 px of the partly
+    /// hidden car behind it and 849 of the one beside that; assigned by the nominal shape, the
+    /// pixels beyond it go to the geodesically nearest part. The masks test, seed 3's first camera:
+    /// mean IoU 0.834 -> 0.842 (that car 0.67 -> 0.77; 0.837 with the bounds at 1.15 and 1.1 of
+    /// nominal, 0.845 at 0.9 and 0.95); over seeds 1-6 and both cameras 87.25 % at 0.875 -> 87.24 %
+    /// at 0.880. The six eval scenes (`tools/eval_scenes.sh`): mean MOTA 44.7 -> 46.7 %, HOTA 61.0
+    /// -> 61.2 %, 4258 -> 3748 false positives (seed 1 36.6 -> 28.5 %, the others up to +12.5).
+    fn nominal_at_most(&self, h: &Hypothesis) -> Hypothesis {
+        let t = self.template_m(h);
+        let mut n = *h;
+        n.size_m[0] = n.size_m[0].min(t[0]);
+        n.size_m[2] = n.size_m[2].min(t[2]);
+        n
+    }
+
     fn is_pedestrian(&self, h: &Hypothesis) -> bool {
         self.shapes[h.shape].2 == RoadUserClass::Pedestrian
     }
@@ -1234,11 +1254,17 @@ impl Decomposer {
         kept.sort_by(|a, b| range(&a.0).total_cmp(&range(&b.0)));
         let in_frame_px: Vec<f64> = kept.iter().map(|(_, sil)| self.in_frame(sil)).collect();
         // Pixels go by the road users' shapes, not their boxes: the box over a car's cabin
-        // holds pixels of the bus behind it. A box scored by its shape has it already.
+        // holds pixels of the bus behind it. A box scored by its shape has it already; a car's
+        // goes by its shape at no more than its class's nominal length and height
+        // ([`Self::nominal_at_most`]).
         let shaped: Vec<(Hypothesis, Silhouette)> = kept
             .iter()
             .map(|(h, sil)| {
-                let shape = if self.scored_by_shape(h) {
+                let car = self.shapes[h.shape].2 == RoadUserClass::Car;
+                let nominal = self.nominal_at_most(h);
+                let shape = if car && nominal != *h {
+                    self.shape_silhouette(&nominal)
+                } else if self.scored_by_shape(h) {
                     None
                 } else {
                     self.shape_silhouette(h)
