@@ -268,8 +268,20 @@ impl Raster {
     /// The largest 4-connected group of pixels on (indices into `on`; the first found of equal
     /// groups).
     fn largest_group_pixels(&self) -> Vec<usize> {
-        let mut seen = vec![false; self.on.len()];
         let mut best: Vec<usize> = Vec::new();
+        self.for_each_group(|group| {
+            if group.len() > best.len() {
+                best.clear();
+                best.extend_from_slice(group);
+            }
+        });
+        best
+    }
+
+    /// Calls `f` with each 4-connected group of pixels on (indices into `on`), in the order of
+    /// their first pixels.
+    fn for_each_group(&self, mut f: impl FnMut(&[usize])) {
+        let mut seen = vec![false; self.on.len()];
         let mut group = Vec::new();
         let mut stack = Vec::new();
         for s in 0..self.on.len() {
@@ -301,11 +313,8 @@ impl Raster {
                     visit(i + self.w);
                 }
             }
-            if group.len() > best.len() {
-                std::mem::swap(&mut best, &mut group);
-            }
+            f(&group);
         }
-        best
     }
 
     fn count(&self) -> u64 {
@@ -1283,7 +1292,7 @@ impl Decomposer {
             ..ColourParams::default()
         };
         loop {
-            let mut owner = self.assign(blob, &shaped, &alive);
+            let (mut owner, held) = self.assign(blob, &shaped, &alive);
             if !self.colours.is_empty() {
                 let frame = (self.colours.as_slice(), self.proc.0 as usize);
                 colour_boundaries(frame, blob, &shapes, &alive, &mut owner, &colour_params);
@@ -1343,12 +1352,6 @@ impl Decomposer {
                     }
                 }
                 None => {
-                    let held: Vec<bool> = (0..blob.on.len())
-                        .map(|i| {
-                            let (x, y) = (blob.x0 + (i % w) as i32, blob.y0 + (i / w) as i32);
-                            (0..kept.len()).any(|k| alive[k] && shaped[k].1.contains(x, y))
-                        })
-                        .collect();
                     let pedestrian: Vec<bool> =
                         kept.iter().map(|(h, _)| self.is_pedestrian(h)).collect();
                     let frame = (self.proc.0 as i32, self.proc.1 as i32);
@@ -1378,10 +1381,16 @@ impl Decomposer {
     }
 
     /// Each blob pixel's part (index into `kept`): the first live silhouette holding it, else
-    /// the geodesically nearest part.
-    fn assign(&self, blob: &Raster, kept: &[(Hypothesis, Silhouette)], alive: &[bool]) -> Vec<u32> {
+    /// the geodesically nearest part; and whether a live silhouette holds it.
+    fn assign(
+        &self,
+        blob: &Raster,
+        kept: &[(Hypothesis, Silhouette)],
+        alive: &[bool],
+    ) -> (Vec<u32>, Vec<bool>) {
         let (w, h) = (blob.w, blob.h);
         let mut owner = vec![u32::MAX; w * h];
+        let mut held = vec![false; w * h];
         let mut queue = VecDeque::new();
         for r in 0..h {
             for c in 0..w {
@@ -1392,6 +1401,7 @@ impl Decomposer {
                 let (x, y) = (blob.x0 + c as i32, blob.y0 + r as i32);
                 if let Some(k) = (0..kept.len()).find(|&k| alive[k] && kept[k].1.contains(x, y)) {
                     owner[i] = k as u32;
+                    held[i] = true;
                     queue.push_back(i);
                 }
             }
@@ -1419,7 +1429,7 @@ impl Decomposer {
                 }
             }
         }
-        owner
+        (owner, held)
     }
 }
 
@@ -1441,12 +1451,13 @@ const CUT_GROUP_AREA_SCALE: f64 = 2.5;
 /// no road user's worth), so its pixels went to the nearest part, and beside a pedestrian that
 /// made the pedestrian's part twice its size: the masks test's pedestrian on the far sidewalk
 /// beside a vehicle cut by the image's edge (seed 3, first camera), outlined at IoU under 0.5
-/// in 20 of its 62 frames (found in 57 with this, from 37). The pixels go to no part: made parts
-/// of their own, the box stage boxed them metres off, and the six eval scenes' tracks (`roadtwin
-/// simulate --seed N --duration-s 4 --cloud-points 10000`, `run`, `eval`) had 1114 more false
-/// positives (mean MOTA 45.3 -> 35.9 %; seed 4 52.7 -> 1.7 %); left out of vehicles' parts too,
-/// 41.9 %. Left out of pedestrians' parts alone: 46.3 %, 152 fewer false positives. The
-/// background model still keeps them out of what it learns
+/// in 25 of its 62 frames (found in 57 with this, from 37). The pixels go to no part: made parts
+/// of their own, the box stage boxed them metres off, and the six eval scenes' tracks
+/// (`tools/eval_scenes.sh`) had 1114 more false positives (mean MOTA 45.3 -> 35.9 %; seed 4
+/// 52.7 -> 1.7 %); left out of vehicles' parts too, 41.9 %; left out of pedestrians' parts alone
+/// (this), 44.7 % with 30 more false positives, within what any change of the masks moves them
+/// (a first version, which left a group out when its first pixel had gone to a pedestrian: 46.3 %,
+/// 152 fewer). The background model still keeps them out of what it learns
 /// ([`super::background::BackgroundModel`]).
 fn unglue_cut_groups(
     owner: &mut [u32],
@@ -1455,39 +1466,19 @@ fn unglue_cut_groups(
     (held, pedestrian): (&[bool], &[bool]),
     cut_road_user: impl Fn(usize, f64, f64) -> bool,
 ) -> bool {
-    let (w, h) = (blob.w, blob.h);
-    let free: Vec<bool> = (0..w * h)
+    let w = blob.w;
+    let free: Vec<bool> = (0..owner.len())
         .map(|i| owner[i] != u32::MAX && !held[i])
         .collect();
-    let mut seen = vec![false; w * h];
-    let mut queue = VecDeque::new();
-    let mut left_out = false;
-    for start in 0..w * h {
-        if seen[start] || !free[start] {
-            continue;
-        }
-        seen[start] = true;
-        queue.push_back(start);
-        let mut group = Vec::new();
-        let mut edge = false;
-        while let Some(i) = queue.pop_front() {
-            group.push(i);
-            let (r, c) = (i / w, i % w);
-            let (x, y) = (blob.x0 + c as i32, blob.y0 + r as i32);
-            edge |= x == 0 || y == 0 || x == fw - 1 || y == fh - 1;
-            let up = r.checked_sub(1).map(|r| r * w + c);
-            let down = (r + 1 < h).then(|| (r + 1) * w + c);
-            let west = c.checked_sub(1).map(|c| r * w + c);
-            let east = (c + 1 < w).then(|| r * w + c + 1);
-            for j in [up, down, west, east].into_iter().flatten() {
-                if !seen[j] && free[j] {
-                    seen[j] = true;
-                    queue.push_back(j);
-                }
-            }
-        }
+    let mut cut: Vec<usize> = Vec::new();
+    Raster::new(blob.x0, blob.y0, w, blob.h, free).for_each_group(|group| {
+        let xy = |i: usize| (blob.x0 + (i % w) as i32, blob.y0 + (i / w) as i32);
+        let edge = group.iter().any(|&i| {
+            let (x, y) = xy(i);
+            x == 0 || y == 0 || x == fw - 1 || y == fh - 1
+        });
         if !edge {
-            continue;
+            return;
         }
         let low = group.iter().map(|&i| i / w).max().unwrap_or(0);
         let cols: Vec<usize> = group
@@ -1497,14 +1488,15 @@ fn unglue_cut_groups(
             .collect();
         let base_x = blob.x0 as f64 + cols.iter().sum::<usize>() as f64 / cols.len() as f64;
         let base_y = (blob.y0 + low as i32) as f64;
-        if !cut_road_user(group.len(), base_x, base_y) {
-            continue;
+        if cut_road_user(group.len(), base_x, base_y) {
+            cut.extend_from_slice(group);
         }
-        for i in group {
-            if pedestrian.get(owner[i] as usize).copied().unwrap_or(false) {
-                owner[i] = u32::MAX;
-                left_out = true;
-            }
+    });
+    let mut left_out = false;
+    for i in cut {
+        if pedestrian.get(owner[i] as usize).copied().unwrap_or(false) {
+            owner[i] = u32::MAX;
+            left_out = true;
         }
     }
     left_out
@@ -1593,7 +1585,10 @@ impl Default for ColourParams {
 /// outline (the tangent lines), and a part that lost its cab or gained a neighbour's pixels along
 /// a boundary is boxed at another size, while the mask's IoU hardly moves. Reverting moved pixels
 /// that are not connected to a pixel their new part kept (tried) left the twin test's MOTA at
-/// 54.5 %. Until the moves are safe for the boxes, `--colour-boundaries` turns it on.
+/// 54.5 %. Over the six eval scenes (`tools/eval_scenes.sh`, later, with cars' pixels assigned by
+/// their nominal shapes): mean MOTA 46.7 -> 42.7 %, HOTA 61.2 -> 58.8 %, while seed 3's first
+/// camera's masks read 95.3 % at 0.852 against 0.842. Until the moves are safe for the boxes,
+/// `--colour-boundaries` turns it on.
 fn colour_boundaries(
     (colours, width): (&[u8], usize),
     blob: &Raster,
