@@ -122,17 +122,17 @@ fn background(c: &mut Criterion) {
     // cores), half without the edge refinement, half fed the half-size decode (no resize
     // inside the model; no full frame, so no edge refinement: what `roadtwin run
     // --no-edge-refinement` does with Motion-JPEG), and half with the boundaries between a
-    // split blob's parts decided again by colour (`--colour-boundaries`). MOG2 threads 0: one
-    // per core.
+    // split blob's parts left where the shapes put them (`--no-colour-boundaries`). MOG2
+    // threads 0: one per core.
     for (scale, refine_edges, from_half_decode, mog2_threads, colour_boundaries, name) in [
-        (ProcessingScale::Quarter, true, false, 0, false, "quarter"),
-        (ProcessingScale::Half, true, false, 0, false, "half"),
+        (ProcessingScale::Quarter, true, false, 0, true, "quarter"),
+        (ProcessingScale::Half, true, false, 0, true, "half"),
         (
             ProcessingScale::Half,
             true,
             false,
             1,
-            false,
+            true,
             "half_one_thread",
         ),
         (
@@ -140,7 +140,7 @@ fn background(c: &mut Criterion) {
             false,
             false,
             0,
-            false,
+            true,
             "half_without_edge_refinement",
         ),
         (
@@ -148,7 +148,7 @@ fn background(c: &mut Criterion) {
             true,
             true,
             0,
-            false,
+            true,
             "half_from_half_decode",
         ),
         (
@@ -156,10 +156,10 @@ fn background(c: &mut Criterion) {
             true,
             false,
             0,
-            true,
-            "half_with_colour_boundaries",
+            false,
+            "half_without_colour_boundaries",
         ),
-        (ProcessingScale::Full, true, false, 0, false, "full"),
+        (ProcessingScale::Full, true, false, 0, true, "full"),
     ] {
         let mut model = BackgroundModel::new(
             w,

@@ -411,19 +411,20 @@ fn switch(name: &str, default: bool) -> bool {
 /// The default scene at full size (1080p, processed at half resolution, the default), default noise
 /// and shadows. Road users with no other near them are found and well outlined; road users that
 /// overlap others in the image (queues at the red light, pedestrians abreast) share blobs, which
-/// the box silhouettes split. On this seed the second camera meets the issue's 95 % / 0.85 for all
-/// of them; the first (a far queue of a bus and three cars, cut by the image's edge, and far
-/// pedestrians walking abreast) meets the recall (95.3 %) but not the mean IoU (0.842; 0.834
-/// before a car's pixels went by its nominal shape, `Decomposer::nominal_at_most`), so its IoU
-/// floor sits under what it reaches (issue 5 stays open on it). Its recall was 93.4 %
-/// (IoU 0.836) before a road user cut by the image's edge that no box explains was left out of
-/// the pedestrian's part beside it (`masks::decompose::unglue_cut_groups`: that pedestrian, green
-/// on grass, found in 57 of its 62 frames from 37, outlined at 0.68). Its IoU floor fell from
-/// 0.84 to 0.83 when pedestrians beyond nearer road users got their own boxes
-/// (`Decomposer::add_pedestrian_beyond`: recall 89.9 -> 93.4 %, IoU 0.849 -> 0.836): two queued
-/// cars' parts lost 0.05 and 0.02. `ROADTWIN_MASKS_COLOUR=on` decides the boundaries between a
-/// blob's parts by colour as well (`masks::decompose::colour_boundaries`, not the default: the
-/// tracks are worse with it): 95.3 % at mean IoU 0.852. `ROADTWIN_MASKS_SEED=N` scores another seed
+/// the box silhouettes split and the parts' colours settle (`masks::decompose::colour_boundaries`,
+/// the default). On this seed both cameras meet the issue's 95 % / 0.85 for all of them: the
+/// first (a far queue of a bus and three cars, cut by the image's edge, and far pedestrians
+/// walking abreast) only just, 95.3 % at mean IoU 0.852; `ROADTWIN_MASKS_COLOUR=off` keeps the
+/// boundaries where the shapes put them, 95.3 % at 0.842 (0.834 before a car's pixels went by its
+/// nominal shape, `Decomposer::nominal_at_most`). Its recall was 93.4 % (IoU 0.836, colour off)
+/// before a road user cut by the image's edge that no box explains was left out of the
+/// pedestrian's part beside it (`masks::decompose::unglue_cut_groups`: that pedestrian, green on
+/// grass, found in 57 of its 62 frames from 37, outlined at 0.68). Its IoU fell from 0.849 to
+/// 0.836 when pedestrians beyond nearer road users got their own boxes
+/// (`Decomposer::add_pedestrian_beyond`: recall 89.9 -> 93.4 %): two queued cars' parts lost 0.05
+/// and 0.02. What the first camera still loses: a queued grey car's lower body, which matches the
+/// road (IoU 0.65), far pedestrians abreast (0.74-0.82) and a queued car's part holding pixels of
+/// the car behind it. `ROADTWIN_MASKS_SEED=N` scores another seed
 /// instead and only prints (the floors are seed 3's): other scenes are harder (seeds 1-6 in
 /// README). `ROADTWIN_MASKS_DEBUG=1` also prints the road users holding most of the misses and of
 /// the IoU lost (`ROADTWIN_MASKS_DEBUG=misses` also each miss: frame, track, box, area and why);
@@ -450,7 +451,7 @@ fn background_model_finds_separable_road_users_with_good_masks() {
         ProcessingScale::parse(&v).expect("ROADTWIN_MASKS_SCALE: full, half or quarter")
     });
     let refine_edges = switch("ROADTWIN_MASKS_EDGES", true);
-    let colour_boundaries = switch("ROADTWIN_MASKS_COLOUR", false);
+    let colour_boundaries = switch("ROADTWIN_MASKS_COLOUR", true);
     let opts = BackgroundOptions {
         scale,
         refine_edges,
@@ -477,13 +478,8 @@ fn background_model_finds_separable_road_users_with_good_masks() {
             "{cam}: {}",
             s.isolated.line()
         );
-        let (recall, iou) = if cam == "cam2" {
-            (0.95, 0.85)
-        } else {
-            (0.95, 0.84)
-        };
         assert!(
-            s.all.recall() >= recall && s.all.mean_iou() >= iou,
+            s.all.recall() >= 0.95 && s.all.mean_iou() >= 0.85,
             "{cam}: {}",
             s.all.line()
         );

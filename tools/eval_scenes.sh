@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
 # The whole pipeline's tracking figures over several short simulated scenes: for each seed
-# (default 1-6) it simulates a 4 s bundle (`roadtwin simulate --seed N --duration-s 4
+# (default 1-12) it simulates a 4 s bundle (`roadtwin simulate --seed N --duration-s 4
 # --cloud-points 10000`), runs `roadtwin run` on it with the default background model (any extra
-# arguments after `--` go to `run`, e.g. `-- --colour-boundaries`), scores it with `roadtwin eval`
+# arguments after `--` go to `run`, e.g. `-- --no-colour-boundaries`), scores it with `roadtwin eval`
 # and prints each scene's MOTA, IDF1, HOTA, false positives and misses, then their means and sums.
 # One scene's MOTA moves by several points with any change of the masks (a few pixels in one frame
 # change what the background model learns, and every later split), so judge a change of the masks
-# by the means over all the scenes, not by one.
+# by the means over all the scenes, not by one; six were too few (the colour boundaries read
+# 4 points of MOTA worse over seeds 1-6 and 0.5 over seeds 1-12).
 # Bundles are kept in $ROADTWIN_EVAL_SCENES (default: a temporary folder, removed at the end), so
-# that runs to compare can share them. About 1 minute for the six on 2 cores.
+# that runs to compare can share them. About 2 minutes for the twelve on 2 cores once the bundles
+# exist (simulating them takes 4 more).
 # Usage: tools/eval_scenes.sh [SEED ...] [-- RUN-ARGS ...]
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -20,7 +22,7 @@ while (($#)) && [ "$1" != "--" ]; do
   shift
 done
 (($#)) && shift
-((${#seeds[@]})) || seeds=(1 2 3 4 5 6)
+((${#seeds[@]})) || seeds=(1 2 3 4 5 6 7 8 9 10 11 12)
 if [ -n "${ROADTWIN_EVAL_SCENES:-}" ]; then
   scenes="$ROADTWIN_EVAL_SCENES"
   mkdir -p "$scenes"

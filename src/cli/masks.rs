@@ -51,10 +51,11 @@ pub struct SourceArgs {
     /// Motion-JPEG at half size: faster, outlines a pixel too fat).
     #[arg(long)]
     pub no_edge_refinement: bool,
-    /// Background model: decide the boundaries between the parts of a split blob again by
-    /// their colours (better masks, worse tracks so far: off by default).
+    /// Background model: keep the boundaries between the parts of a split blob where the
+    /// road users' shapes put them instead of deciding them again by the parts' colours
+    /// (slightly faster; the masks' outlines a little worse, the tracks as good).
     #[arg(long)]
-    pub colour_boundaries: bool,
+    pub no_colour_boundaries: bool,
     /// Model confidence threshold.
     #[arg(long, default_value_t = 0.25)]
     pub conf: f32,
@@ -94,7 +95,7 @@ impl SourceArgs {
             scale,
             decompose_blobs: !self.no_overlap_split,
             refine_edges: !self.no_edge_refinement,
-            colour_boundaries: self.colour_boundaries,
+            colour_boundaries: !self.no_colour_boundaries,
             ..Default::default()
         };
         let need_model = || {

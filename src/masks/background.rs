@@ -133,8 +133,8 @@ pub struct BackgroundOptions {
     /// predicts ([`super::decompose`]; needs a calibration).
     pub decompose_blobs: bool,
     /// Decide the pixels between a split blob's parts again by their colours
-    /// ([`super::decompose::DecomposeOptions::colour_boundaries`]; off by default: better masks,
-    /// worse tracks).
+    /// ([`super::decompose::DecomposeOptions::colour_boundaries`]; on by default: better masks,
+    /// tracks as good).
     pub colour_boundaries: bool,
     /// Smallest blob without a calibration (full-resolution pixels).
     pub min_area_px: u64,
@@ -184,7 +184,7 @@ impl Default for BackgroundOptions {
             learn_every_frames: 2,
             split_blobs: true,
             decompose_blobs: true,
-            colour_boundaries: false,
+            colour_boundaries: true,
             min_area_px: 64,
             open_px: 3,
             close_px: 3,

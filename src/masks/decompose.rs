@@ -33,8 +33,8 @@
 //!    box stage's class shape model, `boxes::default_shape`, so the pixels over a car's bonnet
 //!    and boot go to the bus behind it; a car's at no more than its nominal length and height,
 //!    [`Decomposer::nominal_at_most`]), and the rest to the geodesically nearest part; the
-//!    boundaries between parts can then be decided again by colour ([`colour_boundaries`], off
-//!    by default). Parts that end up too small for a road user, slivers of their box, or
+//!    boundaries between parts are then decided again by colour ([`colour_boundaries`], on by
+//!    default). Parts that end up too small for a road user, slivers of their box, or
 //!    pedestrians showing too little that no other road user's shape holds, are given back to
 //!    their neighbours. Pixels that no shape holds and that join the image's edge, as many as a
 //!    road user cut by it shows, are then left out of a pedestrian's part ([`unglue_cut_groups`]:
@@ -117,8 +117,8 @@ pub struct DecomposeOptions {
     /// Step between the lower-edge columns that anchor candidates, processing pixels.
     pub edge_step_px: u32,
     /// Decide the pixels between parts again by their colours ([`colour_boundaries`]; needs
-    /// the frame, [`Decomposer::set_colours`]). Off by default: the masks score better with it,
-    /// the tracks worse (see there).
+    /// the frame, [`Decomposer::set_colours`]). On by default: the masks score better with it,
+    /// and the tracks as well as without it (see there).
     pub colour_boundaries: bool,
 }
 
@@ -133,7 +133,7 @@ impl Default for DecomposeOptions {
             max_parts: 8,
             grid_px: 10,
             edge_step_px: 4,
-            colour_boundaries: false,
+            colour_boundaries: true,
         }
     }
 }
@@ -1560,7 +1560,7 @@ impl Default for ColourParams {
 /// (the masks test's blue car, its box stretched to 5.6 m, takes the visible top of the cream
 /// car behind it). Colour tells them apart where they differ and moves nothing where they do
 /// not (two grey cars). Measured (`cargo test --release --test masks separable -- --nocapture`,
-/// `ROADTWIN_MASKS_SEED=N`, `ROADTWIN_MASKS_COLOUR=on` for after; found, mean IoU): seed 3's
+/// `ROADTWIN_MASKS_SEED=N`, `ROADTWIN_MASKS_COLOUR=off` for before; found, mean IoU): seed 3's
 /// first camera 93.4 % / 0.836 -> 95.1 % / 0.842 (the pedestrian on the far sidewalk above a car
 /// cut by the image's edge, track 40, found in 55 of its 62 frames, from 37: green on grass
 /// against the car's colours), its second 100 % / 0.919 -> 0.921; over seeds 1-6 and both
@@ -1574,21 +1574,23 @@ impl Default for ColourParams {
 /// geometry gives each part, 93.6 % on seed 3's first camera (the car's histogram then holds
 /// the pedestrian's colours).
 ///
-/// **Not the default**, because the tracks are worse with it: `roadtwin run` then `roadtwin
-/// eval` on `roadtwin simulate --seed N --duration-s 4 --cloud-points 10000` bundles (off -> on):
-/// seed 3 MOTA 35.9 -> 30.8 %, HOTA 62.5 -> 60.7 %; seed 1 MOTA 38.4 -> 40.9 %, HOTA 54.7 ->
-/// 49.8 %, IDF1 70.2 -> 67.1 %; and the twin test's scene (`tests/outputs.rs`, seed 5, 3 s,
-/// through a temporary switch) MOTA 67.4 -> 55.5 %, HOTA 70.3 -> 66.7 %. On seed 3 `roadtwin eval`'s tables show how:
-/// precision 64.4 -> 61.9 % at the same recall (false positives 1031 -> 1149, those sized as
-/// trucks 402 -> 759), a truck taken for a car in 118 of its 238 frames, car localization 93.7 ->
-/// 112.1 cm. The box stage reads each road user's 3D size, and so its class, from its mask's
-/// outline (the tangent lines), and a part that lost its cab or gained a neighbour's pixels along
-/// a boundary is boxed at another size, while the mask's IoU hardly moves. Reverting moved pixels
-/// that are not connected to a pixel their new part kept (tried) left the twin test's MOTA at
-/// 54.5 %. Over the six eval scenes (`tools/eval_scenes.sh`, later, with cars' pixels assigned by
-/// their nominal shapes): mean MOTA 46.7 -> 42.7 %, HOTA 61.2 -> 58.8 %, while seed 3's first
-/// camera's masks read 95.3 % at 0.852 against 0.842. Until the moves are safe for the boxes,
-/// `--colour-boundaries` turns it on.
+/// **On by default** (since 2026-12-24, fourth session). It was off at first, because the
+/// tracks looked worse with it: `roadtwin run` then `roadtwin eval` on `roadtwin simulate --seed
+/// N --duration-s 4 --cloud-points 10000` bundles (off -> on), seed 3 MOTA 35.9 -> 30.8 %, HOTA
+/// 62.5 -> 60.7 %; seed 1 MOTA 38.4 -> 40.9 %, HOTA 54.7 -> 49.8 %; the twin test's scene
+/// (`tests/outputs.rs`, seed 5, 3 s, through a temporary switch) MOTA 67.4 -> 55.5 %; on seed 3
+/// a truck taken for a car in 118 of its 238 frames (the box stage reads each road user's 3D
+/// size, and so its class, from its mask's outline, and a part that lost its cab or gained a
+/// neighbour's pixels along a boundary is boxed at another size); over the six eval scenes
+/// (`tools/eval_scenes.sh 1 2 3 4 5 6`, with cars' pixels assigned by their nominal shapes) mean
+/// MOTA 46.7 -> 42.7 %, HOTA 61.2 -> 58.8 %. But one scene's MOTA moves by 5-20 points with any
+/// change of the masks (a few pixels in one frame change what the background model learns, and
+/// every later split), and six scenes could not tell it: over twelve (`tools/eval_scenes.sh`,
+/// seeds 1-12) mean MOTA 43.1 -> 42.6 %, IDF1 72.6 -> 72.1 %, HOTA 60.0 -> 59.5 %, false
+/// positives 8968 -> 9047, misses 5188 -> 5201, per scene from -16.1 (seed 2) to +22.6 points
+/// (seed 9): four within 4 points, three more above, five more below. The masks, meanwhile, are better: over seeds 1-6
+/// and both cameras 87.24 % at mean IoU 0.880 -> 87.22 % at 0.887, seed 3's first camera 95.3 %
+/// at 0.842 -> 95.3 % at 0.852. `--no-colour-boundaries` turns it off.
 fn colour_boundaries(
     (colours, width): (&[u8], usize),
     blob: &Raster,
