@@ -450,6 +450,35 @@ pub fn class_from_size(length_m: f64, width_m: f64, height_m: f64) -> RoadUserCl
     }
 }
 
+/// Whether a box's measured size can be one road user of the six classes: longer than
+/// [`MIN_LONG_LOW_LENGTH_M`] only when at least [`MIN_LONG_VEHICLE_HEIGHT_M`] high (buses and
+/// trucks are 2.5-4 m high, the simulator's trucks 2.9-3.4 m; what is longer than 6.2 m is
+/// not a car, [`class_from_size`]), never longer than
+/// [`MAX_VEHICLE_LENGTH_M`], and, when no vertex of its silhouette is hidden (`cut` false), no
+/// wider than [`MAX_VEHICLE_WIDTH_M`] (a cut silhouette's tangent lines are one-sided and may
+/// leave its box wider: on the tracking test's exact masks, partly hidden trucks boxed 3.2-4.1 m
+/// wide). A box that fails is what the background model's merged blobs give, several road users
+/// boxed as one: in `roadtwin simulate --seed 3`'s scene (the masks test's), a far queue of
+/// cars boxed 17.9 m long and 1.4 m high, a "truck" tracked all scene long.
+pub fn size_is_one_road_users(length_m: f64, width_m: f64, height_m: f64, cut: bool) -> bool {
+    let (l, w) = (length_m.max(width_m), length_m.min(width_m));
+    l <= MAX_VEHICLE_LENGTH_M
+        && (cut || w <= MAX_VEHICLE_WIDTH_M)
+        && (l <= MIN_LONG_LOW_LENGTH_M || height_m >= MIN_LONG_VEHICLE_HEIGHT_M)
+}
+
+/// Boxes longer than this must be [`MIN_LONG_VEHICLE_HEIGHT_M`] high
+/// ([`size_is_one_road_users`]).
+pub const MIN_LONG_LOW_LENGTH_M: f64 = 6.2;
+/// The lowest a road user longer than [`MIN_LONG_LOW_LENGTH_M`] can be.
+pub const MIN_LONG_VEHICLE_HEIGHT_M: f64 = 2.2;
+/// The longest road user ([`size_is_one_road_users`]): an articulated bus or a semi-trailer
+/// is at most 18.75 m in the EU.
+pub const MAX_VEHICLE_LENGTH_M: f64 = 20.0;
+/// The widest road user seen whole ([`size_is_one_road_users`]): 2.55 m is the EU's limit,
+/// 2.6 m the US's; the margin is the boxes' error.
+pub const MAX_VEHICLE_WIDTH_M: f64 = 3.2;
+
 /// The silhouette hull of a mask in ideal pixels (see the module comment); `None` when a
 /// boundary pixel cannot be undistorted. The hull is taken of the rows' end pixels (their outer
 /// quarter-pixel corners) in image pixels, then its vertices are undistorted and hulled again:
@@ -963,6 +992,35 @@ mod tests {
         assert_eq!(class_from_size(1.8, 4.6, 1.5), RoadUserClass::Car);
         assert_eq!(class_from_size(12.0, 2.5, 3.2), RoadUserClass::Bus);
         assert_eq!(class_from_size(8.0, 2.5, 3.4), RoadUserClass::Truck);
+    }
+
+    #[test]
+    fn sizes_no_single_road_user_has() {
+        let one = |l, w, h, cut| size_is_one_road_users(l, w, h, cut);
+        for (l, w, h) in [
+            (4.5, 1.8, 1.5),
+            (1.8, 4.5, 1.5),
+            (0.3, 0.55, 1.7),
+            (8.0, 2.45, 3.3),
+            (18.0, 2.55, 3.2),
+            (6.2, 1.9, 1.2),
+        ] {
+            assert!(one(l, w, h, false), "{l} x {w} x {h}");
+        }
+        // A queue of cars boxed as one, a low "truck", one longer than any road user, one as
+        // wide as two cars side by side.
+        for (l, w, h) in [
+            (17.9, 2.0, 1.37),
+            (7.0, 2.4, 0.4),
+            (6.3, 1.9, 1.24),
+            (21.0, 2.5, 3.3),
+            (4.6, 3.6, 1.5),
+        ] {
+            assert!(!one(l, w, h, false), "{l} x {w} x {h}");
+        }
+        // A cut silhouette's box may come out wide; it must still not be long and low.
+        assert!(one(10.5, 4.1, 2.9, true));
+        assert!(!one(17.9, 2.0, 1.37, true));
         assert_eq!(
             table1_scales(RoadUserClass::Car),
             RectifyScales {

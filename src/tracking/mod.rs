@@ -124,7 +124,8 @@ pub enum DetectionQuality {
     /// Partly hidden by a road user nearer the camera or cut by the image border: fitted with
     /// one-sided lines where the silhouette was cut, less certain.
     Partial,
-    /// No box explains the silhouette well (outline far off).
+    /// No box explains the silhouette well (outline far off), or the box's size is no single
+    /// road user's ([`crate::boxes::size_is_one_road_users`]).
     PoorFit,
 }
 

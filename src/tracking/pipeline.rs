@@ -32,7 +32,18 @@ pub const HINT_MAX_DISTANCE_M: f64 = 4.0;
 pub const HINT_MAX_SIZE_MISFIT: f64 = 1.0;
 
 /// The detection of a road user's box, with the camera's measurement noise (the size prior
-/// the box was fitted with places a box whose ground contact is hidden).
+/// the box was fitted with places a box whose ground contact is hidden). A box whose size no
+/// single road user has ([`crate::boxes::size_is_one_road_users`]: the background model's
+/// merged blobs, a queue of cars boxed as one 7-18 m "truck" under 2 m high) is not confident,
+/// as a poorly fitted one is: it may update a recent track but starts none. Over the twelve
+/// eval scenes (`tools/eval_scenes.sh`, background-model masks) mean MOTA 42.6 -> 44.4 %, HOTA
+/// 59.5 -> 60.6 %, IDF1 72.1 -> 72.2 %, false positives 9047 -> 8281, misses 5201 -> 5577 (per
+/// scene -15.7 to +16.4 points, eight of the twelve up: a merged box's track had sat within the
+/// 2 m matching distance of one of its cars); on the tracking test's exact masks no figure
+/// moved (one partly hidden car boxed 6.28 m long and 1.24 m high is the only box it takes).
+/// Counting a cut box's width too (no road user is wider than 3.2 m) gave 44.9 % over the
+/// scenes but cost the exact masks' highway seed 1 14 frames (partly hidden trucks boxed
+/// 3.2-4.1 m wide); boxes under 2.2 m high counted long from 7.5 m instead of 6.2 m, 42.6 %.
 pub fn detection_of(
     b: &RoadUserBox,
     cal: &Calibration,
@@ -45,14 +56,17 @@ pub fn detection_of(
         (f[0][1] + f[1][1] + f[2][1] + f[3][1]) / 4.0,
     );
     let z = (f[0][2] + f[1][2] + f[2][2] + f[3][2]) / 4.0;
-    let quality = if b.flags.iter().any(|f| matches!(f, BoxFlag::PoorFit { .. })) {
+    let g = &b.ground_box;
+    let one_road_user =
+        crate::boxes::size_is_one_road_users(g.length_m, g.width_m, g.height_m, b.silhouette_cut);
+    let quality = if b.flags.iter().any(|f| matches!(f, BoxFlag::PoorFit { .. })) || !one_road_user
+    {
         DetectionQuality::PoorFit
     } else if b.flags.is_empty() {
         DetectionQuality::Clean
     } else {
         DetectionQuality::Partial
     };
-    let g = &b.ground_box;
     let size_m = [g.length_m, g.width_m, g.height_m];
     // The view on the ground, from the camera to the footprint centre.
     let cam = cal.camera.center_in_world();
