@@ -996,31 +996,32 @@ mod tests {
 
     #[test]
     fn sizes_no_single_road_user_has() {
-        let one = |l, w, h, cut| size_is_one_road_users(l, w, h, cut);
-        for (l, w, h) in [
-            (4.5, 1.8, 1.5),
-            (1.8, 4.5, 1.5),
-            (0.3, 0.55, 1.7),
-            (8.0, 2.45, 3.3),
-            (18.0, 2.55, 3.2),
-            (6.2, 1.9, 1.2),
+        // (length, width, height, silhouette cut, one road user's?): a car either way round, a
+        // pedestrian, a truck, an articulated bus, a car at the longest; a queue of cars boxed
+        // as one, a low "truck", a low car box just over a car's length, one longer than any
+        // road user, one as wide as two cars side by side; a cut silhouette's box may come out
+        // wide, but must still not be long and low.
+        for (l, w, h, cut, one) in [
+            (4.5, 1.8, 1.5, false, true),
+            (1.8, 4.5, 1.5, false, true),
+            (0.3, 0.55, 1.7, false, true),
+            (8.0, 2.45, 3.3, false, true),
+            (18.0, 2.55, 3.2, false, true),
+            (6.2, 1.9, 1.2, false, true),
+            (17.9, 2.0, 1.37, false, false),
+            (7.0, 2.4, 0.4, false, false),
+            (6.3, 1.9, 1.24, false, false),
+            (21.0, 2.5, 3.3, false, false),
+            (4.6, 3.6, 1.5, false, false),
+            (10.5, 4.1, 2.9, true, true),
+            (17.9, 2.0, 1.37, true, false),
         ] {
-            assert!(one(l, w, h, false), "{l} x {w} x {h}");
+            assert_eq!(
+                size_is_one_road_users(l, w, h, cut),
+                one,
+                "{l} x {w} x {h}, cut {cut}"
+            );
         }
-        // A queue of cars boxed as one, a low "truck", one longer than any road user, one as
-        // wide as two cars side by side.
-        for (l, w, h) in [
-            (17.9, 2.0, 1.37),
-            (7.0, 2.4, 0.4),
-            (6.3, 1.9, 1.24),
-            (21.0, 2.5, 3.3),
-            (4.6, 3.6, 1.5),
-        ] {
-            assert!(!one(l, w, h, false), "{l} x {w} x {h}");
-        }
-        // A cut silhouette's box may come out wide; it must still not be long and low.
-        assert!(one(10.5, 4.1, 2.9, true));
-        assert!(!one(17.9, 2.0, 1.37, true));
         assert_eq!(
             table1_scales(RoadUserClass::Car),
             RectifyScales {
