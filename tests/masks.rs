@@ -423,7 +423,7 @@ fn switch(name: &str, default: bool) -> bool {
 /// 0.836 when pedestrians beyond nearer road users got their own boxes
 /// (`Decomposer::add_pedestrian_beyond`: recall 89.9 -> 93.4 %): two queued cars' parts lost 0.05
 /// and 0.02. What the first camera still loses: a queued grey car's lower body, which matches the
-/// road (IoU 0.65), far pedestrians abreast (0.74-0.82) and a queued car's part holding pixels of
+/// road (IoU 0.69), far pedestrians abreast (0.74-0.82) and a queued car's part holding pixels of
 /// the car behind it. `ROADTWIN_MASKS_SEED=N` scores another seed
 /// instead and only prints (the floors are seed 3's): other scenes are harder (seeds 1-6 in
 /// README). `ROADTWIN_MASKS_DEBUG=1` also prints the road users holding most of the misses and of

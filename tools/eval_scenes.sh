@@ -23,18 +23,13 @@ while (($#)) && [ "$1" != "--" ]; do
 done
 (($#)) && shift
 ((${#seeds[@]})) || seeds=(1 2 3 4 5 6 7 8 9 10 11 12)
-if [ -n "${ROADTWIN_EVAL_SCENES:-}" ]; then
-  scenes="$ROADTWIN_EVAL_SCENES"
-  mkdir -p "$scenes"
-else
-  scenes="$(mktemp -d)"
-  trap 'rm -rf "$scenes"' EXIT
-fi
+scenes="${ROADTWIN_EVAL_SCENES:-$(mktemp -d)}"
+mkdir -p "$scenes"
+out="$(mktemp -d)"
+trap 'rm -rf "$out"; [ -n "${ROADTWIN_EVAL_SCENES:-}" ] || rm -rf "$scenes"' EXIT
 cargo build --release --locked --quiet
 bin="${CARGO_TARGET_DIR:-target}/release/roadtwin"
 py="${ROADTWIN_PYTHON:-python3}"
-out="$(mktemp -d)"
-trap 'rm -rf "$out"; [ -n "${ROADTWIN_EVAL_SCENES:-}" ] || rm -rf "$scenes"' EXIT
 for s in "${seeds[@]}"; do
   b="$scenes/seed$s"
   [ -f "$b/scene.toml" ] || "$bin" simulate --seed "$s" --duration-s 4 --cloud-points 10000 --out "$b" >/dev/null 2>&1

@@ -1588,9 +1588,10 @@ impl Default for ColourParams {
 /// every later split), and six scenes could not tell it: over twelve (`tools/eval_scenes.sh`,
 /// seeds 1-12) mean MOTA 43.1 -> 42.6 %, IDF1 72.6 -> 72.1 %, HOTA 60.0 -> 59.5 %, false
 /// positives 8968 -> 9047, misses 5188 -> 5201, per scene from -16.1 (seed 2) to +22.6 points
-/// (seed 9): four within 4 points, three more above, five more below. The masks, meanwhile, are better: over seeds 1-6
-/// and both cameras 87.24 % at mean IoU 0.880 -> 87.22 % at 0.887, seed 3's first camera 95.3 %
-/// at 0.842 -> 95.3 % at 0.852. `--no-colour-boundaries` turns it off.
+/// (seed 9): four within 4 points, three more above, five more below. The masks, meanwhile,
+/// are better: over seeds 1-6 and both cameras 87.24 % at mean IoU 0.880 -> 87.22 % at 0.887,
+/// seed 3's first camera 95.3 % at 0.842 -> 95.3 % at 0.852. `--no-colour-boundaries` turns
+/// it off.
 fn colour_boundaries(
     (colours, width): (&[u8], usize),
     blob: &Raster,

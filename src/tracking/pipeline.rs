@@ -59,8 +59,7 @@ pub fn detection_of(
     let g = &b.ground_box;
     let one_road_user =
         crate::boxes::size_is_one_road_users(g.length_m, g.width_m, g.height_m, b.silhouette_cut);
-    let quality = if b.flags.iter().any(|f| matches!(f, BoxFlag::PoorFit { .. })) || !one_road_user
-    {
+    let quality = if is_poor(b) || !one_road_user {
         DetectionQuality::PoorFit
     } else if b.flags.is_empty() {
         DetectionQuality::Clean
