@@ -9,11 +9,17 @@ use std::fmt;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RoadUserClass {
+    /// A passenger car, van or pickup.
     Car,
+    /// A bus.
     Bus,
+    /// A truck (of any size, with or without a trailer).
     Truck,
+    /// A person on foot.
     Pedestrian,
+    /// A person riding a bicycle, with the bicycle.
     Bicyclist,
+    /// A person riding a motorcycle or scooter, with the vehicle.
     Motorcyclist,
 }
 
@@ -46,7 +52,7 @@ impl RoadUserClass {
     }
 
     /// A typical size, (length, width, height) in metres: the mean of the box stage's size prior
-    /// (`boxes::default_prior`, where the figures are explained). The middle of each class's
+    /// (`bodies::default_prior`, where the figures are explained). The middle of each class's
     /// sizes, not its largest: 12 m city buses are 3.0-3.2 m high (a Citaro 3.1 m), rigid
     /// trucks 6.5-9 m long and 2.9-3.4 m high, the ranges the simulator draws from. Where a
     /// road user's ground contact is hidden, the box stands where its roof meets the silhouette,
@@ -137,6 +143,7 @@ impl fmt::Display for FrameIdx {
 /// A point with a name and world (scene CRS) coordinates, in metres.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NamedPoint {
+    /// The point's name.
     pub name: String,
     /// x, y, z in the frame the file states (scene CRS or cloud frame).
     pub xyz: [f64; 3],
@@ -161,6 +168,7 @@ pub struct GcpObservation {
 pub struct GcpList {
     /// The CRS header as written (`EPSG:32617`, a proj4 string, or old-style `WGS84 UTM 17N`).
     pub crs: String,
+    /// Its observations, in file order.
     pub observations: Vec<GcpObservation>,
 }
 
@@ -178,13 +186,16 @@ impl GcpList {
 pub struct FootprintSample {
     /// Time on the scene clock, seconds.
     pub time_s: f64,
+    /// The road user's identity.
     pub id: TrackId,
+    /// The road user's class.
     pub class: RoadUserClass,
     /// Footprint corners (x, y) in the world CRS, counter-clockwise seen from above, starting at
     /// the front-left corner: front-left, rear-left, rear-right, front-right.
     pub corners_xy: [[f64; 2]; 4],
     /// Height of the ground under the road user, world CRS.
     pub z: f64,
+    /// The road user's height, m.
     pub height_m: f64,
 }
 
@@ -203,7 +214,9 @@ impl FootprintSample {
 /// northings lose centimetres in f32), optional colours and semantic labels, one per point.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PointCloud {
+    /// Positions, in the owner's frame.
     pub positions: Vec<[f64; 3]>,
+    /// RGB colours, when the source has them.
     pub colors: Option<Vec<[u8; 3]>>,
     /// Unit normals, when the source has them.
     pub normals: Option<Vec<[f32; 3]>>,
@@ -212,9 +225,11 @@ pub struct PointCloud {
 }
 
 impl PointCloud {
+    /// Number of points.
     pub fn len(&self) -> usize {
         self.positions.len()
     }
+    /// Whether the cloud has no points.
     pub fn is_empty(&self) -> bool {
         self.positions.is_empty()
     }
@@ -226,18 +241,28 @@ impl PointCloud {
 #[serde(rename_all = "snake_case")]
 #[repr(u8)]
 pub enum SemanticClass {
+    /// The road surface.
     Road = 0,
+    /// Sidewalks.
     Sidewalk = 1,
+    /// Crosswalk markings.
     Crosswalk = 2,
+    /// Road markings other than lane divisions.
     RoadMarking = 3,
+    /// Lane-division lines.
     LaneDivision = 4,
+    /// Traffic signs.
     TrafficSign = 5,
+    /// Lamp poles.
     LampPole = 6,
+    /// Traffic lights.
     TrafficLight = 7,
+    /// Everything else (vegetation, buildings, unlabelled points).
     Other = 8,
 }
 
 impl SemanticClass {
+    /// Every class, in label order.
     pub const ALL: [SemanticClass; 9] = [
         SemanticClass::Road,
         SemanticClass::Sidewalk,
@@ -250,6 +275,7 @@ impl SemanticClass {
         SemanticClass::Other,
     ];
 
+    /// The class's name (`road`, `sidewalk`, ...).
     pub fn name(self) -> &'static str {
         match self {
             SemanticClass::Road => "road",
@@ -264,6 +290,7 @@ impl SemanticClass {
         }
     }
 
+    /// The class of a label value (`None` beyond the nine).
     pub fn from_label(label: u8) -> Option<Self> {
         Self::ALL.get(label as usize).copied()
     }
@@ -275,6 +302,32 @@ impl SemanticClass {
             SemanticClass::TrafficSign | SemanticClass::LampPole | SemanticClass::TrafficLight
         )
     }
+}
+
+/// An appearance embedding `v` scaled to unit length (so the cosine distance of two is
+/// `1 - a.b`, in [0, 2]); `None` when it is empty, zero or not finite.
+pub fn normalized_embedding(mut v: Vec<f32>) -> Option<std::sync::Arc<[f32]>> {
+    let n2: f64 = v.iter().map(|x| (*x as f64) * (*x as f64)).sum();
+    if v.is_empty() || !n2.is_finite() || n2 <= 0.0 {
+        return None;
+    }
+    let inv = (1.0 / n2.sqrt()) as f32;
+    for x in &mut v {
+        *x *= inv;
+    }
+    Some(v.into())
+}
+
+/// Cosine distance of two unit vectors, `1 - a.b`; `None` when their lengths differ (two
+/// models' embeddings).
+pub fn cosine_distance(a: &[f32], b: &[f32]) -> Option<f64> {
+    (a.len() == b.len()).then(|| {
+        1.0 - a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| *x as f64 * *y as f64)
+            .sum::<f64>()
+    })
 }
 
 #[cfg(test)]

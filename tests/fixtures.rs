@@ -215,7 +215,8 @@ fn malformed_las_is_an_error() {
 #[test]
 fn a_geotrax_drone_table_is_uav_ground_truth() {
     use roadtwin::boxes::truth::Truth;
-    use roadtwin::eval::twin::{evaluate, FrameTruth, LeftOut};
+    use roadtwin::eval::truth::{FrameTruth, LeftOut};
+    use roadtwin::eval::twin::evaluate;
     let Some(p) = fixture("drone_trajectories/geo_trax/U_video_cut.csv") else {
         return;
     };

@@ -470,9 +470,9 @@ fn real_yolo11_seg_model_matches_the_numpy_reference() {
 
 #[test]
 fn a_re_identification_model_embeds_each_instance_s_crop() {
+    use roadtwin::domain::cosine_distance;
     use roadtwin::masks::reid::{ReidModel, ReidOptions};
     use roadtwin::masks::Instance;
-    use roadtwin::tracking::appearance::cosine_distance;
     if !ort_available() {
         return;
     }

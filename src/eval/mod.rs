@@ -5,14 +5,18 @@ pub mod hota;
 pub mod mot;
 pub mod plots;
 pub mod report;
+pub mod truth;
 pub mod twin;
 pub mod uav;
 
 /// Paired-sample agreement of estimates with the truth.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Agreement {
+    /// Number of pairs.
     pub n: usize,
+    /// Root mean square of estimate - truth.
     pub rmse: f64,
+    /// Mean absolute difference.
     pub mae: f64,
     /// Mean of estimate - truth.
     pub bias: f64,

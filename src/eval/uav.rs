@@ -21,7 +21,7 @@
 //! Boxes are larger than silhouettes, so this judges occlusion a little more harshly than the
 //! masks do (a test measures how often the two agree).
 
-use super::twin::{FrameTruth, LeftOut, ObjectRule};
+use super::truth::{FrameTruth, LeftOut, ObjectRule};
 use crate::boxes::truth::Truth;
 use crate::calibration::Calibration;
 use crate::domain::{FootprintSample, RoadUserClass, TrackId};
@@ -33,6 +33,7 @@ use std::collections::BTreeMap;
 /// A UAV table as footprints.
 #[derive(Clone, Debug, Default)]
 pub struct UavTruth {
+    /// The footprints, on the truth's clock.
     pub samples: Vec<FootprintSample>,
     /// Road users without a heading (never moved).
     pub heading_unknown: Vec<TrackId>,
@@ -124,7 +125,7 @@ pub fn footprints(rows: &[GeoTraxRow], xy: &[[f64; 2]], clock_origin_s: f64) -> 
 /// A class's typical length, width and height (the box stage's size prior) where the truth has
 /// none, m.
 pub fn typical_size_m(class: RoadUserClass) -> [f64; 3] {
-    crate::boxes::default_prior(class).map_or([4.5, 1.8, 1.5], |p| p.mean_m)
+    crate::bodies::default_prior(class).map_or([4.5, 1.8, 1.5], |p| p.mean_m)
 }
 
 /// Raster cell of the visible-fraction estimate, px.

@@ -54,6 +54,7 @@
 use super::decompose::{DecomposeOptions, Decomposer};
 use super::edges::{self, FullBackground};
 use super::mog2::{Mog2, Mog2Params};
+use super::raster::for_each_xy;
 use super::{CropMask, FrameRef, Instance, MaskError, MaskSource, Provenance};
 use crate::calibration::Calibration;
 use crate::formats::rle::PixelBox;
@@ -68,8 +69,11 @@ use std::collections::VecDeque;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ProcessingScale {
+    /// Every pixel.
     Full,
+    /// Half the width and height (a quarter of the work).
     Half,
+    /// A quarter of the width and height.
     Quarter,
 }
 
@@ -83,6 +87,7 @@ impl ProcessingScale {
         }
     }
 
+    /// `full`, `half` or `quarter`.
     pub fn parse(s: &str) -> Result<ProcessingScale, MaskError> {
         match s {
             "full" => Ok(ProcessingScale::Full),
@@ -98,6 +103,7 @@ impl ProcessingScale {
 /// Settings of the background model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BackgroundOptions {
+    /// The resolution the model works at.
     pub scale: ProcessingScale,
     /// MOG2's history, frames (its learning rate is 1 / history once warmed up).
     pub history_frames: i32,
@@ -142,6 +148,7 @@ pub struct BackgroundOptions {
     /// pixels. Larger closings fill more of a road user that looks like the road but merge road
     /// users walking side by side (measured on the simulator: 3 is best at half of 1080p).
     pub open_px: u32,
+    /// ... closing disk's diameter, processing pixels.
     pub close_px: u32,
     /// Take shadow pixels enclosed by foreground as foreground ([`sandwich_shadows`]).
     pub fill_enclosed_shadows: bool,
@@ -149,22 +156,20 @@ pub struct BackgroundOptions {
     /// ([`super::edges`]; at half or quarter scale, with full frames).
     pub refine_edges: bool,
     /// A full-resolution pixel at a mask's edge is background when its luma is within this of
-    /// the background's (8-bit DN; 4.5 sigma of the simulator's luma noise, 1.9-2.4 DN under
-    /// Motion-JPEG at quality 90: tried 7, 9, 11 and 13, best at 9, flat between) or within
+    /// the background's (8-bit DN; 9 DN is 4.5 sigma of the simulator's luma noise, 1.9-2.4 DN
+    /// under Motion-JPEG at quality 90, best of 7-13, flat between) or within
     /// `edge_noise_sigmas` times the noise measured against the full-resolution background
     /// ([`FullBackground::noise_sigma_dn`]), whichever is larger: noisier video, a wider margin.
-    /// 3.5 sigma takes Gaussian noise for a road user in 5 of 10 000 pixels (about one pixel per
-    /// road user per frame in its edge band); a wider margin drops the road users' own pixels
-    /// that differ little from the road: 4.5 sigma (9-11.5 DN where the twin test's half-size
-    /// scene reads 2.0-2.6 DN) took that test's MOTA from 68.9 to 58.4 %.
+    /// 3.5 sigma takes Gaussian noise for a road user in 5 of 10 000 pixels; 4.5 sigma drops
+    /// road users' own pixels that differ little from the road (the twin test's MOTA 68.9 ->
+    /// 58.4 %).
     pub edge_threshold_dn: f64,
+    /// The margin of the edge test in measured noise sigmas (see `edge_threshold_dn`).
     pub edge_noise_sigmas: f64,
     /// MOG2's passes run on at most this many threads, a band of the frame each (0: one per core;
     /// [`Mog2::with_threads`] caps the bands; the model is the same bit for bit). `roadtwin run`
-    /// gives each camera's model its share of the cores: its cameras run at once, and two cameras'
-    /// models in two bands each on two cores were slower than in one (the default 20 s demo's
-    /// dynamic stage 30.8 and 33.1 s against 29.5 and 29.9 s), while one camera alone gains (16.4
-    /// against 18.3 s for `--camera cam1`).
+    /// gives each camera's model its share of the cores: with two cameras on two cores, two bands
+    /// each were slower than one (the demo's dynamic stage 30.8 against 29.5 s).
     pub mog2_threads: usize,
 }
 
@@ -408,10 +413,15 @@ impl ShadowDarkness {
 /// What the last frame's post-processing did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct FrameStats {
+    /// Foreground blobs found.
     pub blobs: usize,
+    /// ... dropped as too small.
     pub rejected_small: usize,
+    /// ... dropped as too large.
     pub rejected_large: usize,
+    /// ... split into several road users.
     pub split: usize,
+    /// ... that looked like several road users but could not be split.
     pub unsplit: usize,
 }
 
@@ -1214,19 +1224,6 @@ struct Blob {
     provenance: Provenance,
 }
 
-/// Calls `f(x, y)` for each of `pixels` (linear indices `y * width + x`) with one division per
-/// row instead of one per pixel when they come in raster order (any order works).
-pub(super) fn for_each_xy(pixels: &[u32], width: u32, mut f: impl FnMut(u32, u32)) {
-    let (mut y, mut row_start) = (0u32, 0u32);
-    for &p in pixels {
-        if p < row_start || p - row_start >= width {
-            y = p / width;
-            row_start = y * width;
-        }
-        f(p - row_start, y);
-    }
-}
-
 impl Blob {
     fn new(pixels: Vec<u32>, width: u32) -> Blob {
         let mut b = PixelBox {
@@ -1612,16 +1609,6 @@ mod tests {
                 *b = 255;
             }
         }
-    }
-
-    #[test]
-    fn pixel_coordinates_without_a_division_per_pixel() {
-        let w = 7u32;
-        let pixels = [0u32, 3, 6, 7, 20, 21, 48, 2, 13, 14];
-        let mut got = Vec::new();
-        for_each_xy(&pixels, w, |x, y| got.push((x, y)));
-        let want: Vec<(u32, u32)> = pixels.iter().map(|p| (p % w, p / w)).collect();
-        assert_eq!(got, want);
     }
 
     #[test]

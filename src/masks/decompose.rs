@@ -30,7 +30,7 @@
 //!    a road user (most frames of a road user that is already known: no search).
 //! 4. With two or more boxes kept, each blob pixel goes to the nearest box (from the camera) whose
 //!    road user's shape holds it (the nearer road user hides the farther one; the shape is the
-//!    box stage's class shape model, `boxes::default_shape`, so the pixels over a car's bonnet
+//!    box stage's class shape model, `bodies::default_shape`, so the pixels over a car's bonnet
 //!    and boot go to the bus behind it; a car's at no more than its nominal length and height,
 //!    [`Decomposer::nominal_at_most`]), and the rest to the geodesically nearest part; the
 //!    boundaries between parts are then decided again by colour ([`colour_boundaries`], on by
@@ -45,8 +45,8 @@
 //! search is greedy, so a queue of several vehicles of similar shapes can come out with two of
 //! them in one part (the default scene's first camera: see the masks test).
 
-use super::background::for_each_xy;
-use crate::boxes::default_shape;
+use super::raster::{for_each_xy, Raster};
+use crate::bodies::default_shape;
 use crate::calibration::{Calibration, GroundPlane};
 use crate::domain::RoadUserClass;
 use crate::geometry::box3d::{GroundBox, ShapeModel};
@@ -61,12 +61,8 @@ use std::collections::{BinaryHeap, VecDeque};
 /// ([`RoadUserClass::typical_size_m`], the middle of the class's sizes), a
 /// pedestrian, a two-wheeler. Refining resizes them within [`SIZE_RANGE`].
 /// The greedy search depends on where it starts, and the set that explains the blob best wins,
-/// so both sizes are tried: from the nominal sizes alone, the masks test's cameras find 67.4 %
-/// and 96.4 % of their road users, from the prior's alone 76.2 % and 90.4 % (a bus box took a
-/// truck's cab, and the car behind the truck joined the truck's part), from both 76.2 % and
-/// 96.4 % (mean IoU 0.81 and 0.89; all measured while parts under a twelfth of their blob were
-/// given back, see [`MIN_PART_OF_SILHOUETTE`]), at 16.4 ms per 1080p frame at half resolution
-/// against 15.5 ms (`cargo bench --bench masks -- background_model_1080p_frame/half$`).
+/// so both sizes are tried: the masks test's cameras find 76.2 % and 96.4 % of their road users
+/// from both, 67.4 % and 96.4 % from the nominal sizes alone.
 pub const SHAPES_M: [([f64; 3], bool, RoadUserClass); 7] = [
     (
         RoadUserClass::Car.typical_size_m(),
@@ -230,115 +226,6 @@ impl Silhouette {
     }
 }
 
-/// A blob's pixels in its box, with per-row prefix sums.
-#[derive(Clone, Debug)]
-struct Raster {
-    x0: i32,
-    y0: i32,
-    w: usize,
-    h: usize,
-    on: Vec<bool>,
-    /// `prefix[r * (w + 1) + c]`: pixels on in row `r` left of column `c`.
-    prefix: Vec<u32>,
-}
-
-impl Raster {
-    fn new(x0: i32, y0: i32, w: usize, h: usize, on: Vec<bool>) -> Raster {
-        let mut prefix = vec![0u32; h * (w + 1)];
-        for r in 0..h {
-            for c in 0..w {
-                prefix[r * (w + 1) + c + 1] = prefix[r * (w + 1) + c] + on[r * w + c] as u32;
-            }
-        }
-        Raster {
-            x0,
-            y0,
-            w,
-            h,
-            on,
-            prefix,
-        }
-    }
-
-    /// Pixels in the largest 4-connected group of pixels on.
-    fn largest_group(&self) -> usize {
-        self.largest_group_pixels().len()
-    }
-
-    /// The largest 4-connected group of pixels on (indices into `on`; the first found of equal
-    /// groups).
-    fn largest_group_pixels(&self) -> Vec<usize> {
-        let mut best: Vec<usize> = Vec::new();
-        self.for_each_group(|group| {
-            if group.len() > best.len() {
-                best.clear();
-                best.extend_from_slice(group);
-            }
-        });
-        best
-    }
-
-    /// Calls `f` with each 4-connected group of pixels on (indices into `on`), in the order of
-    /// their first pixels.
-    fn for_each_group(&self, mut f: impl FnMut(&[usize])) {
-        let mut seen = vec![false; self.on.len()];
-        let mut group = Vec::new();
-        let mut stack = Vec::new();
-        for s in 0..self.on.len() {
-            if !self.on[s] || seen[s] {
-                continue;
-            }
-            seen[s] = true;
-            stack.push(s);
-            group.clear();
-            while let Some(i) = stack.pop() {
-                group.push(i);
-                let (r, c) = (i / self.w, i % self.w);
-                let mut visit = |j: usize| {
-                    if self.on[j] && !seen[j] {
-                        seen[j] = true;
-                        stack.push(j);
-                    }
-                };
-                if c > 0 {
-                    visit(i - 1);
-                }
-                if c + 1 < self.w {
-                    visit(i + 1);
-                }
-                if r > 0 {
-                    visit(i - self.w);
-                }
-                if r + 1 < self.h {
-                    visit(i + self.w);
-                }
-            }
-            f(&group);
-        }
-    }
-
-    fn count(&self) -> u64 {
-        (0..self.h)
-            .map(|r| self.prefix[r * (self.w + 1) + self.w] as u64)
-            .sum()
-    }
-
-    /// Pixels on within columns `a..=b` (frame coordinates) of frame row `y`.
-    fn in_span(&self, y: i32, a: i32, b: i32) -> u32 {
-        let r = y - self.y0;
-        if r < 0 || r as usize >= self.h {
-            return 0;
-        }
-        let a = (a - self.x0).max(0);
-        let b = (b - self.x0).min(self.w as i32 - 1);
-        if a > b {
-            return 0;
-        }
-        let row = r as usize * (self.w + 1);
-        self.prefix[row + b as usize + 1] - self.prefix[row + a as usize]
-    }
-}
-
 /// How well a silhouette explains a blob.
 #[derive(Clone, Copy, Debug, Default)]
 struct Fit {
@@ -364,7 +251,7 @@ pub struct Decomposer {
     headings_rad: [f64; 4],
     /// Class shapes tried: (size, whether the heading matters, class).
     shapes: Vec<([f64; 3], bool, RoadUserClass)>,
-    /// Per class shape, its class's shape model inside the box (`boxes::default_shape`): the
+    /// Per class shape, its class's shape model inside the box (`bodies::default_shape`): the
     /// pieces whose silhouettes give each box's pixels.
     models: Vec<ShapeModel>,
     opts: DecomposeOptions,
@@ -581,7 +468,7 @@ impl Decomposer {
     }
 
     /// The silhouette of the road user the box stands for: the union of the convex hulls of each
-    /// two consecutive parts of its class's shape model (`boxes::default_shape`), so that a car's
+    /// two consecutive parts of its class's shape model (`bodies::default_shape`), so that a car's
     /// cabin is narrower than its body and a pedestrian's legs and head narrower than the box.
     /// Its rows are spans from the leftmost to the rightmost pixel of any piece.
     fn shape_silhouette(&self, h: &Hypothesis) -> Option<Silhouette> {
@@ -1556,42 +1443,11 @@ impl Default for ColourParams {
 /// (index into `shapes`; `u32::MAX` none), as [`Decomposer::assign`] gives it.
 ///
 /// Geometry alone draws the boundary between a queued car and the road user behind it where
-/// their class shapes meet, and a shape that is too large takes pixels of its neighbour
-/// (the masks test's blue car, its box stretched to 5.6 m, takes the visible top of the cream
-/// car behind it). Colour tells them apart where they differ and moves nothing where they do
-/// not (two grey cars). Measured (`cargo test --release --test masks separable -- --nocapture`,
-/// `ROADTWIN_MASKS_SEED=N`, `ROADTWIN_MASKS_COLOUR=off` for before; found, mean IoU): seed 3's
-/// first camera 93.4 % / 0.836 -> 95.1 % / 0.842 (the pedestrian on the far sidewalk above a car
-/// cut by the image's edge, track 40, found in 55 of its 62 frames, from 37: green on grass
-/// against the car's colours), its second 100 % / 0.919 -> 0.921; over seeds 1-6 and both
-/// cameras 87.04 % / 0.875 -> 87.21 % / 0.884, every camera's IoU the same or up (by up to
-/// 0.03) but seed 2's first, 0.889 -> 0.855: a white car before a dark bus, whose windows the
-/// bus's histogram (its own windows) claims. Tried: only the pixels two shapes hold, no sweeps,
-/// 93.4 % / 0.841 on seed 3's first camera; sweeps without the reach, 95.6 % / 0.836 and its
-/// second camera 0.918 (a bus's windows took a truck's cab); the same margin both ways (2), over
-/// all 86.65 % / 0.884 (seed 6's first camera 52.8 -> 47.5 %, a beige car's top to the beige car
-/// behind it); never toward the farther part, 87.23 % / 0.878; histograms from all the pixels
-/// geometry gives each part, 93.6 % on seed 3's first camera (the car's histogram then holds
-/// the pedestrian's colours).
-///
-/// **On by default** (since 2026-12-24, fourth session). It was off at first, because the
-/// tracks looked worse with it: `roadtwin run` then `roadtwin eval` on `roadtwin simulate --seed
-/// N --duration-s 4 --cloud-points 10000` bundles (off -> on), seed 3 MOTA 35.9 -> 30.8 %, HOTA
-/// 62.5 -> 60.7 %; seed 1 MOTA 38.4 -> 40.9 %, HOTA 54.7 -> 49.8 %; the twin test's scene
-/// (`tests/outputs.rs`, seed 5, 3 s, through a temporary switch) MOTA 67.4 -> 55.5 %; on seed 3
-/// a truck taken for a car in 118 of its 238 frames (the box stage reads each road user's 3D
-/// size, and so its class, from its mask's outline, and a part that lost its cab or gained a
-/// neighbour's pixels along a boundary is boxed at another size); over the six eval scenes
-/// (`tools/eval_scenes.sh 1 2 3 4 5 6`, with cars' pixels assigned by their nominal shapes) mean
-/// MOTA 46.7 -> 42.7 %, HOTA 61.2 -> 58.8 %. But one scene's MOTA moves by 5-20 points with any
-/// change of the masks (a few pixels in one frame change what the background model learns, and
-/// every later split), and six scenes could not tell it: over twelve (`tools/eval_scenes.sh`,
-/// seeds 1-12) mean MOTA 43.1 -> 42.6 %, IDF1 72.6 -> 72.1 %, HOTA 60.0 -> 59.5 %, false
-/// positives 8968 -> 9047, misses 5188 -> 5201, per scene from -16.1 (seed 2) to +22.6 points
-/// (seed 9): four within 4 points, three more above, five more below. The masks, meanwhile,
-/// are better: over seeds 1-6 and both cameras 87.24 % at mean IoU 0.880 -> 87.22 % at 0.887,
-/// seed 3's first camera 95.3 % at 0.842 -> 95.3 % at 0.852. `--no-colour-boundaries` turns
-/// it off.
+/// their class shapes meet, and a shape that is too large takes pixels of its neighbour. Colour
+/// tells them apart where they differ and moves nothing where they do not (two grey cars).
+/// On by default: over seeds 1-6 and both cameras of the masks test, 87.04 % found at mean IoU
+/// 0.875 -> 87.21 % at 0.884; over the twelve eval scenes mean MOTA 43.1 -> 42.6 %, within
+/// their spread. `--no-colour-boundaries` turns it off.
 fn colour_boundaries(
     (colours, width): (&[u8], usize),
     blob: &Raster,

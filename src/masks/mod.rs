@@ -10,9 +10,9 @@
 //! - [`files`]: COCO results JSON (RLE or polygons) and PNG instance-id maps.
 //!
 //! A background-model instance has no class: the class comes later from its 3D size, once the
-//! box stage has measured length, width and height on the ground (issue 6 compares them with the
-//! class priors of Lu & Dai's Table 1). Model and file instances carry the class they were given,
-//! mapped to the six road-user classes by [`ClassMap`].
+//! box stage has measured length, width and height on the ground (against the class priors of
+//! Lu & Dai's Table 1). Model and file instances carry the class they were given, mapped to the
+//! six road-user classes by [`ClassMap`].
 //!
 //! [`InstanceFilter`] applies what every source shares: a per-camera region of interest (ignore
 //! regions), minimum and maximum areas, a minimum score.
@@ -25,6 +25,7 @@ pub mod files;
 pub mod mog2;
 pub mod onnx;
 pub mod pipeline;
+mod raster;
 pub mod reid;
 
 use crate::domain::{FrameIdx, RoadUserClass, TrackId};
@@ -34,17 +35,37 @@ use thiserror::Error;
 
 /// Errors of the mask sources.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum MaskError {
+    /// A file that cannot be read.
     #[error(transparent)]
     Format(#[from] crate::formats::FormatError),
+    /// A camera's calibration cannot be loaded.
+    #[error(transparent)]
+    Calibration(#[from] Box<crate::calibration::LoadError>),
+    /// OpenCV failed.
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
+    /// ONNX Runtime failed.
     #[error("ONNX Runtime: {0}")]
     Onnx(String),
+    /// A file that is wrong (a model, a mask image).
     #[error("{path}: {message}")]
-    File { path: PathBuf, message: String },
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A frame that cannot be processed.
     #[error("frame {frame}: {message}")]
-    Frame { frame: FrameIdx, message: String },
+    Frame {
+        /// The frame.
+        frame: FrameIdx,
+        /// What is wrong.
+        message: String,
+    },
+    /// Inconsistent settings.
     #[error("{0}")]
     Config(String),
 }
@@ -52,6 +73,7 @@ pub enum MaskError {
 /// A binary mask cropped to its pixel box (row-major inside the box).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct CropMask {
+    /// The mask's pixel box (inclusive).
     pub bbox: PixelBox,
     bits: Vec<bool>,
 }
@@ -137,6 +159,7 @@ impl CropMask {
         self.bits[((y - b.y0) * (b.x1 - b.x0 + 1) + (x - b.x0)) as usize]
     }
 
+    /// Pixels set.
     pub fn area(&self) -> u64 {
         self.bits.iter().filter(|b| **b).count() as u64
     }
@@ -218,7 +241,10 @@ pub enum Provenance {
     /// One blob or one model detection.
     Single,
     /// One of `parts` pieces of a blob split by the calibrated size prior.
-    Split { parts: u32 },
+    Split {
+        /// Pieces the blob was split into.
+        parts: u32,
+    },
     /// A blob larger or less convex than one road user that could not be split: probably several
     /// road users (the box stage treats it with care).
     Unsplit,
@@ -233,10 +259,13 @@ pub struct Instance {
     pub class: Option<RoadUserClass>,
     /// The source's own label (`car`, `van`, `foreground`, a COCO category id).
     pub label: String,
+    /// The source's confidence, in [0, 1] (1 for the background model and files without scores).
     pub score: f32,
+    /// The instance's mask.
     pub mask: CropMask,
     /// A track id given by the source (mask files written by a tracker or the simulator).
     pub track_id: Option<TrackId>,
+    /// How the instance came about.
     pub provenance: Provenance,
     /// Its appearance embedding from a re-identification model, unit length
     /// ([`reid::ReidModel`]; `None`: none was run).
@@ -244,6 +273,7 @@ pub struct Instance {
 }
 
 impl Instance {
+    /// The mask's pixel box.
     pub fn bbox(&self) -> PixelBox {
         self.mask.bbox
     }
@@ -252,8 +282,11 @@ impl Instance {
 /// One decoded frame, packed 8-bit BGR, row-major.
 #[derive(Clone, Copy, Debug)]
 pub struct FrameRef<'a> {
+    /// The frame's index in the video.
     pub index: FrameIdx,
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
     /// The frame, packed BGR, `width` x `height`; empty when only `half_bgr` was decoded (for
     /// a source whose [`MaskSource::half_frames_suffice`]).
@@ -296,6 +329,7 @@ pub struct ClassMap {
 /// What a label stands for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LabelKind {
+    /// A road user of this class.
     RoadUser(RoadUserClass),
     /// A person (a pedestrian, or a rider when on a bicycle or motorcycle).
     Person,
@@ -432,8 +466,11 @@ pub fn merge_riders(labelled: Vec<(LabelKind, Instance)>) -> Vec<Instance> {
 pub struct InstanceFilter {
     /// Region of interest: `true` where road users are looked for (row-major, frame size).
     pub roi: Option<Roi>,
+    /// Smallest mask area, pixels.
     pub min_area_px: u64,
+    /// Largest mask area, pixels.
     pub max_area_px: Option<u64>,
+    /// Smallest score.
     pub min_score: f32,
 }
 
@@ -441,12 +478,15 @@ pub struct InstanceFilter {
 /// at, zero pixels are ignored (parking lots, a billboard with moving pictures, trees in wind).
 #[derive(Clone, Debug)]
 pub struct Roi {
+    /// The frame's width, pixels.
     pub width: u32,
+    /// The frame's height, pixels.
     pub height: u32,
     keep: Vec<bool>,
 }
 
 impl Roi {
+    /// A region from its flags (row-major, `width x height`: `true` where road users are looked for).
     pub fn new(width: u32, height: u32, keep: Vec<bool>) -> Roi {
         assert_eq!(keep.len(), (width * height) as usize);
         Roi {
@@ -467,6 +507,7 @@ impl Roi {
         Ok(Roi::new(w, h, g.pixels().map(|p| p.0[0] > 0).collect()))
     }
 
+    /// Whether pixel (x, y) is looked at (outside the image: no).
     pub fn contains(&self, x: u32, y: u32) -> bool {
         x < self.width && y < self.height && self.keep[(y * self.width + x) as usize]
     }

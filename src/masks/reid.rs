@@ -18,6 +18,7 @@ pub struct ReidOptions {
     /// Per-channel mean and standard deviation (R, G, B) of the crops' values in [0, 1]
     /// (ImageNet's, torchreid's default).
     pub mean: [f32; 3],
+    /// ... standard deviation.
     pub std: [f32; 3],
     /// Use the CUDA execution provider when the runtime has it, else the CPU.
     pub cuda: bool,
@@ -96,6 +97,7 @@ pub struct ReidModel {
 }
 
 impl ReidModel {
+    /// Opens the model at `path`.
     pub fn open(path: &Path, opts: ReidOptions) -> Result<ReidModel, MaskError> {
         let file_err = |m: String| MaskError::File {
             path: path.to_path_buf(),
@@ -197,7 +199,7 @@ impl ReidModel {
             let d = values.len() / n;
             for (k, inst) in chunk.iter_mut().enumerate() {
                 inst.embedding =
-                    crate::tracking::appearance::normalized(values[k * d..(k + 1) * d].to_vec());
+                    crate::domain::normalized_embedding(values[k * d..(k + 1) * d].to_vec());
             }
         }
         Ok(())

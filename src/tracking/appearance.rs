@@ -8,9 +8,9 @@
 //! separates road users a camera sees apart.
 //!
 //! Pure: no model, no I/O. The embeddings are L2-normalised where they are made
-//! ([`normalized`]), so the cosine distance is `1 - a.b`, in [0, 2].
+//! ([`crate::domain::normalized_embedding`]), so the cosine distance is `1 - a.b`, in [0, 2].
 
-use std::sync::Arc;
+use crate::domain::cosine_distance;
 
 /// How the appearance enters the association.
 #[derive(Clone, Debug, PartialEq)]
@@ -36,31 +36,6 @@ impl Default for AppearanceOptions {
             ema_keep: 0.9,
         }
     }
-}
-
-/// `v` scaled to unit length; `None` when it is empty, zero or not finite.
-pub fn normalized(mut v: Vec<f32>) -> Option<Arc<[f32]>> {
-    let n2: f64 = v.iter().map(|x| (*x as f64) * (*x as f64)).sum();
-    if v.is_empty() || !n2.is_finite() || n2 <= 0.0 {
-        return None;
-    }
-    let inv = (1.0 / n2.sqrt()) as f32;
-    for x in &mut v {
-        *x *= inv;
-    }
-    Some(v.into())
-}
-
-/// Cosine distance of two unit vectors, `1 - a.b`; `None` when their lengths differ (two
-/// models' embeddings).
-pub fn cosine_distance(a: &[f32], b: &[f32]) -> Option<f64> {
-    (a.len() == b.len()).then(|| {
-        1.0 - a
-            .iter()
-            .zip(b)
-            .map(|(x, y)| *x as f64 * *y as f64)
-            .sum::<f64>()
-    })
 }
 
 /// A track's appearance: the running average of its detections' embeddings, kept unit length.
@@ -106,6 +81,7 @@ impl Appearance {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::domain::normalized_embedding as normalized;
 
     #[test]
     fn normalised_vectors_have_cosine_distances_of_their_angle() {
