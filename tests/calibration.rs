@@ -2,8 +2,8 @@
 //! calibrations (TUM Traffic, `../shared/fixtures/calib/`).
 
 use nalgebra::{Matrix3, Matrix3x4, Vector3};
+use roadtwin::calibration::file as calib_file;
 use roadtwin::calibration::pipeline::{run, write, PipelineOptions};
-use roadtwin::formats::calib_toml;
 use roadtwin::geometry::resection::decompose_projection;
 use roadtwin::geometry::vanishing::ray_angle_rad;
 use roadtwin::geometry::HPoint2;
@@ -87,7 +87,7 @@ fn gcp_calibration_meets_the_accuracy_targets_on_three_seeds() {
                 let cal = root.join("calib").join(&bundle.config.name);
                 for r in &results {
                     let name = &r.calibration.camera_name;
-                    let back = calib_toml::read(&cal.join(format!("{name}.toml"))).unwrap();
+                    let back = calib_file::read(&cal.join(format!("{name}.toml"))).unwrap();
                     assert!(
                         (back.camera.center_in_world() - r.calibration.camera.center_in_world())
                             .norm()

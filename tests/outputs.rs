@@ -713,21 +713,20 @@ fn run_writes_a_twin_its_consumers_read() {
     // frame and road user.
     let (mut agree, mut total) = (0usize, 0usize);
     for (c, cam) in bundle.config.cameras.iter().enumerate() {
-        let cal = roadtwin::formats::calib_toml::read(
-            &roadtwin::calibration::pipeline::calibration_path(
+        let cal =
+            roadtwin::calibration::file::read(&roadtwin::calibration::pipeline::calibration_path(
                 &out,
                 &bundle.config.name,
                 &cam.name,
-            ),
-        )
-        .unwrap();
+            ))
+            .unwrap();
         let anns =
             roadtwin::formats::coco::read(&bundle.resolve(cam.masks.as_ref().unwrap())).unwrap();
         let clock = (cam.start_s, bundle.camera_fps(cam), run_frames[c]);
-        let rule = roadtwin::eval::twin::ObjectRule::default();
+        let rule = roadtwin::eval::truth::ObjectRule::default();
         let tracker = roadtwin::tracking::TrackerOptions::default();
         let mut lo = Default::default();
-        let by_masks = roadtwin::eval::twin::frames_from_masks(
+        let by_masks = roadtwin::eval::truth::frames_from_masks(
             c, &anns, &cal, &truth, clock, &tracker, &rule, &mut lo,
         );
         let by_boxes = roadtwin::eval::uav::frames_from_projection(
@@ -838,7 +837,7 @@ fn run_writes_a_twin_its_consumers_read() {
         .cameras
         .iter()
         .map(|c| {
-            let cal = roadtwin::formats::calib_toml::read(
+            let cal = roadtwin::calibration::file::read(
                 &roadtwin::calibration::pipeline::calibration_path(&out, &bundle.config.name, &c.name),
             )
             .unwrap();

@@ -21,29 +21,7 @@ use nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3,
 };
 
-/// How the metric scale is given.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Scale {
-    /// BrnoCompSpeed's `scale` (metres per unit of its road-plane frame).
-    Brno(f64),
-    /// Two pixels on the road and their distance in metres.
-    KnownDistance {
-        a_px: Vector2<f64>,
-        b_px: Vector2<f64>,
-        distance_m: f64,
-    },
-}
-
-/// A vanishing-point calibration as given.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct VpCalibration {
-    pub width_px: u32,
-    pub height_px: u32,
-    pub vp1: Vector2<f64>,
-    pub vp2: Vector2<f64>,
-    pub pp: Vector2<f64>,
-    pub scale: Scale,
-}
+pub use crate::formats::brno_json::{Scale, VpCalibration};
 
 fn camera_with_height(
     d1: Vector3<f64>,

@@ -21,9 +21,13 @@
 //! `image_from_ground` maps its `(x, y)` to ideal (undistorted) pixels.
 
 pub mod brno;
+pub mod file;
+mod load;
 pub mod overlay;
 pub mod pipeline;
 pub mod video;
+
+pub use load::{load, LoadError, Loaded, Origin, Policy};
 
 use crate::domain::GcpObservation;
 use crate::geometry::homography::{self, HomographyError};
@@ -35,43 +39,77 @@ use thiserror::Error;
 
 /// Errors of calibration.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum CalibrationError {
+    /// Too few GCP observations in the camera's image for a homography.
     #[error("camera '{camera}': {got} GCP observation(s) in image '{image}'; a ground homography needs at least 4")]
     TooFewGcps {
+        /// The camera's name.
         camera: String,
+        /// The reference image the GCPs were looked up under.
         image: String,
+        /// GCP observations found.
         got: usize,
     },
+    /// The GCPs lie (nearly) on one line on the ground.
     #[error("camera '{camera}': the GCPs are (nearly) collinear on the ground (spread ratio {ratio:.3}, minimum {min}); spread them across the road")]
     Collinear {
+        /// The camera's name.
         camera: String,
+        /// Their spread ratio (smallest over largest principal spread).
         ratio: f64,
+        /// The smallest ratio accepted.
         min: f64,
     },
+    /// The fitted homography's horizon passes between the GCPs.
     #[error("camera '{camera}': the horizon of the fitted homography passes between the GCPs ({} on the far side: {})", .names.len(), .names.join(", "))]
-    HorizonThroughGcps { camera: String, names: Vec<String> },
+    HorizonThroughGcps {
+        /// The camera's name.
+        camera: String,
+        /// The GCPs on the far side of the horizon.
+        names: Vec<String>,
+    },
+    /// The ground homography could not be fitted.
     #[error("camera '{camera}': {source}")]
     Homography {
+        /// The camera's name.
         camera: String,
+        /// Why.
         source: HomographyError,
     },
+    /// The camera's pose could not be resected.
     #[error("camera '{camera}': {source}")]
     Resection {
+        /// The camera's name.
         camera: String,
+        /// Why.
         source: ResectionError,
     },
     #[error(
         "camera '{camera}': pixel ({x:.1}, {y:.1}) of GCP '{name}' cannot be undistorted: {source}"
     )]
+    /// A GCP's pixel could not be undistorted.
     Undistort {
+        /// The camera's name.
         camera: String,
+        /// The GCP's name.
         name: String,
+        /// The pixel's x.
         x: f64,
+        /// The pixel's y.
         y: f64,
+        /// Why.
         source: CameraError,
     },
+    /// Route 2 (vanishing points from the video) failed.
     #[error("camera '{camera}': {message}")]
-    Video { camera: String, message: String },
+    Video {
+        /// The camera's name.
+        camera: String,
+        /// Why.
+        message: String,
+    },
+    /// Inconsistent settings or inputs.
     #[error("{0}")]
     Invalid(String),
 }
@@ -85,8 +123,11 @@ pub enum IntrinsicsSource {
     /// is taken as given (the image centre when unknown) and the lens as distortion-free
     /// (undistorting needs the focal length this would estimate).
     EstimateFocal {
+        /// The image's width, pixels.
         width_px: u32,
+        /// The image's height, pixels.
         height_px: u32,
+        /// The principal point, when known (else the image centre).
         principal_px: Option<Vector2<f64>>,
     },
 }
@@ -116,28 +157,36 @@ impl Default for CalibrationOptions {
 /// One GCP of one camera, with its fit figures.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GcpResidual {
+    /// The GCP's name.
     pub name: String,
     /// Position in the offset world frame.
     pub point_in_world: Point3<f64>,
     /// Observed pixel (as in the file) and its undistorted (ideal) position.
     pub px_observed: Vector2<f64>,
+    /// ... undistorted (ideal) pixel.
     pub px_ideal: Vector2<f64>,
+    /// Whether RANSAC kept it.
     pub inlier: bool,
     /// Ground homography: reprojection error in pixels and ground error in centimetres.
     pub homography_px: f64,
+    /// ... ground error, centimetres.
     pub homography_ground_cm: f64,
     /// Leave-one-out ground error of the homography (fit without this GCP), centimetres.
     pub loo_ground_cm: Option<f64>,
     /// Full camera model: reprojection error (pixels) and ground error (centimetres).
     pub camera_px: f64,
+    /// ... ground error, centimetres.
     pub camera_ground_cm: f64,
 }
 
 /// The three vanishing points and the horizon, homogeneous pixels (ideal image).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct VanishingPoints {
+    /// The traffic direction's vanishing point.
     pub vp1: HPoint2,
+    /// The vanishing point across the traffic, on the road.
     pub vp2: HPoint2,
+    /// The vertical vanishing point.
     pub vp3: HPoint2,
     /// `l = v1 x v2`: every ground direction's vanishing point lies on it.
     pub horizon: HLine2,
@@ -166,12 +215,16 @@ impl VanishingPoints {
 /// The ground plane `z = a x + b y + c` in the offset world frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GroundPlane {
+    /// Slope along x.
     pub a: f64,
+    /// Slope along y.
     pub b: f64,
+    /// Height at the frame's origin, m.
     pub c: f64,
 }
 
 impl GroundPlane {
+    /// The plane's height at ground (x, y), m.
     pub fn z_at(&self, x: f64, y: f64) -> f64 {
         self.a * x + self.b * y + self.c
     }
@@ -230,12 +283,16 @@ impl GroundPlane {
 /// Where the focal length came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FocalSource {
+    /// From an intrinsics file.
     Given,
+    /// Estimated from the ground homography.
     Homography,
+    /// Estimated from two orthogonal vanishing points.
     VanishingPoints,
 }
 
 impl FocalSource {
+    /// The name in the calibration file (`given`, `homography`, `vanishing_points`).
     pub fn name(self) -> &'static str {
         match self {
             FocalSource::Given => "given",
@@ -248,44 +305,35 @@ impl FocalSource {
 /// A camera's calibration in the offset world frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Calibration {
+    /// The camera's name in scene.toml.
     pub camera_name: String,
     /// Subtracted from scene-CRS coordinates to give this frame.
     pub world_offset: Vector3<f64>,
+    /// The camera model: intrinsics and `world_from_camera` in the offset frame.
     pub camera: Camera,
+    /// Where the focal length came from.
     pub focal_source: FocalSource,
     /// Whether the pose came from 3D points that are not coplanar (PnP from a DLT start).
     pub pnp_3d: bool,
+    /// The road's plane in the offset frame.
     pub plane: GroundPlane,
     /// The direct ground homography fit (RANSAC + DLT + LM), ideal pixels from ground x, y.
     pub homography_fit: Matrix3<f64>,
     /// `image_from_ground` of the camera model (`P M`), consistent with `image_from_world`.
     pub image_from_ground: Matrix3<f64>,
+    /// Per GCP, its residuals (empty when read from a file).
     pub gcps: Vec<GcpResidual>,
+    /// The camera's height above the ground plane, m.
     pub camera_height_m: f64,
+    /// The three vanishing points and the horizon (route 1).
     pub vps: VanishingPoints,
     /// Heading (radians, counter-clockwise from +x) of the traffic direction used for v1.
     pub traffic_heading_rad: f64,
+    /// Where the traffic heading came from.
     pub traffic_heading_source: String,
 }
 
-/// Summary figures of a calibration's GCP residuals (the calibration file's `[residuals]` and the
-/// report's `residuals`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ResidualSummary {
-    pub gcp_count: usize,
-    pub inliers: usize,
-    /// Ground homography (RANSAC + DLT + LM): RMS reprojection, pixels.
-    pub homography_rms_px: f64,
-    /// Ground homography: RMS ground error at the GCPs, centimetres.
-    pub homography_ground_rms_cm: f64,
-    /// Leave-one-out ground error, RMS and maximum, centimetres.
-    pub loo_ground_rms_cm: f64,
-    pub loo_ground_max_cm: f64,
-    /// Full camera model: RMS reprojection (pixels) and ground error (centimetres).
-    pub camera_rms_px: f64,
-    pub camera_ground_rms_cm: f64,
-}
+pub use crate::formats::calib_toml::ResidualSummary;
 
 fn rms(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x * x, n + 1));
@@ -302,6 +350,7 @@ impl Calibration {
         self.camera.image_from_world(&Vector3::zeros())
     }
 
+    /// The summary figures of the GCP residuals.
     pub fn summary(&self) -> ResidualSummary {
         let inl = || self.gcps.iter().filter(|g| g.inlier);
         ResidualSummary {
@@ -423,7 +472,9 @@ fn ground_error_cm(h: &Matrix3<f64>, px: &Vector2<f64>, world: &Point3<f64>) -> 
 /// The traffic heading for route 1, with where it came from.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Heading {
+    /// Radians, counter-clockwise from east.
     pub rad: f64,
+    /// Where it came from, in words.
     pub source: String,
 }
 

@@ -7,7 +7,6 @@ use super::{
     calibrate, compare_vps, dominant_heading, overlay, world_offset_of, Calibration,
     CalibrationError, CalibrationOptions, Heading, IntrinsicsSource,
 };
-use crate::formats::calib_toml::{self, CalibToml};
 use crate::formats::{atomic, gcp_list, intrinsics, FormatError};
 use crate::scene::SceneBundle;
 use nalgebra::Vector2;
@@ -15,21 +14,33 @@ use serde_json::json;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
+/// Why a bundle's cameras cannot be calibrated.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum PipelineError {
+    /// A file that cannot be read.
     #[error(transparent)]
     Format(#[from] FormatError),
+    /// The calibration failed.
     #[error(transparent)]
     Calibration(#[from] CalibrationError),
+    /// No camera of that name (the name, then the cameras there are).
     #[error("no camera named '{0}' in the scene (cameras: {1})")]
     NoSuchCamera(String, String),
+    /// The reference image cannot be read.
     #[error("cannot read the reference image {path}: {message}")]
-    Image { path: PathBuf, message: String },
+    Image {
+        /// The image.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
 }
 
 /// Settings of [`run`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct PipelineOptions {
+    /// The calibration from the GCPs.
     pub calibration: CalibrationOptions,
     /// Ignore the focal length of an intrinsics file and estimate it (its principal point is
     /// kept).
@@ -39,6 +50,7 @@ pub struct PipelineOptions {
     pub traffic_heading_rad: Option<f64>,
     /// Route 2 from the video (off: route 1 only, the heading must come from elsewhere).
     pub use_video: bool,
+    /// Route 2 from the video.
     pub video: VideoVpOptions,
 }
 
@@ -56,11 +68,15 @@ impl Default for PipelineOptions {
 
 /// One camera's result.
 pub struct CameraResult {
+    /// The calibration.
     pub calibration: Calibration,
+    /// Route 2's vanishing points, or why there are none (`None`: not run).
     pub video: Option<Result<VideoVps, String>>,
     /// Route 1 vs route 2, degrees, for v1, v2, v3.
     pub vp_agreement_deg: Option<[f64; 3]>,
+    /// The reference image, for the overlay.
     pub reference_rgb: Option<image::RgbImage>,
+    /// The scene's CRS, for the calibration file.
     pub crs: String,
 }
 
@@ -279,7 +295,7 @@ pub fn write(results: &[CameraResult], scene: &str, root: &Path) -> Result<Strin
     for r in results {
         let c = &r.calibration;
         let name = &c.camera_name;
-        let toml = calib_toml::to_string(&CalibToml::from_calibration(c, &r.crs));
+        let toml = super::file::to_string(c, &r.crs);
         atomic::write_bytes(&calibration_path(root, scene, name), toml.as_bytes())?;
         let report = serde_json::to_string_pretty(&report_json(r)).expect("json");
         atomic::write_bytes(&dir.join(format!("{name}.report.json")), report.as_bytes())?;

@@ -37,6 +37,7 @@ pub struct VideoVpOptions {
     pub max_frames: usize,
     /// Line segments are collected on every n-th frame.
     pub segment_every: usize,
+    /// Seed of the RANSAC samples.
     pub seed: u64,
 }
 
@@ -57,21 +58,32 @@ pub struct VideoEvidence {
     /// Straight feature tracks: the line fitted to each, its first and last point, and the
     /// index of the frame in its middle.
     pub tracks: Vec<(LineEvidence, Vector2<f64>, Vector2<f64>, usize)>,
+    /// Line segments on moving road users (LSD on foreground).
     pub moving_segments: Vec<LineEvidence>,
+    /// Line segments of the static scene (lane markings, kerbs).
     pub static_segments: Vec<LineEvidence>,
+    /// Frames read.
     pub frames_read: usize,
+    /// The video's width, pixels.
     pub width_px: u32,
+    /// The video's height, pixels.
     pub height_px: u32,
 }
 
 /// Route 2's result.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VideoVps {
+    /// The three vanishing points and the horizon.
     pub vps: VanishingPoints,
+    /// The focal length the vanishing points give, pixels.
     pub focal_px: f64,
+    /// Straight feature tracks found.
     pub straight_tracks: usize,
+    /// ... of them through v1.
     pub v1_inlier_tracks: usize,
+    /// RMS angle of v1's tracks from it, degrees.
     pub v1_rms_angle_deg: f64,
+    /// Line segments that voted for v2.
     pub segments_used: usize,
     /// Which tracks support v1 (indices into [`VideoEvidence::tracks`]).
     pub v1_inliers: Vec<bool>,

@@ -3,7 +3,6 @@
 use anyhow::Context;
 use roadtwin::calibration::brno::calibrate_from_vps;
 use roadtwin::calibration::pipeline::{run as run_calibration, write, PipelineOptions};
-use roadtwin::formats::calib_toml::{self, CalibToml};
 use roadtwin::formats::{atomic, brno_json};
 use roadtwin::scene::SceneBundle;
 use std::path::PathBuf;
@@ -106,7 +105,7 @@ pub fn run_vps(args: VpArgs) -> anyhow::Result<ExitCode> {
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let text = calib_toml::to_string(&CalibToml::from_calibration(&c, "local"));
+    let text = roadtwin::calibration::file::to_string(&c, "local");
     atomic::write_bytes(&args.out, text.as_bytes())?;
     println!(
         "{name}: focal {:.1} px from vp1 and vp2, camera height {:.3} m; wrote {}",

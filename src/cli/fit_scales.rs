@@ -5,10 +5,10 @@
 use anyhow::{bail, Context};
 use roadtwin::boxes::truth::{fit_scales, measure_bundle, GroundSource, HeadingSource, Truth};
 use roadtwin::boxes::BoxOptions;
-use roadtwin::calibration::pipeline::{calibration_path, run as run_calibration, PipelineOptions};
-use roadtwin::calibration::Calibration;
+use roadtwin::calibration::pipeline::PipelineOptions;
+use roadtwin::calibration::{load, Calibration, Origin, Policy};
+use roadtwin::formats::gt_tracks;
 use roadtwin::formats::scene_toml::{set_box_scales, ScalesEntry};
-use roadtwin::formats::{calib_toml, gt_tracks};
 use roadtwin::scene::SceneBundle;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -43,25 +43,18 @@ fn calibration(
     root: &std::path::Path,
     cam: &str,
 ) -> anyhow::Result<Calibration> {
-    let p = calibration_path(root, &bundle.config.name, cam);
-    if p.exists() {
-        println!("  {cam}: calibration from {}", p.display());
-        return calib_toml::read(&p).with_context(|| format!("reading {}", p.display()));
+    let policy = Policy::SavedOrCalibrated(PipelineOptions {
+        use_video: false,
+        ..Default::default()
+    });
+    let loaded = load(bundle, root, cam, &policy).with_context(|| format!("camera {cam}"))?;
+    match &loaded.origin {
+        Origin::File(p) => println!("  {cam}: calibration from {}", p.display()),
+        Origin::Calibrated => println!(
+            "  {cam}: no calibration file (run `roadtwin calibrate`): calibrated from the GCPs"
+        ),
     }
-    println!(
-        "  {cam}: no {} (run `roadtwin calibrate`): calibrating from the GCPs",
-        p.display()
-    );
-    let r = run_calibration(
-        bundle,
-        Some(cam),
-        &PipelineOptions {
-            use_video: false,
-            ..Default::default()
-        },
-    )
-    .with_context(|| format!("calibrating camera {cam}"))?;
-    Ok(r.into_iter().next().expect("one camera").calibration)
+    Ok(loaded.calibration)
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {

@@ -13,6 +13,7 @@
 
 use super::hota::{hota, Hota};
 use super::mot::{evaluate_kept, remove_ignored, MotFrame, MotObject, MotSummary};
+use super::truth::{frames_from_masks, FrameTruth, LeftOut, ObjectRule};
 use super::{agreement, Agreement};
 use crate::boxes::truth::{size, vertex_error_m, Truth};
 use crate::domain::{RoadUserClass, TrackId};
@@ -20,44 +21,33 @@ use crate::formats::tracks_csv::TrackRow;
 use crate::tracking::kinematics::{second_speeds, velocity, KMH_PER_MPS};
 use std::collections::{BTreeMap, HashMap};
 
-/// One camera frame's truth: which road users it shows, and whether each counts.
-#[derive(Clone, Debug, PartialEq)]
-pub struct FrameTruth {
-    pub camera: usize,
-    pub frame: u32,
-    pub time_s: f64,
-    /// Road users in the frame and whether each is an object (else "ignore").
-    pub shown: Vec<(TrackId, bool)>,
-}
-
-/// Why road users were left out of the objects, counted over camera frames.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
-pub struct LeftOut {
-    pub hidden: usize,
-    pub truncated: usize,
-    pub small: usize,
-    pub out_of_range: usize,
-    /// Present in the scene but not in this camera's frame.
-    pub not_shown: usize,
-}
-
 /// Per class: localization error, cm (Table 4).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Localization {
+    /// The class.
     pub class: RoadUserClass,
+    /// Matches measured.
     pub n: usize,
+    /// Mean error, cm.
     pub mean_cm: f64,
+    /// Largest error, cm.
     pub max_cm: f64,
+    /// Standard deviation, cm.
     pub std_cm: f64,
 }
 
 /// Per class: mean relative dimension errors, % (Table 5).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Dimensions {
+    /// The class.
     pub class: RoadUserClass,
+    /// Road users measured.
     pub n: usize,
+    /// Mean relative length error, %.
     pub length_pct: f64,
+    /// Mean relative width error, %.
     pub width_pct: f64,
+    /// Mean relative height error, %.
     pub height_pct: f64,
 }
 
@@ -67,15 +57,20 @@ pub struct Dimensions {
 /// `false_positives[estimate]` the tracks that matched nothing.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Detection {
+    /// Matches by truth class (rows) and track class (columns), [`RoadUserClass::index`] order.
     pub confusion: [[usize; 6]; 6],
+    /// Objects not matched, by class.
     pub missed: [usize; 6],
+    /// Tracks matching no object, by class.
     pub false_positives: [usize; 6],
     /// Class-agnostic: matches / tracks and matches / objects.
     pub precision: f64,
+    /// Matches over objects.
     pub recall: f64,
     /// Per class (NaN where the class has no estimates / no objects): a match counts for class
     /// c only when both sides say c.
     pub precision_by_class: [f64; 6],
+    /// Recall per class.
     pub recall_by_class: [f64; 6],
 }
 
@@ -83,29 +78,43 @@ pub struct Detection {
 /// frame (ground distance to the camera's centre).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct DistanceBin {
+    /// Start of the bin, m from the camera.
     pub from_m: f64,
+    /// End of the bin, m.
     pub to_m: f64,
+    /// Matches in it.
     pub n: usize,
+    /// Mean localization error, cm.
     pub mean_cm: f64,
+    /// Its standard deviation, cm.
     pub std_cm: f64,
+    /// Largest error, cm.
     pub max_cm: f64,
 }
 
 /// One match of an object and a track in a camera frame (for the plots).
 #[derive(Clone, Debug, PartialEq)]
 pub struct MatchRecord {
+    /// Scene-clock time, s.
     pub time_s: f64,
+    /// The camera's index.
     pub camera: usize,
+    /// The truth's class.
     pub class: RoadUserClass,
+    /// The truth's identity.
     pub truth_id: u64,
+    /// The track's identity.
     pub track_id: u64,
+    /// Localization error, cm.
     pub error_cm: f64,
+    /// Ground distance from the camera, m.
     pub distance_m: f64,
 }
 
 /// Where the truth came from and how it was aligned with the twin.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct TruthInfo {
+    /// The truth file.
     pub file: String,
     /// `roadtwin ground-truth CSV` (the bundle's layout) or `geo-trax table, clock origin ...`.
     pub format: String,
@@ -128,10 +137,13 @@ pub struct TruthInfo {
 /// The time-offset estimate's figures.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct OffsetSearch {
+    /// The window searched, +- s.
     pub window_s: f64,
     /// The offset with the least cost.
     pub best_s: f64,
+    /// Mean capped distance of the truth to the nearest track at no offset, m.
     pub cost_at_zero_m: f64,
+    /// ... at the estimate, m.
     pub cost_at_estimate_m: f64,
     /// Whether `best_s` was applied: only when it brings the truth at least 1 cm and 2 %
     /// closer to the tracks than no offset does (a flat cost says the tracks cannot tell).
@@ -141,7 +153,9 @@ pub struct OffsetSearch {
 /// The static stage's checking points (the paper's Table 3), from `static/georegistration.json`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct CheckPoints {
+    /// The overall relative dimension error, %.
     pub overall_percent: f64,
+    /// Per checking point, its relative error, %.
     pub points: Vec<(String, f64)>,
 }
 
@@ -151,25 +165,36 @@ pub const PAPER_TABLE3_OVERALL_PERCENT: f64 = 0.25;
 /// Everything [`evaluate`] measures.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Accuracy {
+    /// CLEAR MOT and identity metrics.
     pub mot: MotSummary,
+    /// HOTA.
     pub hota: Hota,
+    /// Detection per class.
     pub detection: Detection,
+    /// Localization error per class (Table 4).
     pub localization: Vec<Localization>,
+    /// Relative size errors per class (Table 5).
     pub dimensions: Vec<Dimensions>,
     /// 1-second speeds, km/h.
     pub speed_kmh: Agreement,
     /// Localization error against distance from the camera, 10 m bins.
     pub error_by_distance: Vec<DistanceBin>,
+    /// Road users left out of the objects, and why.
     pub left_out: LeftOut,
+    /// Camera frames judged.
     pub camera_frames: usize,
+    /// The matching distance, m.
     pub max_distance_m: f64,
     /// Each matched road user's most-matched track: `(truth id, track id, frames matched)`.
     pub best_tracks: Vec<(u64, u64, usize)>,
+    /// The truth and its alignment.
     pub truth: TruthInfo,
+    /// The checking points (Table 3), when the static stage had them.
     pub check_points: Option<CheckPoints>,
     /// The frames the tracking metrics were computed on (for cross-checks with other tools).
     #[serde(skip)]
     pub frames: Vec<MotFrame>,
+    /// Every match, for the plots.
     #[serde(skip)]
     pub matches: Vec<MatchRecord>,
 }
@@ -184,6 +209,7 @@ pub const PAPER_TABLE4: [[f64; 3]; 6] = [
     [18.2, 34.3, 5.2],
     [19.8, 32.4, 6.9],
 ];
+/// The paper's Table 5 (relative length, width, height errors, %), by class.
 pub const PAPER_TABLE5: [[f64; 3]; 6] = [
     [6.5, 9.2, 3.9],
     [4.1, 7.7, 3.6],
@@ -245,122 +271,17 @@ fn center(c: &[[f64; 2]; 4]) -> [f64; 2] {
     ]
 }
 
-/// Thresholds of the objects (see the module's description).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ObjectRule {
-    pub min_visible: f64,
-    pub min_area_px: u64,
-}
-
-impl ObjectRule {
-    /// Whether a road user in a camera frame is an object: at least `min_visible` of it
-    /// visible, not truncated, at least `min_area_px`, its position noise (`sigma_m`) within
-    /// `max_sigma_m`; a road user left out is counted in `left_out` under its first failing
-    /// test.
-    pub fn judge(
-        &self,
-        (visible, truncated, area_px): (f64, bool, f64),
-        (sigma_m, max_sigma_m): (f64, f64),
-        left_out: &mut LeftOut,
-    ) -> bool {
-        if visible < self.min_visible {
-            left_out.hidden += 1;
-            false
-        } else if truncated {
-            left_out.truncated += 1;
-            false
-        } else if area_px < self.min_area_px as f64 {
-            left_out.small += 1;
-            false
-        } else if sigma_m > max_sigma_m {
-            left_out.out_of_range += 1;
-            false
-        } else {
-            true
-        }
-    }
-}
-
-impl Default for ObjectRule {
-    fn default() -> Self {
-        ObjectRule {
-            min_visible: 0.5,
-            min_area_px: 200,
-        }
-    }
-}
-
-/// One camera's exact masks (COCO results with the truth's track ids and visible fractions,
-/// as the simulator writes them) as [`FrameTruth`]s: `frame_count` frames at `fps` from
-/// `start_s`, a road user an object when the `rule` holds and its footprint centre's noise
-/// (`tracking::position_covariance` through the calibration) is within the tracker's range.
-#[allow(clippy::too_many_arguments)]
-pub fn frames_from_masks(
-    camera: usize,
-    masks: &[crate::formats::coco::MaskAnnotation],
-    cal: &crate::calibration::Calibration,
-    truth: &Truth,
-    (start_s, fps, frame_count): (f64, f64, u32),
-    tracker: &crate::tracking::TrackerOptions,
-    rule: &ObjectRule,
-    left_out: &mut LeftOut,
-) -> Vec<FrameTruth> {
-    let by_frame = crate::formats::coco::by_frame(masks);
-    let (w, h) = (
-        cal.camera.intrinsics.width_px,
-        cal.camera.intrinsics.height_px,
-    );
-    let off = cal.world_offset;
-    let mut out = Vec::with_capacity(frame_count as usize);
-    for f in 0..frame_count {
-        let t = start_s + f as f64 / fps;
-        let mut shown = Vec::new();
-        for a in by_frame.get(&f).map(Vec::as_slice).unwrap_or(&[]) {
-            let Some(id) = a.track_id else { continue };
-            let Some(s) = truth.at(id, t) else { continue };
-            let area = a
-                .segmentation
-                .to_rle(h, w)
-                .ok()
-                .and_then(|r| crate::masks::CropMask::from_rle(&r))
-                .map_or(0, |m| m.area());
-            let c = s.center_xy();
-            let sigma = crate::tracking::largest_sigma_m(&crate::tracking::position_covariance(
-                &cal.image_from_ground,
-                nalgebra::Vector2::new(c[0] - off.x, c[1] - off.y),
-                tracker.pixel_sigma_px,
-                tracker.min_position_sigma_m,
-            ));
-            let ok = rule.judge(
-                (
-                    a.visible_fraction.unwrap_or(1.0),
-                    a.truncated.unwrap_or(false),
-                    area as f64,
-                ),
-                (sigma, tracker.max_position_sigma_m),
-                left_out,
-            );
-            shown.push((id, ok));
-        }
-        left_out.not_shown += truth
-            .ids()
-            .filter(|id| truth.at(*id, t).is_some() && !shown.iter().any(|s| s.0 == *id))
-            .count();
-        out.push(FrameTruth {
-            camera,
-            frame: f,
-            time_s: t,
-            shown,
-        });
-    }
-    out
-}
-
 /// Why a bundle cannot be evaluated, or a file that failed.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum EvalError {
+    /// A file that cannot be read.
     #[error(transparent)]
     Format(#[from] crate::formats::FormatError),
+    /// A camera's calibration cannot be loaded.
+    #[error(transparent)]
+    Calibration(#[from] crate::calibration::LoadError),
+    /// Something the evaluation needs is missing.
     #[error("{0}")]
     Missing(String),
 }
@@ -371,7 +292,10 @@ pub enum TimeOffset {
     /// Seconds added to the truth's times.
     Fixed(f64),
     /// Estimated within +-`window_s` ([`estimate_time_offset`]).
-    Estimate { window_s: f64 },
+    Estimate {
+        /// The window searched, s.
+        window_s: f64,
+    },
 }
 
 /// What [`evaluate_bundle`] evaluates against, and how.
@@ -383,9 +307,11 @@ pub struct EvalOptions {
     /// For a geo-trax table: the drone's timestamp at scene time 0 (`YYYY-MM-DD HH:MM:SS.fff`)
     /// [default: the table's first timestamp].
     pub clock_origin: Option<String>,
+    /// How the truth's clock is put on the scene's.
     pub time_offset: TimeOffset,
     /// Object-track matching distance, m.
     pub max_distance_m: f64,
+    /// The tracker's settings (its measurement range decides the objects).
     pub tracker: crate::tracking::TrackerOptions,
 }
 
@@ -403,10 +329,13 @@ impl Default for EvalOptions {
 
 /// [`evaluate_bundle`]'s result, with what the plots draw.
 pub struct Evaluation {
+    /// The accuracy table.
     pub accuracy: Accuracy,
     /// The truth on the scene clock (offset applied).
     pub truth: Truth,
+    /// The twin's rows.
     pub rows: Vec<TrackRow>,
+    /// Each camera's position on the ground, scene CRS.
     pub cameras_xy: Vec<[f64; 2]>,
 }
 
@@ -579,9 +508,9 @@ pub fn evaluate_bundle(
     let mut cals = Vec::new();
     let mut cameras_xy = Vec::new();
     for cam in &cfg.cameras {
-        let cal = crate::formats::calib_toml::read(
-            &crate::calibration::pipeline::calibration_path(root, &cfg.name, &cam.name),
-        )?;
+        let cal =
+            crate::calibration::load(bundle, root, &cam.name, &crate::calibration::Policy::Saved)?
+                .calibration;
         let centre = cal.camera.center_in_world().coords + cal.world_offset;
         cameras_xy.push([centre.x, centre.y]);
         cals.push(cal);

@@ -10,10 +10,42 @@
 //! ```
 
 use super::{read_text, FormatError};
-use crate::calibration::brno::{Scale, VpCalibration};
 use nalgebra::Vector2;
 use serde_json::Value;
 use std::path::Path;
+
+/// How the metric scale is given.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Scale {
+    /// BrnoCompSpeed's `scale` (metres per unit of its road-plane frame).
+    Brno(f64),
+    /// Two pixels on the road and their distance in metres.
+    KnownDistance {
+        /// One pixel on the road.
+        a_px: Vector2<f64>,
+        /// Another pixel on the road.
+        b_px: Vector2<f64>,
+        /// Their distance on the road, m.
+        distance_m: f64,
+    },
+}
+
+/// A vanishing-point calibration as given.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VpCalibration {
+    /// The image's width, pixels.
+    pub width_px: u32,
+    /// The image's height, pixels.
+    pub height_px: u32,
+    /// The traffic direction's vanishing point, pixels.
+    pub vp1: Vector2<f64>,
+    /// The vanishing point across the traffic, pixels.
+    pub vp2: Vector2<f64>,
+    /// The principal point, pixels.
+    pub pp: Vector2<f64>,
+    /// The metric scale.
+    pub scale: Scale,
+}
 
 fn pair(v: &Value, key: &str, path: &Path) -> Result<Vector2<f64>, FormatError> {
     let a = v
@@ -97,6 +129,7 @@ pub fn parse(
     })
 }
 
+/// Reads the file (see [`parse`]).
 pub fn read(path: &Path, size: Option<(u32, u32)>) -> Result<VpCalibration, FormatError> {
     parse(&read_text(path)?, path, size)
 }

@@ -33,9 +33,6 @@
 //! ```
 
 use super::{read_text, FormatError};
-use crate::calibration::{Calibration, FocalSource, GroundPlane, ResidualSummary, VanishingPoints};
-use crate::geometry::{Camera, Distortion, HLine2, HPoint2, Intrinsics};
-use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -43,161 +40,87 @@ use std::path::Path;
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct CalibToml {
+    /// The camera's name.
     pub camera: String,
+    /// The scene's CRS.
     #[serde(default)]
     pub crs: String,
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
+    /// Focal length along x, pixels.
     pub fx: f64,
+    /// Focal length along y, pixels.
     pub fy: f64,
+    /// Principal point x, pixels.
     pub cx: f64,
+    /// Principal point y, pixels.
     pub cy: f64,
+    /// OpenCV distortion k1, k2, p1, p2, k3.
     #[serde(default)]
     pub distortion: [f64; 5],
+    /// Whole metres subtracted from scene-CRS coordinates.
     #[serde(default)]
     pub world_offset: [f64; 3],
+    /// 3x4 row-major: ideal pixels from world minus `world_offset`.
     pub image_from_world: Vec<f64>,
+    /// 3x3 row-major: ideal pixels from ground (x, y) of that frame.
     pub image_from_ground: Vec<f64>,
+    /// The road's plane `z = a x + b y + c` in that frame.
     #[serde(default)]
     pub ground_plane: [f64; 3],
+    /// 4x4 row-major pose in that frame.
     pub world_from_camera: Vec<f64>,
+    /// The traffic direction's vanishing point, homogeneous pixels.
     pub vp1: [f64; 3],
+    /// The vanishing point across the traffic.
     pub vp2: [f64; 3],
+    /// The vertical vanishing point.
     pub vp3: [f64; 3],
+    /// The horizon line `a x + b y + c w = 0`.
     pub horizon: [f64; 3],
+    /// The camera's height above the road, m.
     pub camera_height_m: f64,
+    /// The traffic heading, radians counter-clockwise from east.
     #[serde(default)]
     pub traffic_heading_rad: f64,
+    /// Where the heading came from.
     #[serde(default)]
     pub traffic_heading_source: String,
+    /// `given`, `homography` or `vanishing_points`.
     #[serde(default = "default_focal_source")]
     pub focal_source: String,
+    /// The GCP residuals' summary.
     #[serde(default)]
     pub residuals: ResidualSummary,
 }
 
+/// Summary figures of a calibration's GCP residuals (the calibration file's `[residuals]` and the
+/// report's `residuals`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResidualSummary {
+    /// GCP observations.
+    pub gcp_count: usize,
+    /// ... of them inliers.
+    pub inliers: usize,
+    /// Ground homography (RANSAC + DLT + LM): RMS reprojection, pixels.
+    pub homography_rms_px: f64,
+    /// Ground homography: RMS ground error at the GCPs, centimetres.
+    pub homography_ground_rms_cm: f64,
+    /// Leave-one-out ground error, RMS and maximum, centimetres.
+    pub loo_ground_rms_cm: f64,
+    /// ... and largest, centimetres.
+    pub loo_ground_max_cm: f64,
+    /// Full camera model: RMS reprojection (pixels) and ground error (centimetres).
+    pub camera_rms_px: f64,
+    /// ... and ground error, centimetres.
+    pub camera_ground_rms_cm: f64,
+}
+
 fn default_focal_source() -> String {
     "given".into()
-}
-
-fn row_major<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> Vec<f64> {
-    (0..R * C).map(|i| m[(i / C, i % C)]).collect()
-}
-
-impl CalibToml {
-    pub fn from_calibration(c: &Calibration, crs: &str) -> CalibToml {
-        let k = &c.camera.intrinsics;
-        let v = |p: &HPoint2| [p.0.x, p.0.y, p.0.z];
-        CalibToml {
-            camera: c.camera_name.clone(),
-            crs: crs.into(),
-            width: k.width_px,
-            height: k.height_px,
-            fx: k.fx_px,
-            fy: k.fy_px,
-            cx: k.cx_px,
-            cy: k.cy_px,
-            distortion: k.distortion.to_opencv(),
-            world_offset: [c.world_offset.x, c.world_offset.y, c.world_offset.z],
-            image_from_world: row_major(&c.image_from_world()),
-            image_from_ground: row_major(&c.image_from_ground),
-            ground_plane: [c.plane.a, c.plane.b, c.plane.c],
-            world_from_camera: row_major(&c.camera.world_from_camera.to_homogeneous()),
-            vp1: v(&c.vps.vp1),
-            vp2: v(&c.vps.vp2),
-            vp3: v(&c.vps.vp3),
-            horizon: [c.vps.horizon.0.x, c.vps.horizon.0.y, c.vps.horizon.0.z],
-            camera_height_m: c.camera_height_m,
-            traffic_heading_rad: c.traffic_heading_rad,
-            traffic_heading_source: c.traffic_heading_source.clone(),
-            focal_source: c.focal_source.name().into(),
-            residuals: c.summary(),
-        }
-    }
-
-    /// Checks shapes and values and builds the calibration (without per-GCP residuals).
-    pub fn to_calibration(&self, path: &Path) -> Result<Calibration, FormatError> {
-        let bad = |at: &str, msg: String| FormatError::field(path, at, msg);
-        for (key, v, n) in [
-            ("image_from_world", &self.image_from_world, 12),
-            ("image_from_ground", &self.image_from_ground, 9),
-            ("world_from_camera", &self.world_from_camera, 16),
-        ] {
-            if v.len() != n {
-                return Err(bad(
-                    key,
-                    format!("expected {n} numbers (row-major), found {}", v.len()),
-                ));
-            }
-            if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-                return Err(bad(key, format!("{x} is not a finite number")));
-            }
-        }
-        let intrinsics = Intrinsics {
-            width_px: self.width,
-            height_px: self.height,
-            fx_px: self.fx,
-            fy_px: self.fy,
-            cx_px: self.cx,
-            cy_px: self.cy,
-            distortion: Distortion::from_opencv(self.distortion),
-        };
-        intrinsics
-            .validate()
-            .map_err(|e| bad("fx/fy/cx/cy/distortion", e.to_string()))?;
-        let m = Matrix4::from_row_slice(&self.world_from_camera);
-        let r = m.fixed_view::<3, 3>(0, 0).into_owned();
-        if (r.transpose() * r - Matrix3::identity()).norm() > 1e-6 || r.determinant() < 0.0 {
-            return Err(bad(
-                "world_from_camera",
-                "the upper-left 3x3 block is not a rotation".into(),
-            ));
-        }
-        let world_from_camera = Isometry3::from_parts(
-            Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
-            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
-        );
-        let focal_source = match self.focal_source.as_str() {
-            "given" => FocalSource::Given,
-            "homography" => FocalSource::Homography,
-            "vanishing_points" => FocalSource::VanishingPoints,
-            other => {
-                return Err(bad(
-                    "focal_source",
-                    format!("'{other}' is not one of given, homography, vanishing_points"),
-                ))
-            }
-        };
-        let h = Matrix3::from_row_slice(&self.image_from_ground);
-        let p = |a: [f64; 3]| HPoint2(Vector3::from(a));
-        Ok(Calibration {
-            camera_name: self.camera.clone(),
-            world_offset: Vector3::from(self.world_offset),
-            camera: Camera {
-                intrinsics,
-                world_from_camera,
-            },
-            focal_source,
-            pnp_3d: false,
-            plane: GroundPlane {
-                a: self.ground_plane[0],
-                b: self.ground_plane[1],
-                c: self.ground_plane[2],
-            },
-            homography_fit: h,
-            image_from_ground: h,
-            gcps: Vec::new(),
-            camera_height_m: self.camera_height_m,
-            vps: VanishingPoints {
-                vp1: p(self.vp1),
-                vp2: p(self.vp2),
-                vp3: p(self.vp3),
-                horizon: HLine2(Vector3::from(self.horizon)),
-            },
-            traffic_heading_rad: self.traffic_heading_rad,
-            traffic_heading_source: self.traffic_heading_source.clone(),
-        })
-    }
 }
 
 /// The file's text, with a header comment.
@@ -211,64 +134,13 @@ pub fn to_string(t: &CalibToml) -> String {
     )
 }
 
+/// Parses the file's text; errors name `path`.
 pub fn parse(text: &str, path: &Path) -> Result<CalibToml, FormatError> {
     toml::from_str(text)
         .map_err(|e| FormatError::field(path, "toml", e.to_string().trim().replace('\n', " ")))
 }
 
-/// Reads a calibration file into a [`Calibration`].
-pub fn read(path: &Path) -> Result<Calibration, FormatError> {
-    parse(&read_text(path)?, path)?.to_calibration(path)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use nalgebra::{Point3, Vector2};
-
-    #[test]
-    fn round_trips_and_reports_bad_values() -> Result<(), FormatError> {
-        let k = crate::geometry::resection::pinhole(1920, 1080, 1400.0, Vector2::new(959.5, 539.5));
-        let camera = Camera::look_at(
-            k,
-            Point3::new(0.0, 0.0, 6.0),
-            Point3::new(20.0, 3.0, 0.0),
-            0.01,
-        );
-        let v = crate::calibration::brno::calibrate_from_vps(
-            "cam1",
-            &crate::calibration::brno::VpCalibration {
-                width_px: 1920,
-                height_px: 1080,
-                vp1: camera
-                    .vanishing_point(&Vector3::x())
-                    .to_euclidean()
-                    .unwrap(),
-                vp2: camera
-                    .vanishing_point(&Vector3::y())
-                    .to_euclidean()
-                    .unwrap(),
-                pp: Vector2::new(959.5, 539.5),
-                scale: crate::calibration::brno::Scale::Brno(0.05),
-            },
-        )
-        .unwrap();
-        let t = CalibToml::from_calibration(&v, "local");
-        let text = to_string(&t);
-        let p = Path::new("calib/x/cam1.toml");
-        let back = parse(&text, p)?;
-        assert_eq!(back, t);
-        let c = back.to_calibration(p)?;
-        assert!((c.camera.center_in_world() - v.camera.center_in_world()).norm() < 1e-9);
-        let broken = text.replace("image_from_ground = [", "image_from_ground = [1.0, ");
-        let e = parse(&broken, p)?
-            .to_calibration(p)
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("image_from_ground") && e.contains("expected 9"),
-            "{e}"
-        );
-        Ok(())
-    }
+/// Reads and parses the file (its values are checked when it becomes a calibration).
+pub fn read(path: &Path) -> Result<CalibToml, FormatError> {
+    parse(&read_text(path)?, path)
 }

@@ -22,10 +22,15 @@ pub struct RunOptions {
 /// What a run did.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct RunSummary {
+    /// The mask source's name.
     pub source: String,
+    /// Frames processed.
     pub frames: u32,
+    /// Frame width, pixels.
     pub width_px: u32,
+    /// Frame height, pixels.
     pub height_px: u32,
+    /// Instances written.
     pub instances: u64,
     /// Instances that are parts of split blobs.
     pub split_parts: u64,
@@ -147,23 +152,32 @@ pub enum SourceSpec {
     Background(super::background::BackgroundOptions),
     /// A YOLO segmentation model (or a detector, whose boxes become the masks).
     Onnx {
+        /// The ONNX model.
         model: PathBuf,
+        /// Its settings.
         options: super::onnx::YoloOptions,
     },
     /// A detector's classes and boxes with the background model's silhouettes.
     DetectorWithBackground {
+        /// The ONNX detector.
         model: PathBuf,
+        /// Its settings.
         options: super::onnx::YoloOptions,
+        /// The background model's settings.
         background: super::background::BackgroundOptions,
     },
     /// COCO results JSON (absent: the camera's `masks` file in scene.toml).
     Coco {
+        /// The file.
         file: Option<PathBuf>,
+        /// Its categories mapped to the road-user classes.
         classes: super::ClassMap,
     },
     /// PNG instance-id maps (`dir/%06d.png`).
     IdMaps {
+        /// The path, `{camera}` standing for the camera's name.
         pattern: String,
+        /// How the pixel values encode instances.
         encoding: super::files::IdEncoding,
     },
 }
@@ -171,12 +185,14 @@ pub enum SourceSpec {
 /// Settings of [`run_bundle`].
 #[derive(Clone, Debug)]
 pub struct BundleOptions {
+    /// The mask source.
     pub source: SourceSpec,
     /// The filter; its `roi` is replaced per camera when `roi` is given.
     pub filter: InstanceFilter,
     /// Region-of-interest PNG per camera: a path in which `{camera}` stands for the camera's name
     /// (relative paths against the bundle).
     pub roi: Option<String>,
+    /// What each camera's run writes and reports.
     pub run: RunOptions,
     /// Calibration file; absent: `<root>/calib/<scene>/<camera>.toml` when it exists.
     pub calibration: Option<PathBuf>,
@@ -189,9 +205,13 @@ pub struct BundleOptions {
 /// One camera's result.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct CameraMasks {
+    /// The camera's name.
     pub camera: String,
+    /// Its masks file.
     pub masks_path: PathBuf,
+    /// The calibration file used, if any.
     pub calibration: Option<PathBuf>,
+    /// What the run did.
     pub summary: RunSummary,
 }
 
@@ -321,6 +341,23 @@ pub fn open_source(
     })
 }
 
+/// A camera's calibration for `roadtwin masks`: the file given, or the saved one when there
+/// is one (only some mask sources need it).
+fn optional_calibration(
+    bundle: &crate::scene::SceneBundle,
+    root: &Path,
+    camera: &str,
+    given: Option<&PathBuf>,
+) -> Result<Option<crate::calibration::Loaded>, MaskError> {
+    use crate::calibration::{load, LoadError, Policy};
+    let policy = given.map_or(Policy::Saved, |p| Policy::File(p.clone()));
+    match load(bundle, root, camera, &policy) {
+        Ok(l) => Ok(Some(l)),
+        Err(LoadError::Missing { .. }) if given.is_none() => Ok(None),
+        Err(e) => Err(Box::new(e).into()),
+    }
+}
+
 /// `roadtwin masks` on a bundle: every camera (or the one named) through the source, written to
 /// `<root>/masks/<scene>/<camera>.json` and `<camera>.summary.json`.
 pub fn run_bundle(
@@ -352,14 +389,12 @@ pub fn run_bundle(
         let fps = cam
             .fps
             .unwrap_or_else(|| crate::formats::video::stated_or_default_fps(&info));
-        let cal_path = opts.calibration.clone().or_else(|| {
-            let p = crate::calibration::pipeline::calibration_path(root, &cfg.name, &cam.name);
-            p.exists().then_some(p)
+        let loaded = optional_calibration(bundle, root, &cam.name, opts.calibration.as_ref())?;
+        let cal_path = loaded.as_ref().and_then(|l| match &l.origin {
+            crate::calibration::Origin::File(p) => Some(p.clone()),
+            crate::calibration::Origin::Calibrated => None,
         });
-        let cal = match &cal_path {
-            Some(p) => Some(crate::formats::calib_toml::read(p)?),
-            None => None,
-        };
+        let cal = loaded.map(|l| l.calibration);
         let reference = opts
             .seed_from_reference
             .then(|| bundle.resolve(&cam.image))
