@@ -7,7 +7,7 @@
 //!
 //! Evaluated per camera frame (MOTChallenge's multi-camera way: each camera a sequence, one
 //! set of identities), the objects chosen as `roadtwin eval` chooses them
-//! ([`roadtwin::eval::twin::frames_from_masks`] with its default rule): the road users whose
+//! ([`roadtwin::eval::truth::frames_from_masks`] with its default rule): the road users whose
 //! mask in that frame shows at least half of them (the box stage fits whole silhouettes; the
 //! paper measures "mostly visible" road users), not cut by the image's border, 200 px, within
 //! the camera's measurement range (the tracker's `max_position_sigma_m`, about 58 m along the
@@ -41,15 +41,15 @@ mod common;
 use roadtwin::boxes::truth::{heading, Truth};
 use roadtwin::boxes::{BoxOptions, GroundHeight, Scenery};
 use roadtwin::domain::TrackId;
+use roadtwin::dynamic::{detection_of, run, CameraFeed};
 use roadtwin::eval::mot::{evaluate_with_matches, MotFrame, MotObject, MotSummary};
-use roadtwin::eval::twin::{frames_from_masks, LeftOut, ObjectRule};
+use roadtwin::eval::truth::{frames_from_masks, LeftOut, ObjectRule};
 use roadtwin::eval::{agreement, Agreement};
 use roadtwin::formats::coco;
 use roadtwin::masks::files::CocoSource;
 use roadtwin::masks::ClassMap;
 use roadtwin::sim::Preset;
 use roadtwin::tracking::kinematics::{one_second_speeds, Smoothing, Trajectory};
-use roadtwin::tracking::pipeline::{detection_of, run, CameraFeed};
 use roadtwin::tracking::{largest_sigma_m, DetectionQuality, TrackerOptions};
 use std::collections::HashMap;
 
