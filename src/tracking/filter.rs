@@ -15,13 +15,20 @@
 use nalgebra::{Matrix2, Matrix5, SMatrix, Vector2, Vector5};
 use std::f64::consts::PI;
 
+/// The CTRV state: x, y (m), speed (m/s), heading (rad), yaw rate (rad/s).
 pub type State = Vector5<f64>;
+/// The state's covariance.
 pub type Cov = Matrix5<f64>;
 
+/// Index of x in the state.
 pub const X: usize = 0;
+/// Index of y.
 pub const Y: usize = 1;
+/// Index of the speed along the heading.
 pub const V: usize = 2;
+/// Index of the heading.
 pub const PSI: usize = 3;
+/// Index of the yaw rate.
 pub const OMEGA: usize = 4;
 
 /// Wraps an angle to (-pi, pi].
@@ -58,22 +65,28 @@ pub struct MotionNoise {
 /// The filter's estimate.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Estimate {
+    /// The state.
     pub x: State,
+    /// Its covariance.
     pub p: Cov,
 }
 
 /// One prediction: the predicted estimate and the transition's Jacobian (for the smoother).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Prediction {
+    /// The predicted estimate.
     pub estimate: Estimate,
+    /// The transition's Jacobian.
     pub f: Cov,
 }
 
 impl Estimate {
+    /// The position (x, y), m.
     pub fn position(&self) -> Vector2<f64> {
         Vector2::new(self.x[X], self.x[Y])
     }
 
+    /// The position's covariance, m^2.
     pub fn position_cov(&self) -> Matrix2<f64> {
         self.p.fixed_view::<2, 2>(0, 0).into_owned()
     }
@@ -224,7 +237,9 @@ pub fn transition(x: &State, dt: f64) -> (State, Cov) {
 /// step, and the prediction into this step from the previous one (`None` at the first step).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FilteredStep {
+    /// The estimate after this step.
     pub filtered: Estimate,
+    /// The prediction into this step (`None` at the first).
     pub predicted: Option<Prediction>,
 }
 
@@ -232,8 +247,11 @@ pub struct FilteredStep {
 /// covariance, and its heading with the heading's standard deviation (taken modulo pi).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Measurement {
+    /// The footprint centre, m.
     pub position: Vector2<f64>,
+    /// Its covariance, m^2.
     pub position_cov: Matrix2<f64>,
+    /// The heading (rad, modulo pi) and its standard deviation, when measured.
     pub heading: Option<(f64, f64)>,
     /// The road user's motion as its recent measurements show it, when it contradicts the
     /// state's: the kinematics restart from it ([`Estimate::restart_motion`]).
@@ -245,9 +263,13 @@ pub struct Measurement {
 /// deviation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Motion {
+    /// Direction of motion, rad counter-clockwise from x.
     pub direction_rad: f64,
+    /// Its standard deviation, rad.
     pub direction_sigma_rad: f64,
+    /// Speed, m/s.
     pub speed_mps: f64,
+    /// Its standard deviation, m/s.
     pub speed_sigma_mps: f64,
 }
 
@@ -336,8 +358,11 @@ pub fn innovation_log_likelihood(d: &Vector2<f64>, s: &Matrix2<f64>) -> Option<f
 /// detection that updated it (`None`: the prediction bridged a gap).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepInput {
+    /// The step's time, s.
     pub time_s: f64,
+    /// The process noise of the prediction into it.
     pub noise: MotionNoise,
+    /// The detection that updated it (`None`: the prediction bridged a gap).
     pub measurement: Option<Measurement>,
 }
 

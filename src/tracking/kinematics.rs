@@ -22,16 +22,23 @@ pub enum Smoothing {
 /// One road user at one camera frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrackPoint {
+    /// Scene-clock time, s.
     pub time_s: f64,
+    /// The camera whose frame gave the point.
     pub camera: usize,
+    /// That camera's frame.
     pub frame: u32,
     /// Footprint centre, world x, y.
     pub center_xy: Vector2<f64>,
+    /// Height of the ground under the road user, m.
     pub z: f64,
     /// Direction of travel (the box's length axis when standing), rad counter-clockwise from x.
     pub heading_rad: f64,
+    /// Speed, m/s (a magnitude).
     pub speed_mps: f64,
+    /// Acceleration along the direction of travel, m/s^2.
     pub accel_mps2: f64,
+    /// Yaw rate, rad/s.
     pub yaw_rate_rad_s: f64,
     /// No detection here: the motion model bridged a gap.
     pub interpolated: bool,
@@ -52,12 +59,15 @@ impl TrackPoint {
 /// A road user's whole trajectory.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Trajectory {
+    /// The track's identity.
     pub id: TrackId,
+    /// The track's class (its vote).
     pub class: RoadUserClass,
     /// Length, width, height, m.
     pub size_m: [f64; 3],
     /// Cameras that measured it, by index, in order of first measurement.
     pub cameras: Vec<usize>,
+    /// One point per camera frame the track was in.
     pub points: Vec<TrackPoint>,
 }
 
@@ -337,6 +347,7 @@ fn slope(t: &[f64], y: &[f64], k: usize, half_s: f64, smoothing: Smoothing) -> f
 pub struct SecondSample {
     /// The second `[start_s, start_s + 1)` on the scene clock (whole seconds).
     pub start_s: f64,
+    /// Mean speed over the second, m/s.
     pub speed_mps: f64,
     /// Steps averaged.
     pub count: usize,

@@ -12,12 +12,15 @@
 use super::filter::innovation_log_likelihood;
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
+/// The constant-acceleration state: position, velocity, acceleration in x and y.
 pub type CaState = SVector<f64, 6>;
+/// Its covariance.
 pub type CaCov = SMatrix<f64, 6, 6>;
 
 /// One step's input.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CaStep {
+    /// The step's time, s.
     pub time_s: f64,
     /// Footprint centre and its covariance, when measured.
     pub position: Option<(Vector2<f64>, Matrix2<f64>)>,
@@ -27,12 +30,15 @@ pub struct CaStep {
     pub along: Vector2<f64>,
     /// Jerk spectral densities along and across `along`, m^2/s^5.
     pub q_along: f64,
+    /// ... and across it.
     pub q_across: f64,
 }
 
 /// Filtered and smoothed estimates, and the position innovations' log-likelihood.
 pub struct CaSmoothed {
+    /// Per step, the smoothed state and covariance.
     pub states: Vec<(CaState, CaCov)>,
+    /// Log-likelihood of the position innovations of the forward filter.
     pub log_likelihood: f64,
 }
 

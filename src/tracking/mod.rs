@@ -66,17 +66,20 @@
 //! rectified 3D box does not.
 
 pub mod appearance;
+mod association;
 pub mod filter;
 pub mod kinematics;
+mod lifecycle;
 pub mod linear;
-pub mod pipeline;
+mod noise;
+
+pub use association::KIND_GATE_MIN_VOTES;
+pub use noise::{hidden_contact_covariance, largest_sigma_m, position_covariance};
 
 use crate::domain::{RoadUserClass, TrackId};
-use crate::geometry::assignment::{self, CostMatrix};
 use crate::geometry::polygon::convex_iou;
-use filter::{Cov, Estimate, FilteredStep, Measurement, Motion, MotionNoise, Prediction, State};
-use nalgebra::{Matrix2, Matrix3, Vector2, Vector3, Vector5};
-use std::f64::consts::PI;
+use filter::{Estimate, FilteredStep, Measurement, Motion, MotionNoise, Prediction};
+use nalgebra::{Matrix2, Vector2};
 
 /// One road user detected in one camera frame, on the ground in world (scene CRS) coordinates.
 #[derive(Clone, Debug, PartialEq)]
@@ -92,6 +95,7 @@ pub struct Detection {
     pub heading_rad: Option<f64>,
     /// Length, width, height, m.
     pub size_m: [f64; 3],
+    /// The detection's class.
     pub class: RoadUserClass,
     /// Weight of the class in the track's vote: 1 for a class from the mask source, less for
     /// a class from the box's size.
@@ -140,6 +144,7 @@ impl DetectionQuality {
 /// Noise and lifecycle settings of one kind of road user.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ClassSettings {
+    /// Process noise of the motion model.
     pub motion: MotionNoise,
     /// Heading measurement standard deviation, rad (`None`: headings not used).
     pub heading_sigma_rad: Option<f64>,
@@ -160,6 +165,7 @@ pub struct TrackerOptions {
     /// last measurement) + 3 sigma` (the detection's own noise) from a track's prediction is
     /// never its own, whatever the track's covariance.
     pub max_jump_m: f64,
+    /// ... its growth per second since that measurement, m/s.
     pub max_jump_growth_mps: f64,
     /// A detection overlapping a live track's predicted footprint by more than this IoU does
     /// not start a track.
@@ -169,7 +175,9 @@ pub struct TrackerOptions {
     /// row are one road user: the younger is merged into the older (see the module comment
     /// for when they are not).
     pub merge_min_distance_m: f64,
+    /// ... the speed difference allowed, m/s.
     pub merge_max_speed_diff_mps: f64,
+    /// ... the steps in a row.
     pub merge_steps: u32,
     /// Weight of `1 - IoU` in the association cost (the distance term has weight 1).
     pub iou_weight: f64,
@@ -212,8 +220,11 @@ pub struct TrackerOptions {
     pub uncertain_noise_factor: f64,
     /// Measurement noise multiplier of low-confidence detections (truncated, poorly fitted).
     pub low_confidence_noise_factor: f64,
+    /// Settings of cars, buses and trucks.
     pub vehicle: ClassSettings,
+    /// Settings of bicyclists and motorcyclists.
     pub two_wheeler: ClassSettings,
+    /// Settings of pedestrians.
     pub pedestrian: ClassSettings,
     /// The appearance term of the association ([`appearance`]): `None` (the default), or how
     /// the embeddings of detections that carry one gate and weigh their pairs.
@@ -277,6 +288,7 @@ impl Default for TrackerOptions {
 }
 
 impl TrackerOptions {
+    /// The settings of a class's kind.
     pub fn settings(&self, class: RoadUserClass) -> &ClassSettings {
         match class {
             RoadUserClass::Pedestrian => &self.pedestrian,
@@ -286,101 +298,6 @@ impl TrackerOptions {
     }
 }
 
-/// The covariance (m^2) of a ground point's position measured in an image through the ground
-/// homography `image_from_ground` (ideal pixels from calibration-frame ground x, y) with
-/// isotropic pixel noise `sigma_px`: `J^-1 (sigma^2 I) J^-T` with `J` the homography's Jacobian
-/// at the point, plus a floor `min_sigma_m^2 I`.
-pub fn position_covariance(
-    image_from_ground: &Matrix3<f64>,
-    ground_xy: Vector2<f64>,
-    sigma_px: f64,
-    min_sigma_m: f64,
-) -> Matrix2<f64> {
-    let h = image_from_ground;
-    let p = h * Vector3::new(ground_xy.x, ground_xy.y, 1.0);
-    let floor = Matrix2::identity() * min_sigma_m * min_sigma_m;
-    if p.z.abs() < 1e-12 {
-        return floor * 1e6;
-    }
-    let (u, v) = (p.x / p.z, p.y / p.z);
-    // d(u)/d(x, y) = (h0j - u h2j) / w.
-    let j = Matrix2::new(
-        (h[(0, 0)] - u * h[(2, 0)]) / p.z,
-        (h[(0, 1)] - u * h[(2, 1)]) / p.z,
-        (h[(1, 0)] - v * h[(2, 0)]) / p.z,
-        (h[(1, 1)] - v * h[(2, 1)]) / p.z,
-    );
-    match j.try_inverse() {
-        Some(ji) => ji * ji.transpose() * sigma_px * sigma_px + floor,
-        None => floor * 1e6,
-    }
-}
-
-/// The covariance (m^2) that a box whose ground contact is hidden (its silhouette's bottom
-/// cut by a nearer road user or the image border) adds along the camera's view: its range then
-/// comes from its apparent size against the class's size prior, so it is uncertain by the
-/// range times the prior's relative spread, of the best known of length and width
-/// (`sigma / mean`) and of the height seen from above (`sigma_h / (camera height - h)`: the
-/// roof's image row at a height one sigma off). From a camera 5.5 m up, a bus 40 m away
-/// (width 2.55 +- 0.1 m) is 1.6 m uncertain along the view, a car (height 1.5 +- 0.2 m) 2.0 m,
-/// a pedestrian (breadth 0.55 +- 0.1 m) 7.3 m. (The tracking test's stopped bus, its bottom
-/// hidden, was boxed 2.5 m nearer than it stood.) `ray_xy` points from the camera to the box
-/// on the ground.
-pub fn hidden_contact_covariance(
-    ray_xy: Vector2<f64>,
-    camera_height_m: f64,
-    size_m: [f64; 3],
-    prior: &crate::geometry::box3d::SizePrior,
-) -> Matrix2<f64> {
-    let range = ray_xy.norm();
-    if range < 1e-9 {
-        return Matrix2::zeros();
-    }
-    let mut rel = f64::INFINITY;
-    for k in 0..2 {
-        if prior.mean_m[k] > 0.0 {
-            rel = rel.min(prior.sigma_m[k] / prior.mean_m[k]);
-        }
-    }
-    let above = camera_height_m - size_m[2];
-    if above > 0.5 {
-        rel = rel.min(prior.sigma_m[2] / above);
-    }
-    let sigma = (range * rel).min(50.0);
-    let u = ray_xy / range;
-    u * u.transpose() * sigma * sigma
-}
-
-/// A track's class is settled for [`kinds_differ`] once it has this many votes (a mask
-/// source's detection is one vote).
-pub const KIND_GATE_MIN_VOTES: f64 = 3.0;
-
-/// Whether a detection is of the other kind than a track, pedestrian against car, bus or
-/// truck, where both classes are evidence: the detection's from the mask source (a
-/// segmentation model tells a person from a car; a class from the box's size does not) and the
-/// track's settled ([`KIND_GATE_MIN_VOTES`]). Such a pair is never associated. (The tracking
-/// test's car, hidden for a few frames while it passed a pedestrian on the crossing, took the
-/// pedestrian's detections against the class cost and left with a speed 10 km/h off.)
-/// Two-wheelers are of neither kind: a rider whose vehicle is hidden is a person to a
-/// segmentation model.
-/// `track_class` is the track's [`Track::class`], `settled` whether it has
-/// [`KIND_GATE_MIN_VOTES`].
-fn kinds_differ(det: &Detection, track_class: RoadUserClass, settled: bool) -> bool {
-    use RoadUserClass::*;
-    let vehicle = |c: RoadUserClass| matches!(c, Car | Bus | Truck);
-    let tc = track_class;
-    det.class_weight >= 1.0
-        && settled
-        && ((det.class == Pedestrian && vehicle(tc)) || (vehicle(det.class) && tc == Pedestrian))
-}
-
-/// The standard deviation along the major axis of a 2D covariance.
-pub fn largest_sigma_m(cov: &Matrix2<f64>) -> f64 {
-    let (a, b, c) = (cov[(0, 0)], cov[(0, 1)], cov[(1, 1)]);
-    let l = (a + c) / 2.0 + (((a - c) / 2.0).powi(2) + b * b).sqrt();
-    l.max(0.0).sqrt()
-}
-
 /// How many of a track's latest sizes its median is taken over (a bounded cost per detection
 /// however long the track).
 pub const SIZE_SAMPLES: usize = 61;
@@ -388,15 +305,20 @@ pub const SIZE_SAMPLES: usize = 61;
 /// Lifecycle state of a track.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TrackState {
+    /// Started, not yet confirmed (no identity).
     Tentative,
+    /// Confirmed: it has an identity and is reported.
     Confirmed,
 }
 
 /// One step of a track's history: at one camera frame, measured or predicted.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrackStep {
+    /// Scene-clock time, s.
     pub time_s: f64,
+    /// The camera whose frame this is.
     pub camera: usize,
+    /// That camera's frame.
     pub frame: u32,
     /// The filter's estimate after this step and the prediction into it.
     pub filtered: FilteredStep,
@@ -423,10 +345,15 @@ struct SizeSample {
 pub struct Track {
     /// Given at confirmation; `None` while tentative.
     pub id: Option<TrackId>,
+    /// Tentative or confirmed.
     pub state: TrackState,
+    /// The filter's current estimate.
     pub estimate: Estimate,
+    /// Time of the estimate, s.
     pub last_time_s: f64,
+    /// Time of the last measurement, s.
     pub last_measured_s: f64,
+    /// Measurements so far.
     pub hits: u32,
     misses: u32,
     class_votes: [f64; 6],
@@ -437,7 +364,9 @@ pub struct Track {
     /// The running average of its detections' embeddings ([`appearance`]; empty when none
     /// carried one).
     pub appearance: appearance::Appearance,
+    /// Height of the ground under it at the last measurement, m.
     pub z: f64,
+    /// Its history, one step per camera frame it was in.
     pub steps: Vec<TrackStep>,
     /// Cameras that measured the track, by index.
     pub cameras: Vec<usize>,
@@ -516,22 +445,17 @@ impl Track {
 /// its least certain dimension: a vehicle seen from behind (or ahead) shows its length only as
 /// the thin strip of its top face, and a box fitted short moves its centre back along the view
 /// by half of what it lost, while its near end (the face whose ground contact the image shows)
-/// stays put. (On highway seed 2 a truck driving away from the second camera, whole in every
-/// frame, was boxed 8.6 m long shrinking to 6.2 m over a second, its centre 0.6 m then 1.7 m
-/// short of the truth, and its track's speed read 2.7 km/h low.) A whole view of a road user
-/// with a length axis that is shorter than its track's length (the median of the track's whole
-/// views) is re-centred on its near end: the centre moves along the box's axis, away from the
-/// camera, by half the missing length, weighted by how far the axis points along the view
-/// (|cos| of the angle between the axis and the view on the ground: seen broadside a road user
-/// shows its length, and neither end is the near one).
+/// stays put. A whole view of a road user with a length axis that is shorter than its track's
+/// length (the median of the track's whole views) is re-centred on its near end: the centre
+/// moves along the box's axis, away from the camera, by half the missing length, weighted by
+/// how far the axis points along the view (|cos| of the angle between the axis and the view on
+/// the ground: seen broadside a road user shows its length, and neither end is the near one).
 ///
-/// Only shorter boxes, and by at most [`ANCHOR_MAX_MISSING`] of the length: end-on the top
-/// face's strip is what gets lost (re-centring longer boxes too, towards the camera, gave
-/// 0.66 km/h against 0.62 on the tracking test's seeds 1-3). Only tracks whose whole views
-/// agree on their length ([`whole_lengths_agree`]). A partial view keeps its centre (its near
-/// end may be the hidden one: re-centring those towards the end nearer the prediction made
-/// highway seed 2's speeds 1.15 km/h against 1.01), as does a box turned away from the
-/// track's heading or one of a track with too few whole views.
+/// Only shorter boxes (end-on the top face's strip is what gets lost), by at most
+/// [`ANCHOR_MAX_MISSING`] of the length, of tracks whose whole views agree on their length
+/// ([`whole_lengths_agree`]). A partial view keeps its centre (its near end may be the hidden
+/// one), as does a box turned away from the track's heading or one of a track with too few
+/// whole views.
 fn anchored_center(track: &Track, det: &Detection) -> Vector2<f64> {
     let (Some(h), Some(view)) = (det.heading_rad, det.view_xy) else {
         return det.center_xy;
@@ -562,13 +486,8 @@ fn anchored_center(track: &Track, det: &Detection) -> Vector2<f64> {
 /// track's length. With the background model's masks a "whole" silhouette may be a blob of two
 /// road users one frame and a fragment the next, and such a track has no length to re-centre
 /// boxes on. Each camera against itself: two cameras foreshorten a road user differently, each
-/// steadily (highway seed 2's truck, 6.54 m long, was boxed 6.1-6.4 m by the camera behind it
-/// and 6.8 m by the one ahead), and a track seen by both would otherwise never count as
-/// measured (pooled, that truck's cut views took the class's prior and its speed read
-/// 4.3 km/h slow in its last second; the tracking test's speeds were 0.506 km/h on seeds 1-3
-/// against 0.476 now, and 0.601 against 0.605 on seeds 4-6). A camera with under
-/// [`ANCHOR_MIN_CAMERA_VIEWS`] whole views deviates from the track's length: the median of
-/// one view is that view (the same figures to the digit as against its own median).
+/// steadily, and a track seen by both would otherwise never count as measured. A camera with
+/// under [`ANCHOR_MIN_CAMERA_VIEWS`] whole views deviates from the track's length.
 fn whole_lengths_agree(track: &Track) -> bool {
     let length_m = track.size_m()[0];
     let mut dev: Vec<f64> = Vec::with_capacity(track.sizes.len());
@@ -603,15 +522,9 @@ const ANCHOR_MIN_CAMERA_VIEWS: usize = 3;
 /// lacked 28 %).
 const ANCHOR_MAX_MISSING: f64 = 0.35;
 /// How far a track's whole views may disagree on its length ([`whole_lengths_agree`]), as a
-/// fraction of it. On the end-to-end test's scene (background model) 0.03 let tracks of merged
-/// blobs re-centre their boxes and took MOTA from 54.0 % to 46.1 %, 0.02 left it at 54.7 %.
-/// It is not a bound the exact masks' boxes keep: counted on the tracking test's seeds 1-3 (a
-/// temporary counter, not kept), of 3867 whole views with a heading 366 came from tracks with
-/// under [`ANCHOR_MIN_WHOLE_VIEWS`] whole views, 16 were turned away from the track, 2051 were
-/// not shorter than it, none lacked more than [`ANCHOR_MAX_MISSING`], 672 were left out by this
-/// guard and 762 re-centred: of the short boxes it leaves out about half on the highways and a
-/// quarter at the intersections, at no cost in speeds there (without the guard the speeds'
-/// RMSE was the same 0.62 km/h); seeds 4-6 alike (779 left out, 781 re-centred).
+/// fraction of it: 0.03 let tracks of the background model's merged blobs re-centre their boxes
+/// (the end-to-end test's MOTA 54.0 -> 46.1 %, 54.7 % at 0.02), at no cost in the exact masks'
+/// speeds.
 const ANCHOR_MAX_LENGTH_SPREAD: f64 = 0.02;
 /// A box turned further than this from its track's heading keeps its centre.
 const ANCHOR_MAX_TURN_RAD: f64 = 0.35;
@@ -677,20 +590,13 @@ const MOTION_MAX_DIRECTION_SIGMA_RAD: f64 = 0.2;
 /// motion's direction instead of its own heading; a tentative track whose state moves in a
 /// direction turned as far from it restarts from the motion ([`Estimate::restart_motion`],
 /// replayed by the offline smoother's filter). The box stage's heading, unless searched or
-/// given by the track, is the traffic direction's vanishing point: a road user crossing the
-/// traffic (held-out intersection seed 4: a motorcyclist braking across the road, boxed 40
-/// degrees off its motion in every frame) had its filter's heading pinned there, its speed
-/// along that heading could not follow it, its prediction fell a metre behind within six
-/// frames, and its track broke five times. The restart only for tentative tracks, the motion
-/// only from whole views, significant ([`MOTION_MIN_SPEED_SIGMAS`],
-/// [`MOTION_MAX_DIRECTION_SIGMA_RAD`]) and contradicting the box's heading: a first version
-/// without these conditions restarted any track whose state's direction the motion contradicted
-/// and gave held-out highway seed 4 138 more false positives (MOTA 95.3 % against 96.9 % over
-/// seeds 4-6); for tentative tracks only, a far pedestrian restarted at 10 m/s on two boxes'
-/// noise (highway seed 6's speeds 1.50 km/h against 0.62). Replacing only
-/// tentative tracks' headings gave the same figures but 0.558 km/h on seeds 1-3 against 0.564;
-/// kept for every track, so that a track whose boxes stay turned (the box stage's hint
-/// rejected) does not break once confirmed (`boxes_at_a_wrong_heading_do_not_pin_the_track`).
+/// given by the track, is the traffic direction's: a road user crossing the traffic would have
+/// its filter's heading pinned there, its prediction falling behind and its track breaking.
+/// The restart only for tentative tracks, the motion only from whole views, significant
+/// ([`MOTION_MIN_SPEED_SIGMAS`], [`MOTION_MAX_DIRECTION_SIGMA_RAD`]) and contradicting the box's
+/// heading (without these conditions, held-out highway seed 4 had 138 more false positives);
+/// the heading for every track, so that a track whose boxes stay turned does not break once
+/// confirmed (`boxes_at_a_wrong_heading_do_not_pin_the_track`).
 const MOTION_MAX_DISAGREEMENT_RAD: f64 = 0.5;
 
 /// Two pedestrian tracks measured in the same camera frame are one pedestrian only when their
@@ -723,6 +629,7 @@ pub fn footprint(center: Vector2<f64>, heading_rad: f64, size_m: [f64; 3]) -> [V
 /// Which detection went to which track in one step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Assignment {
+    /// The detection's instance in its frame.
     pub instance: usize,
     /// The track's identity, `None` while it is tentative.
     pub track: Option<TrackId>,
@@ -731,6 +638,7 @@ pub struct Assignment {
 /// The multi-camera tracker.
 #[derive(Clone)]
 pub struct Tracker {
+    /// The tracker's settings.
     pub options: TrackerOptions,
     live: Vec<Track>,
     finished: Vec<Track>,
@@ -740,6 +648,7 @@ pub struct Tracker {
 }
 
 impl Tracker {
+    /// An empty tracker.
     pub fn new(options: TrackerOptions) -> Tracker {
         Tracker {
             options,
@@ -767,11 +676,15 @@ impl Tracker {
         detections: &[Detection],
         sees: &dyn Fn(Vector2<f64>) -> bool,
     ) -> Vec<Assignment> {
-        let opts = self.options.clone();
+        let at = lifecycle::At {
+            camera,
+            frame,
+            time_s,
+        };
         let noises: Vec<MotionNoise> = self
             .live
             .iter()
-            .map(|t| opts.settings(t.class()).motion)
+            .map(|t| self.options.settings(t.class()).motion)
             .collect();
         let preds: Vec<Prediction> = self
             .live
@@ -785,145 +698,61 @@ impl Tracker {
             .zip(&preds)
             .map(|(t, p)| t.footprint(&p.estimate))
             .collect();
-
-        let mut track_det: Vec<Option<usize>> = vec![None; self.live.len()];
-        // Beyond the camera's measurement range a detection is left out altogether.
-        let mut det_taken: Vec<bool> = detections
-            .iter()
-            .map(|d| largest_sigma_m(&d.position_cov) > opts.max_position_sigma_m)
-            .collect();
-        // Confident detections start tracks and match lost ones. Partly hidden or truncated
-        // ones beyond `max_partial_sigma_m` are not: there their boxes are metres off as
-        // often as not, so they only update recent confirmed tracks (as a poor fit does).
         let confident: Vec<bool> = detections
             .iter()
-            .map(|d| {
-                d.quality.confident()
-                    && (d.quality == DetectionQuality::Clean
-                        || largest_sigma_m(&d.position_cov) <= opts.max_partial_sigma_m)
-            })
+            .map(|d| association::is_confident(d, &self.options))
             .collect();
-        let recent: Vec<bool> = self
-            .live
-            .iter()
-            .map(|t| time_s - t.last_measured_s <= opts.recent_s)
-            .collect();
-        // The cascade: confident detections to recently measured tracks, then to tracks lost
-        // for a while (their gates are wide: they must not take a detection a recent track
-        // explains), then the low-confidence detections to recent confirmed tracks only.
-        // (confident detections?, recent tracks?, confirmed tracks only?, gate)
-        let passes = [
-            (true, true, false, opts.gate_chi2),
-            (true, false, true, opts.gate_chi2),
-            (false, true, true, opts.low_confidence_gate_chi2),
-        ];
-        for (want_confident, want_recent, confirmed_only, gate) in passes {
-            let track_ok = |t: usize| {
-                let tr = &self.live[t];
-                recent[t] == want_recent
-                    && (!confirmed_only || tr.state == TrackState::Confirmed || tr.far_start)
-            };
-            let dets: Vec<usize> = (0..detections.len())
-                .filter(|&d| !det_taken[d] && confident[d] == want_confident)
-                .collect();
-            let tracks: Vec<usize> = (0..self.live.len())
-                .filter(|&t| track_det[t].is_none() && track_ok(t))
-                .collect();
-            if dets.is_empty() || tracks.is_empty() {
-                continue;
-            }
-            let mut m = CostMatrix::forbidden(tracks.len(), dets.len());
-            // Each detection's gate noise and the widening of the distance cap by its own
-            // noise (far away a footprint is metres uncertain along the viewing ray), and the
-            // detections by x, so that each track looks only at those within the widest reach
-            // any of them allows (the same pairs as looking at all: 200 x 200 pairs a frame
-            // were most of the tracker's time).
-            let noise: Vec<(Matrix2<f64>, f64)> = dets
-                .iter()
-                .map(|&d| {
-                    let det = &detections[d];
-                    let r0 = &det.position_cov;
-                    (
-                        self.gate_noise_of(det),
-                        3.0 * (r0[(0, 0)] + r0[(1, 1)]).sqrt(),
-                    )
-                })
-                .collect();
-            let (most_r, most_widen) = noise.iter().fold((0.0f64, 0.0f64), |(a, b), (r, w)| {
-                (a.max(r[(0, 0)] + r[(1, 1)]), b.max(*w))
-            });
-            let mut by_x: Vec<(f64, usize)> = dets
-                .iter()
-                .enumerate()
-                .map(|(di, &d)| (detections[d].center_xy.x, di))
-                .collect();
-            by_x.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-            for (ti, &t) in tracks.iter().enumerate() {
-                let track_class = self.live[t].class();
-                let settled = self.live[t].class_votes[track_class.index()] >= KIND_GATE_MIN_VOTES;
-                let pred = &preds[t].estimate;
-                let (px, py) = (pred.x[0], pred.x[1]);
-                let pc = pred.position_cov();
-                let since = time_s - self.live[t].last_measured_s;
-                let cap = opts.max_jump_m + opts.max_jump_growth_mps * since;
-                let reach_most = (gate * (pc[(0, 0)] + pc[(1, 1)] + most_r))
-                    .sqrt()
-                    .min(cap + most_widen);
-                let first = by_x.partition_point(|&(x, _)| x < px - reach_most);
-                for &(x, di) in &by_x[first..] {
-                    if x > px + reach_most {
-                        break;
-                    }
-                    let det = &detections[dets[di]];
-                    let (r, widen) = noise[di];
-                    // Cheap pre-gate: the gate's extent, and the distance cap.
-                    let cap_d = cap + widen;
-                    let reach2 = (gate * (pc[(0, 0)] + pc[(1, 1)] + r[(0, 0)] + r[(1, 1)]))
-                        .min(cap_d * cap_d);
-                    let dx = det.center_xy.x - px;
-                    let dy = det.center_xy.y - py;
-                    if dx * dx + dy * dy > reach2 {
-                        continue;
-                    }
-                    let d2 = pred.position_distance2(&det.center_xy, &r);
-                    if d2 > gate {
-                        continue;
-                    }
-                    if kinds_differ(det, track_class, settled) {
-                        continue;
-                    }
-                    let iou = convex_iou(&footprints[t], &det.footprint_xy);
-                    let mut cost = d2 / gate + opts.iou_weight * (1.0 - iou);
-                    if det.class != track_class {
-                        cost += opts.class_mismatch_cost * det.class_weight.min(1.0);
-                    }
-                    if let Some(a) = &opts.appearance {
-                        let d = self.live[t].appearance.distance(det.embedding.as_deref());
-                        if d.is_some_and(|d| d > a.max_distance) {
-                            continue;
-                        }
-                        cost += a.weight * d.unwrap_or(0.0);
-                    }
-                    m.set(ti, di, cost);
+        let (track_det, det_taken) = self.associate(&association::Frame {
+            time_s,
+            detections,
+            confident: &confident,
+            preds: &preds,
+            footprints: &footprints,
+        });
+        let starts = self.starts(detections, &confident, &det_taken, &footprints);
+
+        let mut out = Vec::new();
+        let mut keep = vec![true; self.live.len()];
+        for (t, pred) in preds.into_iter().enumerate() {
+            match track_det[t] {
+                Some(d) => out.push(self.update(t, pred, noises[t], &detections[d], at)),
+                None if sees(pred.estimate.position()) => {
+                    keep[t] = self.coast(t, pred, noises[t], at);
                 }
-            }
-            for (ti, a) in assignment::solve(&m).into_iter().enumerate() {
-                if let Some(di) = a {
-                    track_det[tracks[ti]] = Some(dets[di]);
-                    det_taken[dets[di]] = true;
-                }
+                None => {}
             }
         }
-        // A confident detection left over (in range, not a poor fit) starts a track unless it
-        // overlaps a tracked road user's predicted footprint (a second detection of the same
-        // road user).
+        // Two confirmed tracks on one road user (each camera's boxes made their own before
+        // they met, or a partly hidden box started a second): merged into the older once they
+        // have moved together for `merge_steps` steps.
+        self.merge_duplicates(time_s, &mut keep);
+        self.age(time_s, &mut keep);
+        for (d, det) in detections.iter().enumerate() {
+            if starts[d] {
+                out.push(self.spawn(det, !confident[d], at));
+            }
+        }
+        out
+    }
+
+    /// Which detections start tracks: a confident detection left over (in range, not a poor
+    /// fit), or a far partial view whose ground contact is seen, unless it overlaps a tracked
+    /// road user's predicted footprint (a second detection of the same road user).
+    fn starts(
+        &self,
+        detections: &[Detection],
+        confident: &[bool],
+        det_taken: &[bool],
+        footprints: &[[Vector2<f64>; 4]],
+    ) -> Vec<bool> {
+        let opts = &self.options;
         let far_partial = |d: usize| {
             opts.far_partial_confirm_s.is_some()
                 && !confident[d]
                 && detections[d].quality == DetectionQuality::Partial
                 && !detections[d].ground_contact_hidden
         };
-        let starts: Vec<bool> = detections
+        detections
             .iter()
             .enumerate()
             .map(|(d, det)| {
@@ -933,391 +762,7 @@ impl Tracker {
                         .iter()
                         .all(|f| convex_iou(f, &det.footprint_xy) <= opts.new_track_max_iou)
             })
-            .collect();
-
-        let mut out = Vec::new();
-        let mut keep = vec![true; self.live.len()];
-        for (t, pred) in preds.into_iter().enumerate() {
-            match track_det[t] {
-                Some(d) => {
-                    let det = &detections[d];
-                    let r = self.noise_of(det);
-                    let track = &mut self.live[t];
-                    track.estimate = pred.estimate;
-                    let settings = opts.settings(track.class());
-                    let heading = match (det.heading_rad, settings.heading_sigma_rad) {
-                        (Some(h), Some(sigma)) if det.quality == DetectionQuality::Clean => {
-                            Some((h, sigma))
-                        }
-                        (Some(h), Some(sigma)) => Some((h, sigma * opts.uncertain_noise_factor)),
-                        _ => None,
-                    };
-                    let position = anchored_center(track, det);
-                    // A box turned from the road user's measured motion measures the motion's
-                    // direction, and a state moving elsewhere restarts from the motion.
-                    let tentative = track.state == TrackState::Tentative;
-                    let motion = heading
-                        .filter(|_| det.quality == DetectionQuality::Clean)
-                        .and_then(|h| {
-                            measured_motion(track, camera, time_s, &position, &r)
-                                .filter(|m| contradicts(m, h.0, true))
-                        });
-                    let heading = match (heading, &motion) {
-                        (Some(h), Some(m)) => {
-                            Some((m.direction_rad, m.direction_sigma_rad.max(h.1)))
-                        }
-                        (h, _) => h,
-                    };
-                    let x = &track.estimate.x;
-                    let moving_rad = x[filter::PSI] + if x[filter::V] < 0.0 { PI } else { 0.0 };
-                    let measurement = Measurement {
-                        position,
-                        position_cov: r,
-                        heading,
-                        motion: motion.filter(|m| tentative && contradicts(m, moving_rad, false)),
-                    };
-                    track.estimate.apply(&measurement);
-                    track.z = det.z;
-                    track.last_time_s = time_s;
-                    track.last_measured_s = time_s;
-                    track.hits += 1;
-                    track.misses = 0;
-                    track.class_votes[det.class.index()] += det.class_weight;
-                    track.add_size(det, camera);
-                    if let (Some(a), Some(e)) = (&opts.appearance, &det.embedding) {
-                        track.appearance.update(e, a.ema_keep);
-                    }
-                    if !track.cameras.contains(&camera) {
-                        track.cameras.push(camera);
-                    }
-                    track.steps.push(TrackStep {
-                        time_s,
-                        camera,
-                        frame,
-                        filtered: FilteredStep {
-                            filtered: track.estimate,
-                            predicted: Some(pred),
-                        },
-                        measured: true,
-                        instance: Some(det.instance),
-                        noise: noises[t],
-                        measurement: Some(measurement),
-                    });
-                    let lasted = match (track.far_start, opts.far_partial_confirm_s) {
-                        (true, Some(min_s)) => time_s - track.steps[0].time_s >= min_s,
-                        _ => true,
-                    };
-                    if track.hits >= opts.confirm_hits && lasted {
-                        confirm(track, &mut self.next_id);
-                    }
-                    out.push(Assignment {
-                        instance: det.instance,
-                        track: track.id,
-                    });
-                }
-                None => {
-                    let track = &mut self.live[t];
-                    if !sees(pred.estimate.position()) {
-                        continue;
-                    }
-                    track.misses += 1;
-                    match track.state {
-                        TrackState::Tentative => {
-                            if track.misses >= opts.tentative_max_misses {
-                                keep[t] = false;
-                            }
-                        }
-                        TrackState::Confirmed => {
-                            // The prediction bridges the gap (the smoother refines it later).
-                            track.estimate = pred.estimate;
-                            track.last_time_s = time_s;
-                            track.steps.push(TrackStep {
-                                time_s,
-                                camera,
-                                frame,
-                                filtered: FilteredStep {
-                                    filtered: pred.estimate,
-                                    predicted: Some(pred),
-                                },
-                                measured: false,
-                                instance: None,
-                                noise: noises[t],
-                                measurement: None,
-                            });
-                        }
-                    }
-                }
-            }
-        }
-        // Two confirmed tracks on one road user (each camera's boxes made their own before
-        // they met, or a partly hidden box started a second): merged into the older once they
-        // have moved together for `merge_steps` steps.
-        self.merge_duplicates(time_s, &mut keep);
-        // Age: confirmed tracks unmeasured for too long end; tentative ones are dropped.
-        for (t, track) in self.live.iter().enumerate() {
-            if time_s - track.last_measured_s > opts.max_age_s {
-                keep[t] = false;
-            }
-        }
-        let old = std::mem::take(&mut self.live);
-        for (k, track) in old.into_iter().enumerate() {
-            if keep[k] {
-                self.live.push(track);
-            } else if track.state == TrackState::Confirmed {
-                self.finished.push(track);
-            }
-        }
-        // New tracks from the confident detections left.
-        for (d, det) in detections.iter().enumerate() {
-            if !starts[d] {
-                continue;
-            }
-            let settings = opts.settings(det.class);
-            let r = self.noise_of(det);
-            let psi = det.heading_rad.unwrap_or(0.0);
-            let psi_sigma = match (det.heading_rad, settings.heading_sigma_rad) {
-                (Some(_), Some(s)) => s * 2.0,
-                _ => std::f64::consts::PI,
-            };
-            let mut p = Cov::zeros();
-            p.fixed_view_mut::<2, 2>(0, 0).copy_from(&r);
-            p[(2, 2)] = settings.initial_speed_sigma.powi(2);
-            p[(3, 3)] = psi_sigma.powi(2);
-            p[(4, 4)] = 0.3f64.powi(2);
-            let estimate = Estimate {
-                x: State::from(Vector5::new(
-                    det.center_xy.x,
-                    det.center_xy.y,
-                    0.0,
-                    psi,
-                    0.0,
-                )),
-                p,
-            };
-            let mut votes = [0.0; 6];
-            votes[det.class.index()] = det.class_weight;
-            let mut track = Track {
-                id: None,
-                state: TrackState::Tentative,
-                estimate,
-                last_time_s: time_s,
-                last_measured_s: time_s,
-                hits: 1,
-                misses: 0,
-                class_votes: votes,
-                sizes: Default::default(),
-                sizes_uncertain: Default::default(),
-                size_median: [0.0; 3],
-                appearance: Default::default(),
-                z: det.z,
-                steps: vec![TrackStep {
-                    time_s,
-                    camera,
-                    frame,
-                    filtered: FilteredStep {
-                        filtered: estimate,
-                        predicted: None,
-                    },
-                    measured: true,
-                    instance: Some(det.instance),
-                    noise: settings.motion,
-                    measurement: None,
-                }],
-                cameras: vec![camera],
-                far_start: !confident[d],
-            };
-            track.add_size(det, camera);
-            if let (Some(a), Some(e)) = (&opts.appearance, &det.embedding) {
-                track.appearance.update(e, a.ema_keep);
-            }
-            if opts.confirm_hits <= 1 {
-                confirm(&mut track, &mut self.next_id);
-            }
-            out.push(Assignment {
-                instance: det.instance,
-                track: track.id,
-            });
-            self.live.push(track);
-        }
-        out
-    }
-
-    /// Counts, per pair of confirmed tracks (one of them measured recently), the steps in a row
-    /// they moved together (the module comment's item 5); at `merge_steps` the younger is
-    /// dropped (`keep[t] = false`, not kept as finished). A track that stopped being measured
-    /// because its road user's detections went to the other is still merged while it coasts
-    /// beside it.
-    fn merge_duplicates(&mut self, time_s: f64, keep: &mut [bool]) {
-        let opts = &self.options;
-        let idx: Vec<usize> = (0..self.live.len())
-            .filter(|&t| {
-                let tr = &self.live[t];
-                keep[t] && tr.state == TrackState::Confirmed
-            })
-            .collect();
-        struct Info {
-            center: Vector2<f64>,
-            velocity: Vector2<f64>,
-            heading_rad: f64,
-            /// The heading's sine and cosine.
-            sin_cos: (f64, f64),
-            /// The half-diagonal of the footprint grown by `merge_min_distance_m`: no centre
-            /// farther than this is inside it.
-            reach_m: f64,
-            size_m: [f64; 3],
-            pedestrian: bool,
-            measured_now: bool,
-            recent: bool,
-            id: u32,
-        }
-        let mut info: Vec<Info> = idx
-            .iter()
-            .map(|&t| {
-                let tr = &self.live[t];
-                let size_m = tr.size_m();
-                let heading_rad = tr.estimate.x[filter::PSI];
-                Info {
-                    center: tr.estimate.position(),
-                    velocity: tr.estimate.velocity(),
-                    heading_rad,
-                    sin_cos: heading_rad.sin_cos(),
-                    reach_m: (size_m[0] / 2.0 + opts.merge_min_distance_m)
-                        .hypot(size_m[1] / 2.0 + opts.merge_min_distance_m),
-                    size_m,
-                    pedestrian: tr.class() == RoadUserClass::Pedestrian,
-                    measured_now: tr.last_measured_s == time_s,
-                    recent: time_s - tr.last_measured_s <= opts.recent_s,
-                    id: tr.id.map_or(0, |i| i.0),
-                }
-            })
-            .collect();
-        // Whether `p` lies in `o`'s footprint grown by `merge_min_distance_m` on every side.
-        let inside = |p: Vector2<f64>, o: &Info| {
-            let (s, c) = o.sin_cos;
-            let d = p - o.center;
-            let along = d.x * c + d.y * s;
-            let across = -d.x * s + d.y * c;
-            along.abs() <= o.size_m[0] / 2.0 + opts.merge_min_distance_m
-                && across.abs() <= o.size_m[1] / 2.0 + opts.merge_min_distance_m
-        };
-        // Swept by x: a pair farther apart in x than the widest reach is never together.
-        info.sort_unstable_by(|a, b| a.center.x.total_cmp(&b.center.x));
-        let widest_m = info.iter().fold(0.0f64, |w, i| w.max(i.reach_m));
-        let mut close = std::collections::HashMap::new();
-        for (k, a) in info.iter().enumerate() {
-            for b in &info[k + 1..] {
-                if b.center.x - a.center.x > widest_m {
-                    break;
-                }
-                // One centre inside the other's footprint (two cars queued nose to tail, or a
-                // pedestrian beside a bus, are two road users); a pedestrian and a vehicle
-                // only when each centre is inside the other's (a pedestrian walking past a
-                // stopped car moves within the speed tolerance of it).
-                let (ab, ba) = (inside(a.center, b), inside(b.center, a));
-                let together = if a.pedestrian == b.pedestrian {
-                    ab || ba
-                } else {
-                    ab && ba
-                };
-                // Two pedestrians measured in this frame are two instances of one camera frame:
-                // two people walking abreast, unless their footprints overlap more than people
-                // can. (Not for vehicles: a background model's blob of one vehicle split in two
-                // by a pole gives two boxes in one frame, which must merge.)
-                let two_instances = a.pedestrian
-                    && b.pedestrian
-                    && a.measured_now
-                    && b.measured_now
-                    && convex_iou(
-                        &footprint(a.center, a.heading_rad, a.size_m),
-                        &footprint(b.center, b.heading_rad, b.size_m),
-                    ) < MERGE_SAME_FRAME_MIN_IOU;
-                if !together || two_instances || !(a.recent || b.recent) {
-                    continue;
-                }
-                if (a.velocity - b.velocity).norm() <= opts.merge_max_speed_diff_mps {
-                    let key = (a.id.min(b.id), a.id.max(b.id));
-                    let n = self.together.get(&key).copied().unwrap_or(0) + 1;
-                    close.insert(key, n);
-                }
-            }
-        }
-        self.together = close;
-        let mut dropped = Vec::new();
-        for (&(older, younger), &n) in &self.together {
-            if n >= opts.merge_steps {
-                dropped.push((older, younger));
-            }
-        }
-        dropped.sort_unstable();
-        for (older, younger) in dropped {
-            let Some(y) = self
-                .live
-                .iter()
-                .position(|t| t.id == Some(TrackId(younger)))
-            else {
-                continue;
-            };
-            let Some(o) = self.live.iter().position(|t| t.id == Some(TrackId(older))) else {
-                continue;
-            };
-            if !keep[o] || !keep[y] {
-                continue;
-            }
-            keep[y] = false;
-            // The younger's class votes and sizes count for the older (and its appearance,
-            // when the older has none).
-            let (votes, sizes, uncertain, cams, looks) = {
-                let t = &mut self.live[y];
-                t.state = TrackState::Tentative;
-                (
-                    t.class_votes,
-                    std::mem::take(&mut t.sizes),
-                    std::mem::take(&mut t.sizes_uncertain),
-                    t.cameras.clone(),
-                    std::mem::take(&mut t.appearance),
-                )
-            };
-            let t = &mut self.live[o];
-            if t.appearance.mean().is_none() {
-                t.appearance = looks;
-            }
-            for (v, w) in t.class_votes.iter_mut().zip(votes) {
-                *v += w;
-            }
-            t.sizes.extend(sizes);
-            t.sizes_uncertain.extend(uncertain);
-            while t.sizes.len() > SIZE_SAMPLES {
-                t.sizes.pop_front();
-            }
-            while t.sizes_uncertain.len() > SIZE_SAMPLES {
-                t.sizes_uncertain.pop_front();
-            }
-            t.update_size();
-            for c in cams {
-                if !t.cameras.contains(&c) {
-                    t.cameras.push(c);
-                }
-            }
-        }
-    }
-
-    /// A detection's measurement noise in the gates: its pixel noise, scaled by its quality.
-    /// A box whose ground contact is hidden keeps this gate (its uncertainty along the view
-    /// would let a box metres off into other tracks' gates).
-    fn gate_noise_of(&self, det: &Detection) -> Matrix2<f64> {
-        let f = match det.quality {
-            DetectionQuality::Clean => 1.0,
-            DetectionQuality::Partial => self.options.uncertain_noise_factor,
-            DetectionQuality::PoorFit => self.options.low_confidence_noise_factor,
-        };
-        det.position_cov * f * f
-    }
-
-    /// A detection's measurement noise in the filter: the gate's, plus the uncertainty along
-    /// the view of a box whose ground contact is hidden (it moves its track little along the
-    /// view).
-    fn noise_of(&self, det: &Detection) -> Matrix2<f64> {
-        self.gate_noise_of(det) + det.hidden_contact_cov
+            .collect()
     }
 
     /// Confirmed tracks that have ended (deleted after `max_age_s`), taken out: a long video's
@@ -1337,87 +782,6 @@ impl Tracker {
         );
         out.sort_by_key(|t| t.id);
         out
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn position_noise_grows_with_range_and_along_the_ray() {
-        // A camera 6 m up at the origin looking along +x, f = 1000 px: ground (x, y) at range x.
-        let cam = crate::geometry::camera::Camera::look_at(
-            crate::geometry::camera::Intrinsics {
-                width_px: 1920,
-                height_px: 1080,
-                fx_px: 1000.0,
-                fy_px: 1000.0,
-                cx_px: 960.0,
-                cy_px: 540.0,
-                distortion: Default::default(),
-            },
-            nalgebra::Point3::new(0.0, 0.0, 6.0),
-            nalgebra::Point3::new(30.0, 0.0, 0.0),
-            0.0,
-        );
-        let h = crate::geometry::resection::projection_matrix(&cam);
-        let hg = Matrix3::from_columns(&[
-            h.column(0).into_owned(),
-            h.column(1).into_owned(),
-            h.column(3).into_owned(),
-        ]);
-        let near = position_covariance(&hg, Vector2::new(10.0, 0.0), 1.0, 0.0);
-        let far = position_covariance(&hg, Vector2::new(40.0, 0.0), 1.0, 0.0);
-        // Along the ray (x) the ground sample distance grows with range^2 / height: 16x from
-        // 10 m to 40 m in sigma; across (y) with the range: 4x.
-        let ratio_x = (far[(0, 0)] / near[(0, 0)]).sqrt();
-        let ratio_y = (far[(1, 1)] / near[(1, 1)]).sqrt();
-        assert!(ratio_x > 12.0 && ratio_x < 18.0, "{ratio_x}");
-        assert!(ratio_y > 3.5 && ratio_y < 4.5, "{ratio_y}");
-        assert!(far[(0, 0)] > far[(1, 1)] * 10.0);
-    }
-}
-
-#[cfg(test)]
-mod hidden_contact_tests {
-    use super::*;
-    use crate::boxes::default_prior;
-
-    #[test]
-    fn hidden_contact_noise_lies_along_the_view_and_grows_with_range() {
-        let sigma = |class, ray: Vector2<f64>, size: [f64; 3]| {
-            let c = hidden_contact_covariance(ray, 5.5, size, &default_prior(class).unwrap());
-            // Nothing across the view (here y).
-            assert!(c[(1, 1)].abs() < 1e-12 && c[(0, 1)].abs() < 1e-12, "{c}");
-            c[(0, 0)].sqrt()
-        };
-        let x = |d: f64| Vector2::new(d, 0.0);
-        // Bus: its width's 0.1 / 2.52 beats its height's 0.3 / (5.5 - 3.1).
-        let bus = sigma(RoadUserClass::Bus, x(40.0), [11.75, 2.52, 3.1]);
-        assert!((bus - 40.0 * 0.1 / 2.52).abs() < 1e-9, "{bus}");
-        assert!((sigma(RoadUserClass::Bus, x(20.0), [11.75, 2.52, 3.1]) - bus / 2.0).abs() < 1e-9);
-        // Car: its height's 0.2 / (5.5 - 1.5) beats its width's 0.15 / 1.8.
-        let car = sigma(RoadUserClass::Car, x(40.0), [4.5, 1.8, 1.5]);
-        assert!((car - 40.0 * 0.2 / 4.0).abs() < 1e-9, "{car}");
-        // Pedestrians: the breadth (0.1 / 0.55); their height prior says nothing.
-        let ped = sigma(RoadUserClass::Pedestrian, x(40.0), [0.3, 0.55, 1.7]);
-        assert!((ped - 40.0 * 0.1 / 0.55).abs() < 1e-9, "{ped}");
-        // A diagonal view: the same sigma along the ray.
-        let c = hidden_contact_covariance(
-            Vector2::new(30.0, 30.0),
-            5.5,
-            [4.5, 1.8, 1.5],
-            &default_prior(RoadUserClass::Car).unwrap(),
-        );
-        let u = Vector2::new(1.0, 1.0).normalize();
-        let v = Vector2::new(-1.0, 1.0).normalize();
-        let along = (u.transpose() * c * u)[0].sqrt();
-        assert!(
-            (along - 30.0 * 2f64.sqrt() * 0.2 / 4.0).abs() < 1e-9,
-            "{along}"
-        );
-        assert!((v.transpose() * c * v)[0].abs() < 1e-9);
     }
 }
 
