@@ -12,6 +12,8 @@
 //!   find the class; `heading_search`: no heading at all (the search over a whole turn).
 //!
 //!     cargo bench --bench boxes
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
+#![allow(missing_docs)] // criterion_main! defines an undocumented main
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector2;

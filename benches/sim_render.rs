@@ -1,5 +1,7 @@
 //! Simulator rendering speed: one frame of the default intersection (background precomputed,
 //! road users rasterised, shadows, noise) at three image sizes.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
+#![allow(missing_docs)] // criterion_main! defines an undocumented main
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use roadtwin::sim::{self, render::SensorNoise, SimConfig};

@@ -1,5 +1,7 @@
 //! Static-stage speed: reading a binary PLY through typed setters against ply-rs-bw's generic
 //! element path, over cloud sizes.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
+#![allow(missing_docs)] // criterion_main! defines an undocumented main
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use roadtwin::domain::PointCloud;

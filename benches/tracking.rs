@@ -8,6 +8,8 @@
 //! `smooth_trajectory_300_steps`: the RTS smoother and kinematics of one 10 s track.
 //!
 //!     cargo bench --bench tracking
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
+#![allow(missing_docs)] // criterion_main! defines an undocumented main
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::{Matrix2, Vector2};

@@ -11,6 +11,7 @@
 //! (`fit_scales`, what `roadtwin fit-scales` runs) and the accuracy is measured on others.
 //!
 //!     cargo test --release --test boxes -- --nocapture
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 mod common;
 

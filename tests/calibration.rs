@@ -1,5 +1,6 @@
 //! Camera calibration against the simulator's exact truth and against real roadside
 //! calibrations (TUM Traffic, `../shared/fixtures/calib/`).
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 use nalgebra::{Matrix3, Matrix3x4, Vector3};
 use roadtwin::calibration::file as calib_file;

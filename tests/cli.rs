@@ -1,5 +1,6 @@
 //! The command line as a user meets it: help with examples, simulate, validate, and clear errors
 //! on broken bundles.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 use std::path::Path;
 use std::process::Command;

@@ -1,6 +1,7 @@
 //! CRS conversions against independent values: a table made once with pyproj
 //! (`tools/gen_crs_fixture.py`) and the geo-trax drone trajectories, whose lat/lon and local
 //! coordinates (EPSG:5186) must agree to about a centimetre.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 use roadtwin::static_stage::crs::{CrsConverter, WorldFrame};
 use std::path::PathBuf;

@@ -1,6 +1,7 @@
 //! Readers against real files from public projects in `../shared/fixtures` (see its README for
 //! where each came from and the expected values used here). Without that folder (a user's
 //! machine) these tests say so and pass; in CI (CI set) a missing folder or file fails.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 use roadtwin::formats::{colmap, gcp_list, las, ply};
 use std::path::PathBuf;

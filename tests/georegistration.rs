@@ -1,5 +1,6 @@
 //! Georegistration on simulated scenes: the cloud's true similarity (truth.json) is recovered from
 //! the noisy GCP picks, and a pick moved by 2 m is flagged without changing the fit.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 use nalgebra::Matrix4;
 use roadtwin::formats::{gcp_list, points_csv};

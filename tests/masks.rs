@@ -1,5 +1,6 @@
 //! Road-user masks against the simulator's exact masks: the background model (recall, mask IoU,
 //! shadows under a low sun, a car stopped at a red light) and the mask-file sources.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
 use roadtwin::formats::coco;

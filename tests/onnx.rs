@@ -5,6 +5,7 @@
 //!
 //! These tests need ONNX Runtime (`ORT_DYLIB_PATH`, from `tools/env.sh`); without it they say
 //! so and pass, except in CI, where they must run.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 use roadtwin::domain::{FrameIdx, RoadUserClass};
 use roadtwin::formats::rle::PixelBox;

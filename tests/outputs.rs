@@ -3,6 +3,7 @@
 //! validator against ASAM's OpenSCENARIO 1.2 schema, scene.rrd by `rerun rrd verify` and the
 //! Rerun SDK's dataframe API. First on known trajectories (every value checked), then on a
 //! short simulated scene through `roadtwin run`'s pipeline.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 mod common;
 

@@ -1,6 +1,7 @@
 //! The simulator's truth checks: every observation it writes is the stated projection of the
 //! stated truth. Each check reads the files back through independent code (its own PLY reader,
 //! projection, undistortion and ray casting), not through the simulator's renderer.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 use nalgebra::{Matrix3, Matrix4, Point3, Vector2, Vector3};
 use roadtwin::formats::coco::{self, Segmentation};

@@ -1,5 +1,6 @@
 //! The static stage end to end on simulated bundles: registered cloud in ENU, ground model,
 //! automatic labels, the Table 3 check, and a cloud that is already georeferenced.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 use roadtwin::domain::SemanticClass;
 use roadtwin::formats::{ply, scene_toml};

@@ -35,6 +35,7 @@
 //! structures out. The tracker's settings were tuned on seeds 1-3:
 //! `ROADTWIN_TRACKING_HELD_OUT=1` runs seeds 4-6 instead (and asserts nothing), the figures
 //! to expect on scenes it was not tuned on.
+#![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! The box stage (issue 6, in progress): per road-user instance, a 3D box from its mask and the
+//! The box stage: per road-user instance, a 3D box from its mask and the
 //! camera's calibration, rectified and lifted to the world.
 //!
 //! 1. **Silhouette hull**: the convex hull of the mask's outline, each outline pixel taken as a
@@ -25,11 +25,12 @@
 //!    mask of a road user nearer the camera or is a blob the mask source could not split
 //!    (occlusion), or no box explains the silhouette well.
 
+use crate::bodies::{default_prior, default_shape};
 use crate::calibration::Calibration;
 use crate::domain::RoadUserClass;
 use crate::geometry::box3d::{
     construct_box, construct_box_any_heading, fit_box, outline_distance_px, rectify, BoxError,
-    BoxFit, BoxModel, GroundBox, RectifyScales, ShapeModel, ShapePart, Silhouette, SizePrior,
+    BoxFit, BoxModel, GroundBox, RectifyScales, Silhouette, SizePrior,
 };
 use crate::geometry::polygon::{convex_hull, convex_hull_sorted};
 use crate::masks::{Instance, Provenance};
@@ -63,147 +64,19 @@ pub fn table1_scales(class: RoadUserClass) -> RectifyScales {
     RectifyScales { width, length }
 }
 
-fn part(x: [f64; 2], y: [f64; 2], z: [f64; 2]) -> ShapePart {
-    ShapePart {
-        x,
-        y,
-        z,
-        x_m: [0.0, 0.0],
-    }
-}
-
-/// A box body with plan corners chamfered by `cl`, `cw` (fractions of length and width), from
-/// `z0` to `z1`.
-fn chamfered(cl: f64, cw: f64, z: [f64; 2]) -> [ShapePart; 2] {
-    [
-        part([-0.5, 0.5], [-0.5 + cw, 0.5 - cw], z),
-        part([-0.5 + cl, 0.5 - cl], [-0.5, 0.5], z),
-    ]
-}
-
-/// The default shape of each class inside its tight box (see [`ShapeModel`]), from typical
-/// proportions, not from any one scene:
-///
-/// - **car**: a mid-size sedan (about 4.8 x 1.84 x 1.45 m): tyres on the ground over the
-///   wheelbase plus tyre radius (72 % of the length) and 90 % of the width; the body from 12 to
-///   45 % of the height over the whole footprint with plan corners of about 0.4 m radius
-///   (chamfers of 5 % of the length, 13 % of the width), curving in to the shoulder at the belt
-///   line (65 % of the height, 96 % of the length, 95 % of the width); the glasshouse from the
-///   belt line (55 % of the length, 88 % of the width, centred 5 % behind the middle) to a roof
-///   of 37 % x 72 %, centred 7 % behind.
-/// - **bus**: a box from 10 % of the height (floor and skirts), wheels inset by the overhangs.
-/// - **truck**: a rigid box truck: a 2.2 m cab in front up to 80 % of the height, the cargo box
-///   from 30 % of the height behind it after a 0.2 m gap, the chassis under the box, and tyres
-///   meeting the ground 1.2 m in from either end (a cab-over's front axle; the rear overhang is
-///   taken the same). With the tyres 8 % in from the ends, as before, the contact the lower
-///   tangents touch lay 0.6 m too far out on a 7-m truck: the boxes came out 10 % short and,
-///   through the length, 11 % wide (the box test's fit, before its scales).
-/// - **pedestrian**: anthropometric proportions (Drillis & Contini): legs to the hip at 53 % of
-///   the stature across 64 % of the box width (hips), trunk and arms to the shoulders at 82 %
-///   across all of it, the head across 30 % and 66 % of the depth.
-/// - **bicyclist, motorcyclist**: the two-wheeler (narrow: 20 % of the width) to 50 % of the
-///   height over the whole length; the rider's trunk across half the width and the handlebar
-///   across all of it above.
-pub fn default_shape(class: RoadUserClass) -> ShapeModel {
-    let parts = match class {
-        RoadUserClass::Car => {
-            let mut v = vec![part([-0.36, 0.36], [-0.45, 0.45], [0.0, 0.0])];
-            v.extend(chamfered(0.05, 0.13, [0.12, 0.45]));
-            // The shoulder: body sides and ends curve in towards the belt line.
-            v.extend(chamfered(0.06, 0.15, [0.65, 0.65]).map(|p| ShapePart {
-                x: [p.x[0] * 0.96, p.x[1] * 0.96],
-                y: [p.y[0] * 0.95, p.y[1] * 0.95],
-                ..p
-            }));
-            v.push(part([-0.325, 0.225], [-0.44, 0.44], [0.65, 0.65]));
-            v.push(part([-0.255, 0.115], [-0.36, 0.36], [1.0, 1.0]));
-            v
-        }
-        RoadUserClass::Bus => vec![
-            part([-0.34, 0.34], [-0.45, 0.45], [0.0, 0.0]),
-            part([-0.5, 0.5], [-0.5, 0.5], [0.1, 1.0]),
-        ],
-        RoadUserClass::Truck => vec![
-            ShapePart {
-                x_m: [1.2, -1.2],
-                ..part([-0.5, 0.5], [-0.45, 0.45], [0.0, 0.0])
-            },
-            ShapePart {
-                x_m: [0.0, -2.4],
-                ..part([-0.5, 0.5], [-0.5, 0.5], [0.3, 1.0])
-            },
-            ShapePart {
-                x_m: [-2.2, 0.0],
-                ..part([0.5, 0.5], [-0.48, 0.48], [0.14, 0.8])
-            },
-            ShapePart {
-                x_m: [0.3, -2.2],
-                ..part([-0.5, 0.5], [-0.35, 0.35], [0.14, 0.3])
-            },
-        ],
-        RoadUserClass::Pedestrian => vec![
-            part([-0.4, 0.4], [-0.32, 0.32], [0.0, 0.53]),
-            part([-0.5, 0.5], [-0.5, 0.5], [0.53, 0.82]),
-            part([-0.33, 0.33], [-0.15, 0.15], [0.82, 1.0]),
-        ],
-        RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => vec![
-            part([-0.5, 0.5], [-0.1, 0.1], [0.0, 0.5]),
-            part([-0.3, 0.1], [-0.25, 0.25], [0.5, 1.0]),
-            part([0.2, 0.3], [-0.5, 0.5], [0.6, 0.66]),
-        ],
-    };
-    ShapeModel { parts }
-}
-
-/// The default size prior of each class (see [`SizePrior`]), from typical sizes: it decides
-/// only where the tangent lines do not. A car seen from straight behind shows its width and
-/// height but hardly its length (the roof's far edge moves a few pixels for a metre of
-/// length); a pedestrian's depth and breadth are a few pixels at 30 m. The means are
-/// [`RoadUserClass::typical_size_m`], the middle of each class's sizes. Cars 4.5 +- 0.5 m long,
-/// 1.8 +- 0.15 m wide, 1.5 +- 0.2 m high; buses 11.75 +- 1.5 x 2.52 +- 0.1 x 3.1 +- 0.3 m;
-/// trucks 7.75 +- 2 x 2.4 +- 0.1 x 3.15 +- 0.5 m; pedestrians 0.3 +- 0.08 m deep, 0.55 +- 0.1
-/// m across the elbows; two-wheelers 1.9 +- 0.3 m long, 0.7 +- 0.15 m across the handlebar.
-/// Heights of pedestrians and two-wheelers are left to the data (sigma 10 m).
-pub fn default_prior(class: RoadUserClass) -> Option<SizePrior> {
-    let sigma_m = match class {
-        RoadUserClass::Car => [0.5, 0.15, 0.2],
-        RoadUserClass::Bus => [1.5, 0.1, 0.3],
-        RoadUserClass::Truck => [2.0, 0.1, 0.5],
-        RoadUserClass::Pedestrian => [0.08, 0.1, 10.0],
-        RoadUserClass::Bicyclist | RoadUserClass::Motorcyclist => [0.3, 0.15, 10.0],
-    };
-    Some(SizePrior {
-        mean_m: class.typical_size_m(),
-        sigma_m,
-    })
-}
-
 /// A box fitted at the traffic heading (no track heading given) whose size is further than
 /// this from its class's size prior (RMS of the length, width and height differences in their
 /// sigmas, [`crate::geometry::box3d::BoxFit::prior_rms`]) has its heading searched, for a road
-/// user with a length axis (a vehicle, a two-wheeler) of a class its mask source gave. At the traffic heading the tangent lines
-/// of a vehicle crossing it can still be met by a box of the wrong size at the wrong place: on
-/// intersection seed 1 a truck heading 90 degrees, the traffic axis at -51, was boxed 3.4 x 2.4
-/// x 3.7 m (1.4 sigma) 2.2 m off for its first second, and on seed 2 a truck entering the view
-/// stood 2-3 m behind itself until its track gave the box stage its heading. The same 1 sigma
-/// as a track's hint ([`crate::tracking::pipeline::HINT_MAX_SIZE_MISFIT`]). Tracking test
-/// (`cargo test --release --test tracking -- --nocapture`), seeds 1-3, at 1.5 before: speeds
-/// 0.564 -> 0.506 km/h, MOTA 97.52 -> 97.94 %; held-out seeds 4-6 0.646 -> 0.601 km/h, MOTA
-/// 96.89 % both (0.75 the same on both; 1.25 left the seed-2 truck as it was, 0.564 km/h).
-/// Whole vehicles crossing the traffic direction on seed 1 (`cargo test --release --test
-/// boxes crossing -- --nocapture`): 118 searched of 118 against 105, footprint centre 0.64 m
-/// off against 0.74 m (1.21 m at the traffic heading).
+/// user with a length axis (a vehicle, a two-wheeler) of a class its mask source gave: at the
+/// traffic heading, the tangent lines of a vehicle crossing it can be met by a box of the wrong
+/// size at the wrong place. 1 sigma (from 1.5): tracking test speeds 0.564 -> 0.506 km/h on
+/// seeds 1-3, 0.646 -> 0.601 km/h on held-out seeds 4-6.
 pub const SEARCH_MIN_SIZE_MISFIT: f64 = 1.0;
 
 /// [`SEARCH_MIN_SIZE_MISFIT`] for a road user without a length axis (a pedestrian: its
 /// heading moves its footprint little), and for a class the box stage took from the box's own
-/// size (unknown-class masks, the background model's), which is no independent evidence
-/// that the size is wrong: a 5.9 m box classed a car is 2.8 sigma off the car's prior. (From 1
-/// sigma for those too, the end-to-end test's HOTA, `cargo test --release --test outputs
-/// run_writes -- --nocapture`, went 62.0 -> 61.6 %, MOTP 0.49 -> 0.51 m.) Searching
-/// pedestrians from 1 sigma gave the tracking test's held-out seeds 0.554 km/h against 0.601,
-/// but from 0.75 sigma highway seed 4 fell to MOTA 84.4 % (a second track of a standing
-/// pedestrian) and from 0.5 its speeds to 1.15 km/h: not kept.
+/// size (unknown-class masks, the background model's), which is no independent evidence that
+/// the size is wrong. 1.5 sigma: from 1 sigma the end-to-end test's HOTA went 62.0 -> 61.6 %.
 pub const SEARCH_MIN_SIZE_MISFIT_WEAK: f64 = 1.5;
 
 /// Starting sizes (length, width, height) of the fit: a pedestrian, a two-wheeler, a car, a bus.
@@ -249,6 +122,7 @@ pub struct BoxOptions {
     /// (a walking person's legs, mirrors, loads), and the class shapes' outlines stay a few per
     /// cent off the silhouette.
     pub max_outline_px: f64,
+    /// The outline distance's part that grows with the silhouette's diagonal (see `max_outline_px`).
     pub max_outline_rel: f64,
     /// Without a track heading, an outline further than `max_outline_px + search_outline_rel x`
     /// the diagonal triggers the heading search (the correct heading leaves 90 % of the
@@ -280,7 +154,9 @@ pub struct BoxOptions {
     /// --nocapture`; seeds 4-6 unchanged, 0.620); 10 % gave 0.509 where 5 % gave 0.504 on a
     /// first version of this change.
     pub known_length_sigma_rel: f64,
+    /// The width's sigma of a size known from the track's whole views, m.
     pub known_width_sigma_m: f64,
+    /// The height's sigma of a size known from the track's whole views, m.
     pub known_height_sigma_m: f64,
 }
 
@@ -369,21 +245,28 @@ pub enum BoxFlag {
     /// ([`Scenery`]), or is a blob that may hold several.
     Occluded,
     /// No box explains the silhouette (outline distance in pixels).
-    PoorFit { outline_px: f64 },
+    PoorFit {
+        /// The outline's RMS distance from the silhouette, pixels.
+        outline_px: f64,
+    },
 }
 
 /// Where the class came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ClassSource {
+    /// From the mask source (a segmentation model or a mask file).
     MaskSource,
+    /// From the box's own size (the background model's instances have no class).
     Size,
 }
 
 /// One road user's box.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RoadUserBox {
+    /// The road user's class.
     pub class: RoadUserClass,
+    /// Where the class came from.
     pub class_source: ClassSource,
     /// The rectified box in the calibration's frame (world minus its offset).
     pub ground_box: GroundBox,
@@ -391,8 +274,11 @@ pub struct RoadUserBox {
     pub constructed: GroundBox,
     /// Footprint corners in the world CRS (x, y, z), in [`GroundBox::corners`] order.
     pub footprint_world: [[f64; 3]; 4],
+    /// RMS of the six tangent lines' residuals of the fit, pixels.
     pub fit_rms_px: f64,
+    /// RMS distance of the box's projected outline from the silhouette, pixels.
     pub outline_px: f64,
+    /// Whether the heading was searched (the outline or the size was off at the given heading).
     pub heading_searched: bool,
     /// The silhouette's lowest point is hidden (cut by a nearer road user, a structure or the
     /// image border): where the road user meets the ground is not seen, and the box's position
@@ -405,6 +291,7 @@ pub struct RoadUserBox {
     /// silhouette of known class takes the partial-view one); what places a box whose ground
     /// contact is hidden.
     pub prior: Option<SizePrior>,
+    /// What may be wrong with the box (partial view, poor fit).
     pub flags: Vec<BoxFlag>,
 }
 
@@ -413,8 +300,7 @@ impl RoadUserBox {
     /// width and height of each difference from the prior's mean in its sigmas (`None` without
     /// a prior). The rectified size is compared, the box's estimate of the road user's size,
     /// with the prior's means, typical sizes. A car boxed 2.3 m long and 1.9 m high is 2.8
-    /// sigma off: a sign that the heading it was fitted at was wrong (see
-    /// [`crate::tracking::pipeline::HINT_MAX_SIZE_MISFIT`]).
+    /// sigma off: a sign that the heading it was fitted at was wrong.
     pub fn size_misfit_sigma(&self) -> Option<f64> {
         let p = self.prior.as_ref()?;
         let g = &self.ground_box;

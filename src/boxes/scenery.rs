@@ -30,7 +30,9 @@ const MIN_DEPTH_M: f64 = 1.0;
 /// structure seen there.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scenery {
+    /// The image's width, pixels.
     pub width_px: u32,
+    /// The image's height, pixels.
     pub height_px: u32,
     /// Row-major; `f32::INFINITY` where no structure is seen.
     distance_m: Vec<f32>,

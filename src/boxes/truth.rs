@@ -25,6 +25,7 @@ fn lerp(a: f64, b: f64, f: f64) -> f64 {
 }
 
 impl Truth {
+    /// The truth from its footprint samples (any order).
     pub fn new(samples: &[FootprintSample]) -> Truth {
         let mut by_id: BTreeMap<TrackId, Vec<FootprintSample>> = BTreeMap::new();
         for s in samples {
@@ -170,13 +171,17 @@ pub enum GroundSource<'a> {
 /// One road user in one frame of one camera, measured.
 #[derive(Clone, Debug)]
 pub struct Measured {
+    /// The camera's index in the bundle.
     pub camera: usize,
+    /// The camera's frame.
     pub frame: u32,
+    /// The truth's footprint at the frame's time.
     pub truth: FootprintSample,
     /// Heading rate of the truth, rad/s.
     pub yaw_rate_rad_s: f64,
     /// Ground distance from the camera to the truth's centre, metres.
     pub range_m: f64,
+    /// The box stage's box of the road user's exact mask, or why there is none.
     pub result: Result<RoadUserBox, BoxError>,
 }
 
@@ -191,6 +196,7 @@ impl Measured {
             .then_some(b)
     }
 
+    /// The paper's localization error of the box against the truth (Table 4), m; `None` without a box.
     pub fn vertex_error_m(&self) -> Option<f64> {
         let b = self.result.as_ref().ok()?;
         Some(vertex_error_m(&b.footprint_world, &self.truth))
@@ -332,12 +338,16 @@ pub fn measure_bundle(
 /// A class's fitted scales.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FittedScales {
+    /// The class.
     pub class: RoadUserClass,
+    /// The fitted rectification scales.
     pub scales: RectifyScales,
+    /// Boxes the fit used.
     pub samples: usize,
     /// Mean relative length and width errors before (with the constructed box) and after the
     /// fitted scales.
     pub rel_error_before: [f64; 2],
+    /// ... and after the fitted scales.
     pub rel_error_after: [f64; 2],
 }
 

@@ -169,17 +169,15 @@ impl Decoder {
     }
 }
 
-/// The mask source, the re-identification model and the video of a job, opened.
-fn open_job(
-    job: &CamJob,
-) -> Result<
-    (
-        Decoder,
-        Box<dyn crate::masks::MaskSource>,
-        Option<ReidModel>,
-    ),
-    StreamError,
-> {
+/// A job's video, mask source and re-identification model, opened.
+type Opened = (
+    Decoder,
+    Box<dyn crate::masks::MaskSource>,
+    Option<ReidModel>,
+);
+
+/// The video, the mask source and the re-identification model of a job, opened.
+fn open_job(job: &CamJob) -> Result<Opened, StreamError> {
     let cam = &job.bundle.config.cameras[job.index];
     let video = Decoder::open(&job.video)?;
     let info = video.info();

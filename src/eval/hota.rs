@@ -27,13 +27,21 @@ use std::collections::HashMap;
 /// HOTA and its parts, each the mean over the thresholds, and per threshold.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Hota {
+    /// HOTA, the geometric mean of DetA and AssA, averaged over the thresholds.
     pub hota: f64,
+    /// Detection accuracy.
     pub deta: f64,
+    /// Association accuracy.
     pub assa: f64,
+    /// Detection recall.
     pub detre: f64,
+    /// Detection precision.
     pub detpr: f64,
+    /// Localization accuracy (mean similarity of the matches).
     pub loca: f64,
+    /// The similarity thresholds alpha.
     pub alphas: Vec<f64>,
+    /// HOTA at each threshold.
     pub hota_per_alpha: Vec<f64>,
 }
 

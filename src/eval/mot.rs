@@ -24,7 +24,9 @@ use std::collections::HashMap;
 /// A ground-truth object or a hypothesis in one frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MotObject {
+    /// The object's or hypothesis's identity.
     pub id: u64,
+    /// Its position on the ground, m.
     pub xy: [f64; 2],
     /// Ground truth only: neither a miss when unmatched nor a false positive's cause.
     pub ignore: bool,
@@ -33,33 +35,52 @@ pub struct MotObject {
 /// One evaluation frame (one camera's frame; several cameras' frames may share a time).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct MotFrame {
+    /// The ground-truth objects.
     pub gt: Vec<MotObject>,
+    /// The hypotheses (tracks).
     pub hyp: Vec<MotObject>,
 }
 
 /// The figures.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct MotSummary {
+    /// Frames evaluated.
     pub frames: usize,
+    /// Ground-truth objects over the frames.
     pub objects: usize,
+    /// Hypotheses over the frames.
     pub hypotheses: usize,
+    /// Matches.
     pub matches: usize,
+    /// Objects not matched.
     pub misses: usize,
+    /// Hypotheses not matched.
     pub false_positives: usize,
+    /// Identity switches.
     pub id_switches: usize,
+    /// CLEAR MOT accuracy: 1 - (misses + false positives + switches) / objects.
     pub mota: f64,
     /// Mean distance of the matches, m.
     pub motp_m: f64,
+    /// Identity true positives (IDF1's global matching).
     pub idtp: usize,
+    /// Identity false positives.
     pub idfp: usize,
+    /// Identity false negatives.
     pub idfn: usize,
+    /// IDF1: 2 IDTP / (2 IDTP + IDFP + IDFN).
     pub idf1: f64,
+    /// Identity precision.
     pub idp: f64,
+    /// Identity recall.
     pub idr: f64,
+    /// Distinct ground-truth identities.
     pub gt_ids: usize,
+    /// Distinct hypothesis identities.
     pub hyp_ids: usize,
     /// Ground-truth identities matched in at least 80 % / less than 20 % of their frames.
     pub mostly_tracked: usize,
+    /// ... and matched in under 20 % of them.
     pub mostly_lost: usize,
 }
 

@@ -10,10 +10,19 @@ use crate::domain::{RoadUserClass, TrackId};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
+/// Why a plot cannot be drawn or written.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum PlotError {
+    /// Drawing failed.
     #[error("drawing {file}: {message}")]
-    Draw { file: String, message: String },
+    Draw {
+        /// The plot's file.
+        file: String,
+        /// Why.
+        message: String,
+    },
+    /// The file cannot be written.
     #[error(transparent)]
     Format(#[from] crate::formats::FormatError),
 }

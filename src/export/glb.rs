@@ -41,20 +41,28 @@ impl Default for GlbOptions {
 
 /// A camera for the glTF scene.
 pub struct GlbCamera<'a> {
+    /// The camera's name.
     pub name: &'a str,
     /// Camera (x right, y down, z forward) to local ENU.
     pub enu_from_camera: Isometry3<f64>,
+    /// Its intrinsics (the perspective camera's field of view and aspect).
     pub intrinsics: &'a Intrinsics,
 }
 
 /// What was written.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct GlbSummary {
+    /// Cloud points written.
     pub points: usize,
+    /// Road users written.
     pub road_users: usize,
+    /// Cameras written.
     pub cameras: usize,
+    /// Nodes in the scene.
     pub nodes: usize,
+    /// The animation's length, s.
     pub duration_s: f64,
+    /// The file's size, bytes.
     pub bytes: usize,
 }
 

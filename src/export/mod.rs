@@ -14,17 +14,25 @@ use crate::tracking::kinematics::Trajectory;
 use nalgebra::{Vector2, Vector3};
 use thiserror::Error;
 
+/// Why an output cannot be written.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum ExportError {
+    /// A file that cannot be written.
     #[error(transparent)]
     Format(#[from] FormatError),
+    /// A conversion between CRSs failed.
     #[error(transparent)]
     Crs(#[from] CrsError),
+    /// Writing a file failed.
     #[error("{path}: {message}")]
     Write {
+        /// The file.
         path: std::path::PathBuf,
+        /// Why.
         message: String,
     },
+    /// The Rerun SDK failed.
     #[error("rerun: {0}")]
     Rerun(String),
 }

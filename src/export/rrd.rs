@@ -35,6 +35,7 @@ pub struct RrdOptions {
     pub connect: Option<String>,
     /// The camera frames are logged at this fraction of their size (0 logs none).
     pub image_scale: f64,
+    /// JPEG quality of the camera frames (1-100).
     pub jpeg_quality: u8,
     /// At most this many cloud points.
     pub point_budget: usize,
@@ -59,10 +60,15 @@ impl Default for RrdOptions {
 /// A road user as the tracker has it at a frame (causal estimate), in the scene CRS.
 #[derive(Clone, Debug)]
 pub struct LiveRoadUser {
+    /// The track's identity.
     pub id: u32,
+    /// The track's class.
     pub class: RoadUserClass,
+    /// Footprint centre in the scene CRS (x, y, z), m.
     pub center_crs: [f64; 3],
+    /// Heading, radians counter-clockwise from east.
     pub heading_rad: f64,
+    /// Length, width, height, m.
     pub size_m: [f64; 3],
     /// Ground velocity, CRS x and y, m/s.
     pub velocity_mps: [f64; 2],
@@ -70,8 +76,11 @@ pub struct LiveRoadUser {
 
 /// One camera frame for the recording.
 pub struct FrameLog {
+    /// The camera's index.
     pub camera: usize,
+    /// The camera's frame.
     pub frame: u32,
+    /// Scene-clock time, s.
     pub time_s: f64,
     /// The frame as JPEG at the options' `image_scale` ([`crate::formats::video::reduced_jpeg`]).
     pub image_jpeg: Option<Vec<u8>>,
@@ -103,6 +112,7 @@ pub struct RrdWriter {
     opts: RrdOptions,
     cams: Vec<Cam>,
     trails: HashMap<u32, VecDeque<TrailPoint>>,
+    /// Camera frames logged so far.
     pub frames_logged: u64,
 }
 

@@ -44,10 +44,12 @@ fn werr(path: &Path, e: impl std::fmt::Display) -> ExportError {
 pub struct TracksWriter {
     path: PathBuf,
     csv: csv::Writer<AtomicFile>,
+    /// Rows written so far.
     pub rows: u64,
 }
 
 impl TracksWriter {
+    /// Starts `tracks.csv` at `path` (a temporary file until [`TracksWriter::commit`]).
     pub fn create(path: &Path) -> Result<TracksWriter, ExportError> {
         let file = AtomicFile::create(path)?;
         let mut csv = csv::Writer::from_writer(file);
@@ -118,18 +120,31 @@ impl TracksWriter {
 /// One road user's summary.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct TrackSummary {
+    /// The road user's identity.
     pub id: u32,
+    /// Its class.
     pub class: String,
+    /// First time seen, scene clock, s.
     pub first_time_s: f64,
+    /// Last time seen, s.
     pub last_time_s: f64,
+    /// Length, m.
     pub length_m: f64,
+    /// Width, m.
     pub width_m: f64,
+    /// Height, m.
     pub height_m: f64,
+    /// Path length over duration, m/s.
     pub mean_speed_mps: f64,
+    /// Largest speed, m/s.
     pub max_speed_mps: f64,
+    /// Length of its path on the ground, m.
     pub path_length_m: f64,
+    /// Trajectory points.
     pub points: usize,
+    /// ... of them measured (not bridged by the motion model).
     pub measured_points: usize,
+    /// The cameras that saw it.
     pub cameras: Vec<String>,
 }
 

@@ -14,6 +14,7 @@ pub struct AtomicFile {
 }
 
 impl AtomicFile {
+    /// A temporary file beside `target`, renamed onto it by `commit`.
     pub fn create(target: &Path) -> Result<Self, FormatError> {
         let wrap = |source| FormatError::Write {
             path: target.to_path_buf(),
@@ -42,6 +43,7 @@ impl AtomicFile {
         &self.tmp
     }
 
+    /// The file this one becomes.
     pub fn target(&self) -> &Path {
         &self.target
     }

@@ -39,6 +39,7 @@ pub struct MjpegAvi {
     /// Whether a frame decoded with a libjpeg warning yet (logged once; such frames are kept,
     /// as every decoder keeps them).
     warned: bool,
+    /// The video's size, frame rate and frame count.
     pub info: VideoInfo,
 }
 

@@ -17,7 +17,9 @@ use std::path::Path;
 /// A mask's shape: RLE or polygons (pixel coordinates).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Segmentation {
+    /// Run-length encoded.
     Rle(Rle),
+    /// Polygons, each a list of (x, y) pixels.
     Polygons(Vec<Vec<[f64; 2]>>),
 }
 
@@ -47,13 +49,19 @@ impl Segmentation {
 pub struct MaskAnnotation {
     /// `image_id`: the frame index in the camera's video.
     pub frame: FrameIdx,
+    /// COCO's category id (1 person, 2 bicycle, 3 car, 4 motorcycle, 6 bus, 8 truck; 0 unknown).
     pub category_id: u32,
+    /// The detection's score.
     pub score: f64,
+    /// The instance's mask.
     pub segmentation: Segmentation,
     /// `[x, y, width, height]` in pixels (COCO's convention: x, y of the top-left corner).
     pub bbox: Option<[f64; 4]>,
+    /// The track the instance belongs to, when the source had one.
     pub track_id: Option<TrackId>,
+    /// Visible over unoccluded pixels (the simulator's masks).
     pub visible_fraction: Option<f64>,
+    /// Cut by the image border (the simulator's masks).
     pub truncated: Option<bool>,
 }
 
@@ -304,6 +312,7 @@ pub fn by_frame(anns: &[MaskAnnotation]) -> std::collections::BTreeMap<u32, Vec<
     out
 }
 
+/// Reads a COCO results file.
 pub fn read(path: &Path) -> Result<Vec<MaskAnnotation>, FormatError> {
     parse(&read_text(path)?, path)
 }
@@ -315,11 +324,13 @@ pub struct CocoWriter<W: Write> {
 }
 
 impl<W: Write> CocoWriter<W> {
+    /// Starts the JSON array on `out`.
     pub fn new(mut out: W) -> std::io::Result<Self> {
         out.write_all(b"[")?;
         Ok(CocoWriter { out, first: true })
     }
 
+    /// Writes one record.
     pub fn write(&mut self, a: &MaskAnnotation) -> std::io::Result<()> {
         if !self.first {
             self.out.write_all(b",")?;
@@ -330,6 +341,7 @@ impl<W: Write> CocoWriter<W> {
         Ok(())
     }
 
+    /// Closes the array and gives the writer back.
     pub fn finish(mut self) -> std::io::Result<W> {
         self.out.write_all(b"\n]\n")?;
         Ok(self.out)

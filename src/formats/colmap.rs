@@ -12,22 +12,30 @@ use std::path::{Path, PathBuf};
 /// A camera of the model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ColmapCamera {
+    /// The camera's id.
     pub id: u32,
+    /// COLMAP's camera model name (`PINHOLE`, `OPENCV`, ...).
     pub model: String,
+    /// Image width, pixels.
     pub width_px: u64,
+    /// Image height, pixels.
     pub height_px: u64,
+    /// The model's parameters, in COLMAP's order.
     pub params: Vec<f64>,
 }
 
 /// A registered image and its pose.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ColmapImage {
+    /// The image's id.
     pub id: u32,
     /// Rotation of `camera_from_world` as a unit quaternion (w, x, y, z).
     pub qvec_wxyz: [f64; 4],
     /// Translation of `camera_from_world`.
     pub tvec: [f64; 3],
+    /// The camera it was taken with.
     pub camera_id: u32,
+    /// The image's file name.
     pub name: String,
     /// Number of 2D keypoints.
     pub points2d: usize,
@@ -38,19 +46,26 @@ pub struct ColmapImage {
 /// A 3D point.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ColmapPoint {
+    /// The point's id.
     pub id: u64,
+    /// Position in the model's frame.
     pub xyz: [f64; 3],
+    /// Colour.
     pub rgb: [u8; 3],
     /// Mean reprojection error, pixels.
     pub error_px: f64,
+    /// Images that observe it.
     pub track_length: usize,
 }
 
 /// A whole sparse model, ordered by ids.
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct ColmapModel {
+    /// The cameras.
     pub cameras: Vec<ColmapCamera>,
+    /// The registered images.
     pub images: Vec<ColmapImage>,
+    /// The 3D points.
     pub points: Vec<ColmapPoint>,
 }
 

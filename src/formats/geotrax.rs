@@ -22,17 +22,25 @@ use std::path::Path;
 /// One row.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GeoTraxRow {
+    /// The vehicle's id.
     pub id: u64,
     /// Seconds since 1970-01-01 00:00 of the table's clock (a civil time without a zone).
     pub timestamp_s: f64,
+    /// The drone video's frame, when given.
     pub frame: Option<u32>,
+    /// WGS 84 latitude, degrees.
     pub lat_deg: f64,
+    /// WGS 84 longitude, degrees.
     pub lon_deg: f64,
+    /// `Local_X`, `Local_Y` of the table's projected CRS, when given.
     pub local_xy: Option<[f64; 2]>,
     /// `None` where the table leaves it empty.
     pub length_m: Option<f64>,
+    /// Width, m; `None` where empty.
     pub width_m: Option<f64>,
+    /// The class (0 car, 1 bus, 2 truck, 3 motorcycle).
     pub class: RoadUserClass,
+    /// `Vehicle_Speed`, km/h, when given.
     pub speed_kmh: Option<f64>,
 }
 
@@ -165,9 +173,9 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<GeoTraxRow>, FormatError> {
         let get = |c: usize| rec.get(c).unwrap_or("");
         let num = |c: usize, name: &str| super::parse_f64(get(c), name, path, line);
         let opt = |c: Option<usize>, name: &str| -> Result<Option<f64>, FormatError> {
-            match c.map(get) {
-                None | Some("") => Ok(None),
-                Some(_) => num(c.unwrap(), name).map(Some),
+            match c {
+                Some(c) if !get(c).is_empty() => num(c, name).map(Some),
+                _ => Ok(None),
             }
         };
         let id = get(col[0]).parse::<u64>().map_err(|_| {
@@ -202,11 +210,11 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<GeoTraxRow>, FormatError> {
         let length_m = opt(Some(col[4]), "Vehicle_Length")?;
         let width_m = opt(Some(col[5]), "Vehicle_Width")?;
         for (v, name) in [(length_m, "Vehicle_Length"), (width_m, "Vehicle_Width")] {
-            if v.is_some_and(|v| v <= 0.0) {
+            if let Some(v) = v.filter(|v| *v <= 0.0) {
                 return Err(FormatError::line(
                     path,
                     line,
-                    format!("{name} = {} must be positive", v.unwrap()),
+                    format!("{name} = {v} must be positive"),
                 ));
             }
         }
@@ -257,6 +265,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<GeoTraxRow>, FormatError> {
     Ok(rows)
 }
 
+/// Reads a table.
 pub fn read(path: &Path) -> Result<Vec<GeoTraxRow>, FormatError> {
     parse(&super::read_text(path)?, path)
 }

@@ -10,6 +10,7 @@ use std::path::Path;
 /// The header, as outside tools write and read it.
 pub const HEADER: &str = "time_s,id,class,x1,y1,x2,y2,x3,y3,x4,y4,z,height_m";
 
+/// Parses the bundle's ground-truth CSV; errors name the line.
 pub fn parse(text: &str, path: &Path) -> Result<Vec<FootprintSample>, FormatError> {
     let mut lines = text
         .lines()
@@ -89,6 +90,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<FootprintSample>, FormatErro
     Ok(out)
 }
 
+/// Reads the bundle's ground-truth CSV.
 pub fn read(path: &Path) -> Result<Vec<FootprintSample>, FormatError> {
     parse(&super::read_text(path)?, path)
 }

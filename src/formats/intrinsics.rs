@@ -50,6 +50,7 @@ impl From<&Intrinsics> for IntrinsicsToml {
     }
 }
 
+/// Parses an intrinsics TOML; errors name the key.
 pub fn parse(text: &str, path: &Path) -> Result<Intrinsics, FormatError> {
     let t: IntrinsicsToml = toml::from_str(text)
         .map_err(|e| FormatError::field(path, "toml", e.to_string().trim().replace('\n', " ")))?;
@@ -67,10 +68,12 @@ pub fn parse(text: &str, path: &Path) -> Result<Intrinsics, FormatError> {
     Ok(k)
 }
 
+/// Reads an intrinsics TOML.
 pub fn read(path: &Path) -> Result<Intrinsics, FormatError> {
     parse(&read_text(path)?, path)
 }
 
+/// The file's text.
 pub fn to_string(k: &Intrinsics) -> String {
     toml::to_string(&IntrinsicsToml::from(k)).expect("plain struct serialises")
 }

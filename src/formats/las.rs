@@ -11,6 +11,7 @@ use std::path::Path;
 /// A LAS/LAZ cloud and what its header says about its CRS.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LasCloud {
+    /// The points, colours and classifications.
     pub cloud: PointCloud,
     /// EPSG code of the horizontal CRS (GeoKey ProjectedCSType 3072, or GeographicType 2048).
     pub epsg: Option<u32>,

@@ -26,36 +26,60 @@ use thiserror::Error;
 
 /// Errors of every format reader and writer.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum FormatError {
+    /// A file cannot be read.
     #[error("cannot read {path}: {source}")]
     Read {
+        /// The file.
         path: PathBuf,
+        /// Why.
         source: std::io::Error,
     },
+    /// A file cannot be written.
     #[error("cannot write {path}: {source}")]
     Write {
+        /// The file.
         path: PathBuf,
+        /// Why.
         source: std::io::Error,
     },
     /// A malformed line of a text file (1-based line numbers).
     #[error("line {line}: {message} (in {path})")]
     Line {
+        /// The file.
         path: PathBuf,
+        /// The line, from 1.
         line: usize,
+        /// What is wrong.
         message: String,
     },
     /// A malformed value in a structured file (JSON path like `[3].segmentation.counts`, or a TOML key).
     #[error("{at}: {message} (in {path})")]
     Field {
+        /// The file.
         path: PathBuf,
+        /// Where in it (a key, a JSON path, a field).
         at: String,
+        /// What is wrong.
         message: String,
     },
     /// A problem with the file as a whole.
     #[error("{message} (in {path})")]
-    File { path: PathBuf, message: String },
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A video that cannot be opened or read.
     #[error("video {path}: {message}")]
-    Video { path: PathBuf, message: String },
+    Video {
+        /// The video.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 impl FormatError {

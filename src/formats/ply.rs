@@ -203,8 +203,11 @@ pub fn read(path: &Path) -> Result<PointCloud, FormatError> {
 /// Summary of a PLY header: format, vertex count and vertex property names.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlyHeaderSummary {
+    /// `ascii`, `binary_little_endian` or `binary_big_endian`.
     pub format: String,
+    /// Vertices in the file.
     pub vertex_count: usize,
+    /// The vertex element's property names, in order.
     pub vertex_properties: Vec<String>,
 }
 

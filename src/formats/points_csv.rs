@@ -6,6 +6,7 @@ use crate::domain::NamedPoint;
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// Parses `name,x,y,z` lines (a header line is skipped); errors name the line.
 pub fn parse(text: &str, path: &Path) -> Result<Vec<NamedPoint>, FormatError> {
     let mut out = Vec::new();
     for (i, raw) in text.lines().enumerate() {
@@ -47,10 +48,12 @@ pub fn parse(text: &str, path: &Path) -> Result<Vec<NamedPoint>, FormatError> {
     Ok(out)
 }
 
+/// Reads a `name,x,y,z` file.
 pub fn read(path: &Path) -> Result<Vec<NamedPoint>, FormatError> {
     parse(&read_text(path)?, path)
 }
 
+/// The file's text, with a header.
 pub fn to_string(points: &[NamedPoint]) -> String {
     let mut s = String::from("name,x,y,z\n");
     for p in points {

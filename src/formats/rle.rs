@@ -11,36 +11,62 @@ use thiserror::Error;
 
 /// Errors decoding RLE.
 #[derive(Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum RleError {
+    /// The counts do not add up to the image's pixels.
     #[error("counts sum to {sum}, but the mask has {height} x {width} = {expected} pixels")]
     WrongTotal {
+        /// Their sum.
         sum: u64,
+        /// The image's height.
         height: u32,
+        /// The image's width.
         width: u32,
+        /// Height times width.
         expected: u64,
     },
+    /// A character outside the compressed alphabet.
     #[error("invalid character {ch:?} at offset {offset} of the counts string")]
-    BadChar { ch: char, offset: usize },
+    BadChar {
+        /// The character.
+        ch: char,
+        /// Its byte offset.
+        offset: usize,
+    },
+    /// The compressed string ends in the middle of a count.
     #[error("counts string ends inside a value")]
     Truncated,
+    /// A negative or too large count.
     #[error("count {index} decodes to {value}, outside 0..=2^32-1")]
-    BadCount { index: usize, value: i64 },
+    BadCount {
+        /// The count's index.
+        index: usize,
+        /// Its value.
+        value: i64,
+    },
 }
 
 /// A binary mask of `height x width` pixels as COCO runs.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Rle {
+    /// Image height, pixels.
     pub height: u32,
+    /// Image width, pixels.
     pub width: u32,
+    /// Alternating runs of 0 and 1, column-major, starting with 0.
     pub counts: Vec<u32>,
 }
 
 /// Inclusive pixel bounds `x0..=x1, y0..=y1` of a mask.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PixelBox {
+    /// Left column.
     pub x0: u32,
+    /// Top row.
     pub y0: u32,
+    /// Right column (inclusive).
     pub x1: u32,
+    /// Bottom row (inclusive).
     pub y1: u32,
 }
 

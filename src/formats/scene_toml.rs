@@ -43,12 +43,16 @@ pub struct SceneToml {
     /// For `crs = "local"`: geodetic position of the local frame's origin, `[lat_deg, lon_deg, h_m]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub origin: Option<[f64; 3]>,
+    /// `[static]`: the cloud, its GCP picks and checking points, the GCP list.
     #[serde(rename = "static")]
     pub static_: StaticSection,
+    /// `[[camera]]`, one per camera.
     #[serde(rename = "camera", default)]
     pub cameras: Vec<CameraSection>,
+    /// `[ground_truth]`, when given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ground_truth: Option<GroundTruthSection>,
+    /// `[boxes]`, when given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub boxes: Option<BoxesSection>,
 }
@@ -67,7 +71,9 @@ pub struct BoxesSection {
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ScalesEntry {
+    /// Scale of the constructed length.
     pub length: f64,
+    /// Scale of the constructed width.
     pub width: f64,
 }
 
@@ -94,6 +100,7 @@ pub struct StaticSection {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSection {
+    /// The camera's name.
     pub name: String,
     /// Reference frame of this camera; its file name is how `gcp_list.txt` refers to it.
     pub image: String,
@@ -222,6 +229,7 @@ impl SceneToml {
     }
 }
 
+/// Parses the file's text; errors name the key.
 pub fn parse(text: &str, path: &Path) -> Result<SceneToml, FormatError> {
     let s: SceneToml = toml::from_str(text)
         .map_err(|e| FormatError::field(path, "toml", e.to_string().trim().replace('\n', " ")))?;
@@ -229,10 +237,12 @@ pub fn parse(text: &str, path: &Path) -> Result<SceneToml, FormatError> {
     Ok(s)
 }
 
+/// Reads scene.toml.
 pub fn read(path: &Path) -> Result<SceneToml, FormatError> {
     parse(&read_text(path)?, path)
 }
 
+/// The file's text.
 pub fn to_string(s: &SceneToml) -> String {
     toml::to_string(s).expect("plain struct serialises")
 }

@@ -9,18 +9,27 @@ use std::path::Path;
 /// One row: a road user at one camera frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrackRow {
+    /// Scene-clock time, s.
     pub time_s: f64,
+    /// The camera frame that gave the step.
     pub frame: u32,
+    /// That frame's camera.
     pub camera: String,
+    /// The road user's identity.
     pub id: u64,
+    /// Its class.
     pub class: RoadUserClass,
     /// Footprint centre and ground height, scene CRS.
     pub xyz: [f64; 3],
+    /// Heading, radians counter-clockwise from east.
     pub heading_rad: f64,
+    /// Length, width, height, m.
     pub size_m: [f64; 3],
+    /// Speed, m/s (a magnitude).
     pub speed_mps: f64,
     /// Footprint corners counter-clockwise from front-left, scene CRS.
     pub corners_xy: [[f64; 2]; 4],
+    /// Whether the motion model bridged a gap here.
     pub interpolated: bool,
 }
 

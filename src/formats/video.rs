@@ -17,7 +17,9 @@ fn verr(path: &Path, message: impl Into<String>) -> FormatError {
 /// What the container says about a video.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VideoInfo {
+    /// Frame width, pixels.
     pub width_px: u32,
+    /// Frame height, pixels.
     pub height_px: u32,
     /// Frames per second as the container states it (0 when it does not).
     pub fps: f64,
@@ -140,10 +142,12 @@ pub struct VideoSource {
     capture: videoio::VideoCapture,
     frame: Mat,
     path: PathBuf,
+    /// The video's size, frame rate and frame count.
     pub info: VideoInfo,
 }
 
 impl VideoSource {
+    /// Opens a video (any format OpenCV reads, or an image sequence `name/%06d.png`).
     pub fn open(path: &Path) -> Result<Self, FormatError> {
         let s = path
             .to_str()

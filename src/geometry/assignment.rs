@@ -6,8 +6,11 @@
 /// A row-major `rows x cols` cost matrix.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CostMatrix {
+    /// Rows (tracks).
     pub rows: usize,
+    /// Columns (detections).
     pub cols: usize,
+    /// The costs, row-major; infinite or NaN where a pair is forbidden.
     pub cost: Vec<f64>,
 }
 
@@ -21,10 +24,12 @@ impl CostMatrix {
         }
     }
 
+    /// The cost of row `r` and column `c`.
     pub fn get(&self, r: usize, c: usize) -> f64 {
         self.cost[r * self.cols + c]
     }
 
+    /// Sets the cost of row `r` and column `c`.
     pub fn set(&mut self, r: usize, c: usize, v: f64) {
         self.cost[r * self.cols + c] = v;
     }

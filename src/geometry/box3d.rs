@@ -41,8 +41,11 @@ pub struct GroundBox {
     pub center: Vector2<f64>,
     /// Direction of the length axis, radians counter-clockwise from the ground frame's x axis.
     pub heading_rad: f64,
+    /// Along the heading, m.
     pub length_m: f64,
+    /// Across the heading, m.
     pub width_m: f64,
+    /// Up, m.
     pub height_m: f64,
 }
 
@@ -74,9 +77,13 @@ impl GroundBox {
 /// about 2.2 m long whatever the length of its cargo box).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ShapePart {
+    /// Rear and front, fractions of the length.
     pub x: [f64; 2],
+    /// Right and left, fractions of the width.
     pub y: [f64; 2],
+    /// Bottom and top, fractions of the height.
     pub z: [f64; 2],
+    /// The rear and front edges moved by these metres.
     #[serde(default)]
     pub x_m: [f64; 2],
 }
@@ -91,6 +98,7 @@ pub struct ShapePart {
 /// for cuboids.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ShapeModel {
+    /// The parts; their convex hull is the road user's.
     pub parts: Vec<ShapePart>,
 }
 
@@ -168,7 +176,9 @@ impl ShapePart {
 /// 30 m, and a walking person's outline changes with every step): there the prior decides.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SizePrior {
+    /// Mean length, width, height, m.
     pub mean_m: [f64; 3],
+    /// Their standard deviations, m.
     pub sigma_m: [f64; 3],
 }
 
@@ -176,8 +186,11 @@ pub struct SizePrior {
 /// starting sizes (length, width, height) of the fit.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BoxModel {
+    /// The shape inside the box.
     pub shape: ShapeModel,
+    /// The size prior, when one is given.
     pub prior: Option<SizePrior>,
+    /// Starting sizes (length, width, height) of the fit, m.
     pub templates: Vec<[f64; 3]>,
 }
 
@@ -378,7 +391,9 @@ impl Pencil {
 /// (the box must reach it, and may pass it). `hidden` is empty or one flag per vertex.
 #[derive(Clone, Copy, Debug)]
 pub struct Silhouette<'a> {
+    /// The silhouette's convex hull, ideal pixels, counter-clockwise.
     pub hull: &'a [Vector2<f64>],
+    /// Per hull vertex, whether it is hidden (empty: none is).
     pub hidden: &'a [bool],
 }
 
@@ -388,6 +403,7 @@ impl<'a> Silhouette<'a> {
         Silhouette { hull, hidden: &[] }
     }
 
+    /// Whether any vertex is hidden.
     pub fn any_hidden(&self) -> bool {
         self.hidden.iter().any(|h| *h)
     }
@@ -396,21 +412,27 @@ impl<'a> Silhouette<'a> {
 /// A fitted box.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BoxFit {
+    /// The box.
     pub ground_box: GroundBox,
     /// RMS of the six tangent-line residuals, pixels.
     pub rms_px: f64,
     /// RMS of the size prior's three residuals, in sigmas (0 without a prior).
     pub prior_rms: f64,
+    /// Gauss-Newton iterations taken.
     pub iterations: usize,
 }
 
 /// Why no box could be fitted.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
 pub enum BoxError {
+    /// The silhouette has fewer than 3 hull points.
     #[error("the silhouette has fewer than 3 hull points")]
     TooFewPoints,
+    /// A vanishing point lies inside the silhouette.
     #[error("a vanishing point lies inside the silhouette (no tangent lines from it)")]
     VanishingPointInside,
+    /// The box does not project in front of the camera.
     #[error("the box does not project in front of the camera")]
     BehindCamera,
 }
@@ -996,7 +1018,9 @@ pub fn construct_box_any_heading(
 /// footprint across the heading (the paper's `s_x`), `length` along it (`s_y`).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RectifyScales {
+    /// Across the heading (the paper's `s_x`).
     pub width: f64,
+    /// Along the heading (`s_y`).
     pub length: f64,
 }
 

@@ -17,20 +17,38 @@ use thiserror::Error;
 
 /// Errors of the camera model.
 #[derive(Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum CameraError {
+    /// An intrinsic parameter out of its range.
     #[error("invalid intrinsics: {what} = {value}")]
-    InvalidIntrinsics { what: &'static str, value: f64 },
+    InvalidIntrinsics {
+        /// Which parameter.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The iterative undistortion did not converge.
     #[error("undistortion did not converge at normalised point ({x}, {y})")]
-    UndistortionDiverged { x: f64, y: f64 },
+    UndistortionDiverged {
+        /// Normalised x of the point.
+        x: f64,
+        /// Normalised y of the point.
+        y: f64,
+    },
 }
 
 /// OpenCV distortion coefficients `[k1, k2, p1, p2, k3]` (radial k, tangential p).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Distortion {
+    /// Radial, r^2.
     pub k1: f64,
+    /// Radial, r^4.
     pub k2: f64,
+    /// Tangential, first.
     pub p1: f64,
+    /// Tangential, second.
     pub p2: f64,
+    /// Radial, r^6.
     pub k3: f64,
 }
 
@@ -51,6 +69,7 @@ impl Distortion {
         [self.k1, self.k2, self.p1, self.p2, self.k3]
     }
 
+    /// Whether there is no distortion at all.
     pub fn is_zero(&self) -> bool {
         self.to_opencv().iter().all(|c| *c == 0.0)
     }
@@ -130,12 +149,19 @@ impl Distortion {
 /// Intrinsic parameters of a camera image: size, focal lengths and principal point in pixels.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Intrinsics {
+    /// Image width, pixels.
     pub width_px: u32,
+    /// Image height, pixels.
     pub height_px: u32,
+    /// Focal length along x, pixels.
     pub fx_px: f64,
+    /// Focal length along y, pixels.
     pub fy_px: f64,
+    /// Principal point x, pixels (origin at the centre of the top-left pixel).
     pub cx_px: f64,
+    /// Principal point y, pixels.
     pub cy_px: f64,
+    /// The lens distortion (OpenCV's model).
     pub distortion: Distortion,
 }
 
@@ -219,6 +245,7 @@ impl Intrinsics {
 /// A calibrated camera: intrinsics and pose.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Camera {
+    /// The intrinsics.
     pub intrinsics: Intrinsics,
     /// Pose of the camera in the world: maps camera coordinates to world coordinates.
     pub world_from_camera: Isometry3<f64>,
@@ -249,6 +276,7 @@ impl Camera {
         }
     }
 
+    /// The inverse pose: camera from world.
     pub fn camera_from_world(&self) -> Isometry3<f64> {
         self.world_from_camera.inverse()
     }

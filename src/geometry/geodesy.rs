@@ -20,8 +20,11 @@ pub const WGS84_F: f64 = 1.0 / 298.257_223_563;
 /// A geodetic position (WGS84): latitude and longitude in degrees, ellipsoidal height in metres.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Geodetic {
+    /// Latitude, degrees north.
     pub lat_deg: f64,
+    /// Longitude, degrees east.
     pub lon_deg: f64,
+    /// Ellipsoidal height, m.
     pub h_m: f64,
 }
 
@@ -69,6 +72,7 @@ pub fn geodetic_from_ecef(p: &Vector3<f64>) -> Geodetic {
 /// A local east-north-up frame anchored at a geodetic origin.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EnuFrame {
+    /// The frame's origin.
     pub origin: Geodetic,
     origin_ecef: Vector3<f64>,
     /// Rows: east, north, up unit vectors in ECEF.
@@ -76,6 +80,7 @@ pub struct EnuFrame {
 }
 
 impl EnuFrame {
+    /// The ENU frame at `origin`.
     pub fn new(origin: Geodetic) -> EnuFrame {
         let (lat, lon) = (origin.lat_deg.to_radians(), origin.lon_deg.to_radians());
         let (sl, cl, so, co) = (lat.sin(), lat.cos(), lon.sin(), lon.cos());
@@ -96,10 +101,12 @@ impl EnuFrame {
         }
     }
 
+    /// ENU coordinates of a geodetic point, m.
     pub fn enu_from_geodetic(&self, g: &Geodetic) -> Vector3<f64> {
         self.enu_from_ecef_rot * (ecef_from_geodetic(g) - self.origin_ecef)
     }
 
+    /// The geodetic point at ENU coordinates.
     pub fn geodetic_from_enu(&self, enu: &Vector3<f64>) -> Geodetic {
         geodetic_from_ecef(&(self.enu_from_ecef_rot.transpose() * enu + self.origin_ecef))
     }

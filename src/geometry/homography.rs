@@ -13,17 +13,38 @@ use thiserror::Error;
 
 /// Errors of homography estimation.
 #[derive(Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum HomographyError {
+    /// Fewer points than the fit needs.
     #[error("too few correspondences: got {got}, a homography needs at least {required}")]
-    TooFewPoints { got: usize, required: usize },
+    TooFewPoints {
+        /// Points given.
+        got: usize,
+        /// Points needed.
+        required: usize,
+    },
+    /// The two point lists differ in length.
     #[error("{src} source points but {dst} destination points")]
-    LengthMismatch { src: usize, dst: usize },
+    LengthMismatch {
+        /// Source points.
+        src: usize,
+        /// Destination points.
+        dst: usize,
+    },
+    /// The points are (nearly) collinear.
     #[error("the points are collinear or nearly so (conditioning {ratio:.2e}); a homography is undetermined")]
-    Degenerate { ratio: f64 },
+    Degenerate {
+        /// Their spread ratio.
+        ratio: f64,
+    },
+    /// No sample gathered enough inliers.
     #[error("no consensus: at best {best} of {n} correspondences agree within {threshold} px")]
     NoConsensus {
+        /// The most inliers of any sample.
         best: usize,
+        /// Points.
         n: usize,
+        /// The inlier threshold, pixels.
         threshold: f64,
     },
 }
@@ -197,6 +218,7 @@ pub struct RobustOptions {
     pub threshold: f64,
     /// Random minimal samples (every 4-subset is tried when there are fewer).
     pub iterations: usize,
+    /// Seed of the random samples.
     pub seed: u64,
 }
 
@@ -213,7 +235,9 @@ impl Default for RobustOptions {
 /// A robust homography: DLT + LM on the consensus set, with the inlier flags.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RobustHomography {
+    /// The homography, destination from source.
     pub h: Matrix3<f64>,
+    /// Per point, whether it is an inlier.
     pub inliers: Vec<bool>,
 }
 

@@ -11,15 +11,20 @@ use nalgebra::{Isometry3, Point3, Vector3};
 /// in [0, 1], and a semantic tag for whoever builds it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ConvexPart {
+    /// The part's rings of vertices (its convex hull is the part).
     pub rings: Vec<Vec<Point3<f64>>>,
+    /// Its colour, linear RGB.
     pub albedo: [f32; 3],
 }
 
 /// A triangle with its outward unit normal and albedo.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Triangle {
+    /// The vertices, counter-clockwise seen from outside.
     pub vertices: [Point3<f64>; 3],
+    /// The outward unit normal.
     pub normal: Vector3<f64>,
+    /// Its colour, linear RGB.
     pub albedo: [f32; 3],
     /// Index of the convex part it belongs to.
     pub part: u16,
@@ -28,6 +33,7 @@ pub struct Triangle {
 /// A union of convex parts, as triangles.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Mesh {
+    /// The triangles.
     pub triangles: Vec<Triangle>,
     /// Vertices of each part, for shadows and bounds.
     pub part_vertices: Vec<Vec<Point3<f64>>>,

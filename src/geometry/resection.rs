@@ -32,13 +32,29 @@ use thiserror::Error;
 
 /// Errors of camera resection.
 #[derive(Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum ResectionError {
+    /// The focal length cannot be determined.
     #[error("the focal length cannot be estimated from this homography ({reason})")]
-    FocalUndetermined { reason: &'static str },
+    FocalUndetermined {
+        /// Why.
+        reason: &'static str,
+    },
+    /// Fewer points than the resection needs.
     #[error("too few points for resection: got {got}, needs {required}")]
-    TooFewPoints { got: usize, required: usize },
+    TooFewPoints {
+        /// Points given.
+        got: usize,
+        /// Points needed.
+        required: usize,
+    },
+    /// The points are (nearly) degenerate.
     #[error("the points are degenerate for a DLT resection (conditioning {ratio:.2e})")]
-    Degenerate { ratio: f64 },
+    Degenerate {
+        /// Their spread ratio.
+        ratio: f64,
+    },
+    /// The points are behind the camera.
     #[error("the ground is behind the camera for every point: the homography is inconsistent")]
     BehindCamera,
 }
@@ -140,6 +156,7 @@ pub fn projection_matrix(camera: &Camera) -> Matrix3x4<f64> {
 pub struct RefineOptions {
     /// Also refine the focal length (square pixels kept: `fx = fy`).
     pub refine_focal: bool,
+    /// Most Levenberg-Marquardt iterations.
     pub max_iterations: usize,
 }
 

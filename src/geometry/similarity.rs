@@ -6,22 +6,35 @@ use thiserror::Error;
 
 /// Errors building a similarity.
 #[derive(Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum SimilarityError {
+    /// The scale is not positive and finite.
     #[error("scale must be positive and finite, got {scale}")]
-    BadScale { scale: f64 },
+    BadScale {
+        /// The scale.
+        scale: f64,
+    },
+    /// The matrix is not a similarity.
     #[error("matrix is not a similarity: {reason}")]
-    NotASimilarity { reason: String },
+    NotASimilarity {
+        /// Why.
+        reason: String,
+    },
 }
 
 /// `b_from_a`: maps a point `x` in frame a to `s R x + t` in frame b.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Similarity3 {
+    /// The scale `s`.
     pub scale: f64,
+    /// The rotation `R`.
     pub rotation: UnitQuaternion<f64>,
+    /// The translation `t`.
     pub translation: Vector3<f64>,
 }
 
 impl Similarity3 {
+    /// A similarity; the scale must be positive and finite.
     pub fn new(
         scale: f64,
         rotation: UnitQuaternion<f64>,
@@ -37,6 +50,7 @@ impl Similarity3 {
         })
     }
 
+    /// The identity.
     pub fn identity() -> Self {
         Similarity3 {
             scale: 1.0,
@@ -45,6 +59,7 @@ impl Similarity3 {
         }
     }
 
+    /// `s R p + t`.
     pub fn transform_point(&self, p: &Point3<f64>) -> Point3<f64> {
         Point3::from(self.scale * (self.rotation * p.coords) + self.translation)
     }

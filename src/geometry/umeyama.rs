@@ -21,19 +21,42 @@ use thiserror::Error;
 
 /// Errors of similarity estimation.
 #[derive(Debug, Error, PartialEq)]
+#[non_exhaustive]
 pub enum FitError {
+    /// Fewer points than the fit needs.
     #[error("too few correspondences: got {got}, a similarity needs at least {required}")]
-    TooFewPoints { got: usize, required: usize },
+    TooFewPoints {
+        /// Points given.
+        got: usize,
+        /// Points needed.
+        required: usize,
+    },
+    /// The points are (nearly) collinear.
     #[error("the {n} source points are collinear or coincident (spread ratio {ratio:.2e}); rotation about their line is undetermined")]
-    Degenerate { n: usize, ratio: f64 },
+    Degenerate {
+        /// Points.
+        n: usize,
+        /// Their spread ratio.
+        ratio: f64,
+    },
+    /// The two point lists differ in length.
     #[error("{src} source points but {dst} destination points")]
-    LengthMismatch { src: usize, dst: usize },
+    LengthMismatch {
+        /// Source points.
+        src: usize,
+        /// Destination points.
+        dst: usize,
+    },
     #[error(
         "no 3-point sample explains more than {best} of {n} correspondences within {threshold_m} m"
     )]
+    /// No sample gathered enough inliers.
     NoConsensus {
+        /// The most inliers of any sample.
         best: usize,
+        /// Points.
         n: usize,
+        /// The inlier threshold, m.
         threshold_m: f64,
     },
 }
@@ -98,6 +121,7 @@ pub struct RobustOptions {
     pub threshold_m: f64,
     /// Number of random minimal samples (all triples are tried when there are fewer).
     pub iterations: usize,
+    /// Seed of the random samples.
     pub seed: u64,
 }
 
@@ -114,7 +138,9 @@ impl Default for RobustOptions {
 /// A robust fit: the transform refitted on the inliers, and each correspondence's residual.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RobustFit {
+    /// The fitted similarity, destination from source.
     pub transform: Similarity3,
+    /// Per point, whether it is an inlier.
     pub inliers: Vec<bool>,
     /// |dst_i - T(src_i)| in the destination frame's units, for every correspondence.
     pub residuals_m: Vec<f64>,

@@ -18,9 +18,11 @@ use rand::{Rng, SeedableRng};
 /// One piece of line evidence: a segment (or a straight feature track) in pixels.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LineEvidence {
+    /// The segment's midpoint, pixels.
     pub mid_px: Vector2<f64>,
     /// Unit direction.
     pub dir: Vector2<f64>,
+    /// Its length, pixels.
     pub length_px: f64,
 }
 
@@ -59,7 +61,9 @@ impl LineEvidence {
 /// Result of a robust vanishing-point fit.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VpFit {
+    /// The vanishing point.
     pub vp: HPoint2,
+    /// Per piece of evidence, whether it passes through it.
     pub inliers: Vec<bool>,
     /// Summed length of the inlier evidence, pixels.
     pub support_px: f64,
@@ -120,7 +124,9 @@ pub fn vp_least_squares(
 pub struct VpRansacOptions {
     /// Evidence within this angle of the direction to the candidate supports it, radians.
     pub threshold_rad: f64,
+    /// RANSAC iterations.
     pub iterations: usize,
+    /// Seed of the random samples.
     pub seed: u64,
     /// A sampled pair must be at least this far apart (pixels, the second's midpoint from the
     /// first's line): many feature tracks of one road user lie on one line, and two nearly

@@ -3,10 +3,8 @@
 //! The background model finds road users at half resolution (less noise, a quarter of the
 //! work), but a processing pixel on a road user's outline covers both: it is foreground when the
 //! part it covers differs enough, and brought back to full size it claims all four of its full
-//! pixels. Measured against the simulator's exact masks (seed 3, `tests/masks.rs` with a debug
-//! tally, not kept), most of the IoU a mask lost was a one-pixel ring around it: predicted
-//! pixels within one pixel of the truth held 11 577 pixels of pedestrians whose correct pixels
-//! were 57 561 (mean IoU 0.715; without that ring's errors it would have been 0.880).
+//! pixels. Against the simulator's exact masks (seed 3), most of the IoU a mask lost was a
+//! one-pixel ring around it (pedestrians' mean IoU 0.715; 0.880 without that ring's errors).
 //!
 //! So each mask's edge band (its pixels within `radius` of the outside, and the outside
 //! pixels within `radius` of it) is decided again, pixel by pixel, against a full-resolution

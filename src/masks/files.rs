@@ -42,6 +42,7 @@ pub fn coco_category_name(id: u32) -> &'static str {
 }
 
 impl CocoSource {
+    /// Reads a COCO results file; `classes` maps its categories.
     pub fn open(path: &Path, classes: ClassMap) -> Result<CocoSource, MaskError> {
         let mut by_frame: BTreeMap<u32, Vec<(usize, MaskAnnotation)>> = BTreeMap::new();
         for (i, a) in coco::read(path)?.into_iter().enumerate() {
@@ -59,6 +60,7 @@ impl CocoSource {
         self.by_frame.values().map(Vec::len).sum()
     }
 
+    /// Whether the file holds no instance.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

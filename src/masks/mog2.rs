@@ -48,11 +48,15 @@ pub struct Mog2Params {
     pub mixtures: usize,
     /// Weight of the modes that make up the background (`TB`, 1 - cf).
     pub background_ratio: f32,
+    /// Variance of a new mode.
     pub var_init: f32,
+    /// Smallest variance of a mode.
     pub var_min: f32,
+    /// Largest variance of a mode.
     pub var_max: f32,
     /// Complexity reduction prior (`CT`): modes whose weight falls below `CT x rate` are pruned.
     pub complexity_reduction: f32,
+    /// Label shadows (darker copies of the background) apart from foreground.
     pub detect_shadows: bool,
     /// Shadow threshold `tau`: a shadow is at least this fraction of the background's brightness.
     pub shadow_tau: f32,

@@ -38,7 +38,9 @@ pub struct YoloOptions {
     pub conf_threshold: f32,
     /// NMS IoU threshold (same class).
     pub iou_threshold: f32,
+    /// Most detections kept per frame.
     pub max_det: usize,
+    /// The model's class names mapped to the road-user classes.
     pub classes: ClassMap,
     /// Use the CUDA execution provider when the runtime has it (the PyPI `onnxruntime` wheel
     /// does not; `onnxruntime-gpu` does), else the CPU.
@@ -63,17 +65,23 @@ impl Default for YoloOptions {
 /// The letterbox of one image into the network input.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Letterbox {
+    /// Image width, pixels.
     pub src_w: u32,
+    /// Image height, pixels.
     pub src_h: u32,
+    /// Network input width, pixels.
     pub in_w: u32,
+    /// Network input height, pixels.
     pub in_h: u32,
     /// Input pixels per image pixel.
     pub gain: f64,
     /// Left and top padding, input pixels.
     pub pad_x: u32,
+    /// ... top padding, input pixels.
     pub pad_y: u32,
     /// Size of the resized image inside the input.
     pub new_w: u32,
+    /// ... and its height.
     pub new_h: u32,
 }
 
@@ -102,6 +110,7 @@ impl Letterbox {
     pub fn to_image_x(&self, x: f64) -> f64 {
         (x - self.pad_x as f64) / self.gain
     }
+    /// An input-pixel y to image pixels.
     pub fn to_image_y(&self, y: f64) -> f64 {
         (y - self.pad_y as f64) / self.gain
     }
@@ -145,8 +154,11 @@ impl Letterbox {
 pub struct Detection {
     /// `x1, y1, x2, y2` in input pixels.
     pub xyxy: [f32; 4],
+    /// The best class's score.
     pub score: f32,
+    /// The best class's index in the model's names.
     pub class_index: usize,
+    /// Mask coefficients (empty for a detection model).
     pub coefficients: Vec<f32>,
 }
 
@@ -210,9 +222,13 @@ pub fn decode(
 
 /// Mask prototypes `[nm, ph, pw]`.
 pub struct Prototypes<'a> {
+    /// The prototypes, row-major `[nm, ph, pw]`.
     pub data: &'a [f32],
+    /// Prototypes.
     pub nm: usize,
+    /// Their height.
     pub ph: usize,
+    /// Their width.
     pub pw: usize,
 }
 
@@ -439,6 +455,7 @@ pub(crate) fn open_session(
 }
 
 impl YoloSeg {
+    /// Opens the model at `path` (ONNX Runtime from `ORT_DYLIB_PATH`).
     pub fn open(path: &Path, opts: YoloOptions) -> Result<YoloSeg, MaskError> {
         let file_err = |m: String| MaskError::File {
             path: path.to_path_buf(),
@@ -490,10 +507,12 @@ impl YoloSeg {
         })
     }
 
+    /// The model's class names, by index.
     pub fn names(&self) -> &[String] {
         &self.names
     }
 
+    /// Whether the model has a mask head (segmentation, not detection).
     pub fn has_masks(&self) -> bool {
         self.has_masks
     }
@@ -638,7 +657,9 @@ impl MaskSource for YoloSeg {
 /// (a parked vehicle absorbed into the background, or a false detection) is dropped; foreground
 /// outside every box is dropped too.
 pub struct DetectorWithBackground {
+    /// The detector.
     pub detector: YoloSeg,
+    /// The background model whose foreground gives the silhouettes.
     pub background: BackgroundModel,
 }
 

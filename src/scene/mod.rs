@@ -12,7 +12,9 @@ use std::path::{Path, PathBuf};
 pub struct SceneBundle {
     /// The folder holding `scene.toml`.
     pub dir: PathBuf,
+    /// The `scene.toml` file.
     pub toml_path: PathBuf,
+    /// Its contents.
     pub config: SceneToml,
 }
 

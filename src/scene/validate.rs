@@ -14,32 +14,39 @@ pub const MIN_GCP_PER_CAMERA: usize = 4;
 /// How serious a finding is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Severity {
+    /// The bundle can be used, but something looks wrong.
     Warning,
+    /// The bundle cannot be used as it is.
     Error,
 }
 
 /// One problem found.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Finding {
+    /// How bad it is.
     pub severity: Severity,
+    /// What is wrong, naming the file and the value.
     pub message: String,
 }
 
 /// The result of validating a bundle.
 #[derive(Clone, Debug, Default)]
 pub struct ValidationReport {
+    /// Everything found, in the order checked.
     pub findings: Vec<Finding>,
     /// Human summary lines (one per part of the bundle).
     pub summary: Vec<String>,
 }
 
 impl ValidationReport {
+    /// Findings that are errors.
     pub fn errors(&self) -> usize {
         self.findings
             .iter()
             .filter(|f| f.severity == Severity::Error)
             .count()
     }
+    /// Findings that are warnings.
     pub fn warnings(&self) -> usize {
         self.findings
             .iter()

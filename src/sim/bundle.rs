@@ -35,13 +35,21 @@ use std::path::Path;
 /// What was written.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BundleSummary {
+    /// The scene's name.
     pub scene_name: String,
+    /// Frames written per camera.
     pub frames_per_camera: Vec<u32>,
+    /// Road users in the scene.
     pub road_users: usize,
+    /// GCPs.
     pub gcps: usize,
+    /// GCP observations per camera.
     pub gcp_observations: Vec<usize>,
+    /// Points in the cloud.
     pub cloud_points: usize,
+    /// Exact mask records per camera.
     pub mask_annotations: Vec<usize>,
+    /// Rows of the ground-truth table.
     pub gt_rows: usize,
 }
 

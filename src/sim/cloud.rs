@@ -13,8 +13,11 @@ use rand_distr::{Distribution, Normal};
 
 /// Points (site frame), colours and labels.
 pub struct SiteCloud {
+    /// Positions, site frame, m.
     pub points: Vec<[f64; 3]>,
+    /// Colours.
     pub colors: Vec<[u8; 3]>,
+    /// Semantic labels ([`crate::domain::SemanticClass`] values).
     pub labels: Vec<u8>,
 }
 

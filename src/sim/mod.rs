@@ -32,15 +32,27 @@ use traffic::Traffic;
 
 /// Errors of the simulator.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum SimError {
+    /// A setting out of its range.
     #[error("invalid simulator setting {name} = {value}: {why}")]
     BadConfig {
+        /// The setting.
         name: &'static str,
+        /// Its value.
         value: String,
+        /// What it must be.
         why: &'static str,
     },
+    /// Too few GCPs could be placed where every camera sees them.
     #[error("could not place {wanted} GCPs visible to every camera (placed {placed}); the cameras see too little road")]
-    GcpPlacement { wanted: usize, placed: usize },
+    GcpPlacement {
+        /// GCPs wanted.
+        wanted: usize,
+        /// GCPs placed.
+        placed: usize,
+    },
+    /// The bundle cannot be written.
     #[error(transparent)]
     Format(#[from] crate::formats::FormatError),
 }
@@ -56,6 +68,7 @@ pub enum Preset {
 }
 
 impl Preset {
+    /// `intersection` or `highway`.
     pub fn name(self) -> &'static str {
         match self {
             Preset::Intersection => "intersection",
@@ -70,6 +83,7 @@ impl Preset {
 pub struct SimConfig {
     /// Seed of every random choice (site texture, cameras, traffic, cloud, noise).
     pub seed: u64,
+    /// The site: an intersection or a highway.
     pub preset: Preset,
     /// Length of the scene, seconds.
     pub duration_s: f64,
@@ -77,6 +91,7 @@ pub struct SimConfig {
     pub fps: f64,
     /// Image size, pixels.
     pub width_px: u32,
+    /// ... height.
     pub height_px: u32,
     /// Radial distortion k1 of both cameras (0 = ideal pinhole).
     pub distortion_k1: f64,
@@ -269,16 +284,20 @@ impl SimConfig {
 /// One simulated camera.
 #[derive(Clone, Debug)]
 pub struct SimCamera {
+    /// The camera's name.
     pub name: String,
     /// Pose and intrinsics in the site frame.
     pub camera: Camera,
+    /// Frames per second.
     pub fps: f64,
     /// Scene-clock time of frame 0, seconds.
     pub start_s: f64,
+    /// Frames rendered.
     pub frame_count: u32,
 }
 
 impl SimCamera {
+    /// Scene-clock time of a frame, s.
     pub fn frame_time_s(&self, frame: u32) -> f64 {
         self.start_s + frame as f64 / self.fps
     }
@@ -287,24 +306,33 @@ impl SimCamera {
 /// A ground control point: name and site-frame position.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimGcp {
+    /// The GCP's name.
     pub name: String,
+    /// Its position, site frame.
     pub point_in_site: Point3<f64>,
 }
 
 /// The whole simulated scene, before it is written.
 pub struct SimScene {
+    /// The settings it was made from.
     pub config: SimConfig,
+    /// The site's layout.
     pub site: Site,
+    /// The CRS of the world coordinates.
     pub crs: String,
     /// CRS coordinates of the site frame's origin.
     pub world_offset: Vector3<f64>,
+    /// The cameras.
     pub cameras: Vec<SimCamera>,
+    /// The road users' trajectories and the signals.
     pub traffic: Traffic,
+    /// The sun and the sky.
     pub light: render::Light,
     /// Maps world (CRS) coordinates into the cloud's arbitrary frame.
     pub cloud_from_world: Similarity3,
     /// Camera GCPs first, then survey GCPs.
     pub gcps: Vec<SimGcp>,
+    /// Checking points for the static stage (Table 3).
     pub check_points: Vec<SimGcp>,
     /// The survey UAV's nadir camera (site frame) in whose image every GCP is observed.
     pub uav_camera: Camera,
@@ -382,6 +410,7 @@ pub(crate) const STREAM_NOISE: u64 = 5;
 const STREAM_FRAME: u64 = 6;
 
 impl SimScene {
+    /// The track id of road user `k` (from 1).
     pub fn track_id(&self, k: usize) -> TrackId {
         TrackId(k as u32 + 1)
     }
@@ -442,6 +471,7 @@ impl SimScene {
         p + self.world_offset
     }
 
+    /// The class of road user `k`.
     pub fn class_of(&self, k: usize) -> RoadUserClass {
         self.traffic.trajectories[k].class
     }

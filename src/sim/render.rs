@@ -19,11 +19,14 @@ use nalgebra::{Point3, Vector2, Vector3};
 pub struct Light {
     /// Unit vector towards the sun (z > 0).
     pub sun_dir: Vector3<f64>,
+    /// Ambient light's share of the shading.
     pub ambient: f32,
+    /// Direct sunlight's share.
     pub diffuse: f32,
 }
 
 impl Light {
+    /// The light of a sun at `elevation_deg` and `azimuth_deg` (clockwise from north).
     pub fn from_sun(elevation_deg: f64, azimuth_deg: f64) -> Light {
         let (e, a) = (elevation_deg.to_radians(), azimuth_deg.to_radians());
         // Azimuth clockwise from north (y), as surveyors give it.
@@ -65,11 +68,13 @@ pub struct Frame {
     pub bgr: Vec<u8>,
     /// Per pixel: 0 for the background, k + 1 for instance k.
     pub ids: Vec<u16>,
+    /// Per road user in view, its visibility figures.
     pub stats: Vec<InstanceStats>,
 }
 
 /// Everything about one camera that does not change from frame to frame.
 pub struct CameraView {
+    /// The camera, site frame.
     pub camera: Camera,
     width: usize,
     height: usize,
@@ -190,9 +195,11 @@ impl CameraView {
         view
     }
 
+    /// Image width, pixels.
     pub fn width(&self) -> usize {
         self.width
     }
+    /// Image height, pixels.
     pub fn height(&self) -> usize {
         self.height
     }
@@ -511,6 +518,7 @@ pub struct SensorNoise {
 }
 
 impl SensorNoise {
+    /// Gaussian sensor noise of `sigma_dn` (8-bit DN), seeded.
     pub fn new(sigma_dn: f64, seed: u64) -> SensorNoise {
         use rand::SeedableRng;
         use rand_distr::{Distribution, Normal};

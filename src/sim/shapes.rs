@@ -14,14 +14,20 @@ use rand::Rng;
 /// A road user's body and its tight box.
 #[derive(Clone, Debug)]
 pub struct Body {
+    /// The road user's class.
     pub class: RoadUserClass,
+    /// Its body, body frame.
     pub mesh: Mesh,
+    /// Its tight box's length, m.
     pub length_m: f64,
+    /// ... width, m.
     pub width_m: f64,
+    /// ... height, m.
     pub height_m: f64,
     /// Offset of the tight box's centre from the body origin in x (0 by construction, kept
     /// explicit so that the footprint is exact whatever the parts).
     pub center_offset_x_m: f64,
+    /// ... and in y.
     pub center_offset_y_m: f64,
     /// Main paint colour (for viewers and logs).
     pub paint: [f32; 3],

@@ -22,13 +22,18 @@ use nalgebra::Point3;
 /// An axis-aligned rectangle `[x0, x1] x [y0, y1]` in the site frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Rect {
+    /// West edge, m.
     pub x0: f64,
+    /// East edge, m.
     pub x1: f64,
+    /// South edge, m.
     pub y0: f64,
+    /// North edge, m.
     pub y1: f64,
 }
 
 impl Rect {
+    /// The rectangle between the two x and the two y (in any order).
     pub fn new(x0: f64, x1: f64, y0: f64, y1: f64) -> Rect {
         Rect {
             x0: x0.min(x1),
@@ -37,6 +42,7 @@ impl Rect {
             y1: y0.max(y1),
         }
     }
+    /// Whether (x, y) lies inside.
     pub fn contains(&self, x: f64, y: f64) -> bool {
         x >= self.x0 && x <= self.x1 && y >= self.y0 && y <= self.y1
     }
@@ -48,6 +54,7 @@ impl Rect {
         }
         r
     }
+    /// Its area, m^2.
     pub fn area(&self) -> f64 {
         (self.x1 - self.x0) * (self.y1 - self.y0)
     }
@@ -56,16 +63,22 @@ impl Rect {
 /// Paint on the road.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Marking {
+    /// Where it is.
     pub rect: Rect,
+    /// Its colour, linear RGB.
     pub albedo: [f32; 3],
+    /// Its semantic class.
     pub class: SemanticClass,
 }
 
 /// The kind of ground at a point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Surface {
+    /// Asphalt.
     Road,
+    /// A raised sidewalk.
     Sidewalk,
+    /// Grass beyond the sidewalks.
     Grass,
 }
 
@@ -81,14 +94,18 @@ struct CurbReturn {
 /// A static object (pole, sign, signal) made of convex parts.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StaticObject {
+    /// The object's name.
     pub name: String,
+    /// Its convex parts, site frame.
     pub parts: Vec<ConvexPart>,
+    /// Its semantic class.
     pub class: SemanticClass,
 }
 
 /// The whole site.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Site {
+    /// The layout's preset.
     pub preset: Preset,
     /// The surveyed area (the point cloud covers it, road users live in it).
     pub extent: Rect,
@@ -97,7 +114,9 @@ pub struct Site {
     sidewalk: Vec<Rect>,
     /// Sidewalk height above the road, metres.
     pub curb_height_m: f64,
+    /// Road markings.
     pub markings: Vec<Marking>,
+    /// Poles, signs, signals.
     pub objects: Vec<StaticObject>,
     /// Positions (x, y) of the poles the cameras hang on, with their mount height.
     pub camera_poles: Vec<[f64; 3]>,
@@ -190,6 +209,7 @@ fn sign(name: &str, x: f64, y: f64, plate_along_x: bool) -> StaticObject {
 }
 
 impl Site {
+    /// The preset's site, its textures from `texture_seed`.
     pub fn new(preset: Preset, texture_seed: u64) -> Site {
         match preset {
             Preset::Intersection => Site::intersection(texture_seed),
@@ -384,6 +404,7 @@ impl Site {
         }
     }
 
+    /// The surface at (x, y).
     pub fn surface_at(&self, x: f64, y: f64) -> Surface {
         if self.road.iter().any(|r| r.contains(x, y))
             || self.curb_returns.iter().any(|c| {

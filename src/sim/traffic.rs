@@ -43,7 +43,9 @@ pub struct Path {
 /// A pose on the ground.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GroundPose {
+    /// East, site frame, m.
     pub x: f64,
+    /// North, site frame, m.
     pub y: f64,
     /// Counter-clockwise from the x axis (east), radians.
     pub heading_rad: f64,
@@ -121,6 +123,7 @@ impl PathBuilder {
 }
 
 impl Path {
+    /// The path's length, m.
     pub fn length_m(&self) -> f64 {
         *self.s_m.last().expect("a path has samples")
     }
@@ -201,6 +204,7 @@ impl Path {
 pub enum Movement {
     /// Vehicles from approach k (intersection: 0 east, 1 north, 2 west, 3 south; highway: all).
     Approach(u8),
+    /// The pedestrians' crossing.
     Pedestrians,
 }
 
@@ -208,7 +212,9 @@ pub enum Movement {
 /// with the first phase's green starting at `start_s`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SignalProgram {
+    /// The phases, in order.
     pub phases: Vec<(Movement, f64, f64)>,
+    /// When the first phase's green starts, s.
     pub start_s: f64,
 }
 
@@ -270,8 +276,11 @@ struct Control {
 /// A road user's recorded motion.
 #[derive(Clone, Debug)]
 pub struct Trajectory {
+    /// The road user's class.
     pub class: RoadUserClass,
+    /// Its body.
     pub body: Body,
+    /// The path it follows.
     pub path: Arc<Path>,
     /// Time of the first sample (scene clock), seconds.
     pub t0_s: f64,
@@ -280,6 +289,7 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// Time of the last sample, s.
     pub fn t1_s(&self) -> f64 {
         self.t0_s + (self.s_m.len() - 1) as f64 * DT_S
     }
@@ -295,6 +305,7 @@ impl Trajectory {
         Some(self.s_m[i] + f * (self.s_m[i + 1] - self.s_m[i]))
     }
 
+    /// The pose at time `t`, or `None` outside the recorded span.
     pub fn pose_at(&self, t: f64) -> Option<GroundPose> {
         self.s_at(t).map(|s| self.path.pose_at(s))
     }
@@ -339,7 +350,9 @@ struct Entry {
 
 /// Everything the traffic simulation produces.
 pub struct Traffic {
+    /// Every road user's trajectory.
     pub trajectories: Vec<Trajectory>,
+    /// The signal program.
     pub signals: SignalProgram,
 }
 

@@ -14,6 +14,7 @@ use nalgebra::Point3;
 /// One checking point's figure.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CheckPointError {
+    /// The checking point's name.
     pub name: String,
     /// Average relative distance error to the other checking points (0.01 = 1%).
     pub mean_relative_error: f64,

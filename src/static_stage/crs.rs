@@ -14,20 +14,31 @@ use thiserror::Error;
 
 /// Errors of the world frame.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum CrsError {
+    /// PROJ cannot build the transformation.
     #[error("PROJ cannot build a transformation from {from} to {to}: {message}")]
     Create {
+        /// The source CRS.
         from: String,
+        /// The target CRS.
         to: String,
+        /// PROJ's message.
         message: String,
     },
+    /// PROJ cannot convert a point.
     #[error("PROJ cannot convert ({x}, {y}) from {from}: {message}")]
     Convert {
+        /// The point's x.
         x: f64,
+        /// The point's y.
         y: f64,
+        /// Its CRS.
         from: String,
+        /// PROJ's message.
         message: String,
     },
+    /// `crs = "local"` without an `origin`.
     #[error("crs = \"local\" needs an origin = [lat_deg, lon_deg, h_m] to give latitudes and longitudes")]
     LocalWithoutOrigin,
 }
@@ -183,6 +194,7 @@ pub struct CrsConverter {
 }
 
 impl CrsConverter {
+    /// A converter from CRS `from` to CRS `to` (EPSG codes or PROJ strings).
     pub fn new(from: &str, to: &str) -> Result<CrsConverter, CrsError> {
         Ok(CrsConverter {
             from: from.into(),

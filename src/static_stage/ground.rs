@@ -20,7 +20,9 @@ use rand::{Rng, SeedableRng};
 /// `n . p = d` with `n` a unit normal pointing up.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Plane {
+    /// Unit normal, pointing up.
     pub normal: Vector3<f64>,
+    /// The plane's offset along the normal, m.
     pub d: f64,
 }
 
@@ -44,6 +46,7 @@ pub struct GroundOptions {
     pub cell_m: f64,
     /// Points higher than this above the ground are not ground, metres.
     pub ground_band_m: f64,
+    /// Seed of the RANSAC samples.
     pub seed: u64,
 }
 
@@ -61,10 +64,15 @@ impl Default for GroundOptions {
 /// A grid of ground heights.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HeightField {
+    /// x of the first cell's corner, m.
     pub x0: f64,
+    /// y of the first cell's corner, m.
     pub y0: f64,
+    /// Cell size, m.
     pub cell_m: f64,
+    /// Cells along x.
     pub nx: usize,
+    /// Cells along y.
     pub ny: usize,
     /// Row-major (y then x); NaN where the cloud has no ground.
     pub heights: Vec<f64>,
@@ -141,6 +149,7 @@ impl HeightField {
         best.map(|(_, h)| h)
     }
 
+    /// Cells with a height.
     pub fn covered_cells(&self) -> usize {
         self.heights.iter().filter(|h| !h.is_nan()).count()
     }
@@ -149,9 +158,11 @@ impl HeightField {
 /// The ground model and how well it fits.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GroundModel {
+    /// The ground plane.
     pub plane: Plane,
     /// RMS distance of the plane's inliers to it, metres.
     pub plane_rms_m: f64,
+    /// The height field.
     pub field: HeightField,
     /// RMS of ground points' heights above the height field, metres.
     pub field_rms_m: f64,

@@ -21,13 +21,18 @@ use thiserror::Error;
 
 /// Errors of the static stage.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum StaticError {
+    /// A file that cannot be read or written.
     #[error(transparent)]
     Format(#[from] FormatError),
+    /// The registration failed.
     #[error(transparent)]
     Register(#[from] RegisterError),
+    /// A CRS conversion failed.
     #[error(transparent)]
     Crs(#[from] CrsError),
+    /// No ground plane fits the cloud.
     #[error("the cloud has no ground a plane fits (is it the road?)")]
     NoGround,
 }
@@ -35,7 +40,9 @@ pub enum StaticError {
 /// Settings of the static stage.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StaticOptions {
+    /// The registration's settings.
     pub register: RegisterOptions,
+    /// The ground model's settings.
     pub ground: GroundOptions,
     /// Point budget of the viewer copy.
     pub viewer_points: usize,
@@ -53,12 +60,17 @@ impl Default for StaticOptions {
 
 /// Everything the static stage computed.
 pub struct StaticResult {
+    /// The cloud's registration and its GCP residuals.
     pub registration: Registration,
+    /// The world frame: CRS, local ENU frame and geodetic origin.
     pub frame: WorldFrame,
     /// The registered cloud in the local ENU frame, labelled.
     pub cloud_enu: PointCloud,
+    /// Whether the semantic labels came from the cloud's file (else they were computed).
     pub labels_from_file: bool,
+    /// The ground model.
     pub ground: GroundModel,
+    /// The checking points' errors and their overall error (Table 3), when given.
     pub check_points: Option<(Vec<CheckPointError>, f64)>,
     /// The SfM images' cameras when the cloud is a COLMAP model (for viewers), in ENU.
     pub sfm_cameras: Vec<SfmCamera>,
@@ -106,7 +118,9 @@ impl StaticResult {
 /// A camera of the SfM reconstruction, registered: its centre and optical axis in ENU.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SfmCamera {
+    /// The image's name.
     pub name: String,
+    /// The camera's centre, ENU, m.
     pub center_enu: [f64; 3],
     /// Unit vector of the optical axis (camera +z) in ENU.
     pub axis_enu: [f64; 3],

@@ -17,9 +17,17 @@ use thiserror::Error;
 
 /// Errors of georegistration.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum RegisterError {
+    /// Too few GCPs have both a cloud pick and world coordinates.
     #[error("only {got} GCP(s) have both a cloud pick and world coordinates ({names}); a similarity needs >= 3")]
-    TooFewGcps { got: usize, names: String },
+    TooFewGcps {
+        /// GCPs with both.
+        got: usize,
+        /// Their names.
+        names: String,
+    },
+    /// The similarity cannot be fitted.
     #[error("the GCPs cannot determine a similarity: {0}")]
     Fit(#[from] FitError),
 }
@@ -31,6 +39,7 @@ pub struct RegisterOptions {
     pub threshold_m: f64,
     /// RANSAC samples (every triple is tried when there are fewer).
     pub iterations: usize,
+    /// Seed of the RANSAC samples.
     pub seed: u64,
 }
 
@@ -47,11 +56,15 @@ impl Default for RegisterOptions {
 /// One GCP's part in the fit.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GcpResidual {
+    /// The GCP's name.
     pub name: String,
+    /// Its world coordinates (scene CRS).
     pub point_in_world: [f64; 3],
     /// The cloud pick mapped into the world.
     pub predicted_in_world: [f64; 3],
+    /// Distance between the two, m.
     pub residual_m: f64,
+    /// Whether RANSAC kept it.
     pub inlier: bool,
     /// Error of predicting this GCP from a fit on the other inliers.
     pub leave_one_out_m: Option<f64>,
@@ -64,6 +77,7 @@ pub struct Registration {
     pub world_from_cloud: Similarity3,
     /// True when the cloud was already in the scene CRS and only checked against the GCPs.
     pub verified_only: bool,
+    /// Per GCP, its residuals.
     pub gcps: Vec<GcpResidual>,
 }
 
