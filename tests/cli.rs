@@ -193,6 +193,39 @@ fn run_refuses_a_missing_re_identification_model_before_writing() {
     assert!(text(&o).contains("--reid <MODEL.onnx>"), "{}", text(&o));
 }
 
+/// A calibration file that exists but does not parse stops the run with an error naming it;
+/// it is neither recomputed nor overwritten.
+#[test]
+fn run_names_a_broken_calibration_file_and_leaves_it_alone() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bundle = tmp.path().join("bundle");
+    simulate(&bundle);
+    let root = tmp.path().join("root");
+    let calib = root.join("calib").join("sim-intersection-5");
+    std::fs::create_dir_all(&calib).unwrap();
+    let broken = calib.join("cam1.toml");
+    std::fs::write(&broken, "camera = \"cam1\"\nwidth = \"wide\"\n").unwrap();
+    let out = tmp.path().join("out");
+    let o = roadtwin(&[
+        "run",
+        bundle.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--root",
+        root.to_str().unwrap(),
+        "--max-frames",
+        "1",
+        "--no-rrd",
+    ]);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains(broken.to_str().unwrap()), "{}", text(&o));
+    assert_eq!(
+        std::fs::read_to_string(&broken).unwrap(),
+        "camera = \"cam1\"\nwidth = \"wide\"\n"
+    );
+    assert!(!out.join("tracks.csv").exists());
+}
+
 #[test]
 fn masks_from_the_background_model_and_from_files() {
     let tmp = tempfile::tempdir().unwrap();

@@ -1,10 +1,10 @@
-//! Property tests of the pure geometry (proptest): each property holds for every input the
-//! strategies draw, and a failure is shrunk to the smallest input that breaks it.
+//! Property tests of the pure geometry (proptest; the assignment's are in its own module):
+//! each property holds for every input the strategies draw, and a failure is shrunk to the
+//! smallest input that breaks it.
 #![allow(clippy::unwrap_used)]
 
 use nalgebra::{Matrix3, Point3, UnitQuaternion, Vector2, Vector3};
 use proptest::prelude::*;
-use roadtwin::geometry::assignment::{solve, CostMatrix};
 use roadtwin::geometry::homography::{dlt, map_point};
 use roadtwin::geometry::polygon::{convex_hull, convex_iou, signed_area};
 use roadtwin::geometry::similarity::Similarity3;
@@ -18,48 +18,6 @@ fn config() -> ProptestConfig {
     }
 }
 
-/// A cost matrix of up to 5 x 5 with some pairs forbidden.
-fn cost_matrix() -> impl Strategy<Value = CostMatrix> {
-    (1usize..=5, 1usize..=5).prop_flat_map(|(rows, cols)| {
-        proptest::collection::vec(
-            prop_oneof![3 => 0.0f64..10.0, 1 => Just(f64::INFINITY)],
-            rows * cols,
-        )
-        .prop_map(move |cost| CostMatrix { rows, cols, cost })
-    })
-}
-
-/// Every assignment by brute force: the most pairs, then the least total cost.
-fn brute_force(m: &CostMatrix) -> (usize, f64) {
-    fn walk(
-        m: &CostMatrix,
-        r: usize,
-        used: &mut Vec<bool>,
-        pairs: usize,
-        cost: f64,
-        best: &mut (usize, f64),
-    ) {
-        if r == m.rows {
-            if pairs > best.0 || (pairs == best.0 && cost < best.1) {
-                *best = (pairs, cost);
-            }
-            return;
-        }
-        walk(m, r + 1, used, pairs, cost, best);
-        for c in 0..m.cols {
-            let v = m.get(r, c);
-            if !used[c] && v.is_finite() {
-                used[c] = true;
-                walk(m, r + 1, used, pairs + 1, cost + v, best);
-                used[c] = false;
-            }
-        }
-    }
-    let mut best = (0, f64::INFINITY);
-    walk(m, 0, &mut vec![false; m.cols], 0, 0.0, &mut best);
-    best
-}
-
 fn rotation() -> impl Strategy<Value = UnitQuaternion<f64>> {
     (-3.1f64..3.1, -1.5f64..1.5, -3.1f64..3.1)
         .prop_map(|(r, p, y)| UnitQuaternion::from_euler_angles(r, p, y))
@@ -71,28 +29,6 @@ fn point3(extent: f64) -> impl Strategy<Value = Point3<f64>> {
 
 proptest! {
     #![proptest_config(config())]
-
-    #[test]
-    fn assignment_makes_the_most_pairs_at_the_least_cost(m in cost_matrix()) {
-        let a = solve(&m);
-        prop_assert_eq!(a.len(), m.rows);
-        let mut used = vec![false; m.cols];
-        let (mut pairs, mut cost) = (0usize, 0.0f64);
-        for (r, c) in a.iter().enumerate() {
-            if let Some(c) = *c {
-                prop_assert!(!used[c], "column {} assigned twice", c);
-                prop_assert!(m.get(r, c).is_finite(), "a forbidden pair was assigned");
-                used[c] = true;
-                pairs += 1;
-                cost += m.get(r, c);
-            }
-        }
-        let (best_pairs, best_cost) = brute_force(&m);
-        prop_assert_eq!(pairs, best_pairs);
-        if pairs > 0 {
-            prop_assert!((cost - best_cost).abs() < 1e-9, "cost {} against the optimum {}", cost, best_cost);
-        }
-    }
 
     #[test]
     fn a_similarity_composed_with_its_inverse_is_the_identity(

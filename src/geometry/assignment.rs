@@ -267,15 +267,28 @@ mod tests {
         m
     }
 
-    #[test]
-    fn matches_brute_force_on_random_gated_matrices() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        for _ in 0..400 {
-            let m = random_gated(&mut rng, 6, &|rng, _, _| rng.gen_bool(0.7));
+    /// A matrix of up to 5 x 5 (possibly empty), each pair allowed (cost in [-1, 3)) or not.
+    fn gated_matrix() -> impl proptest::strategy::Strategy<Value = CostMatrix> {
+        use proptest::prelude::*;
+        (0usize..6, 0usize..6).prop_flat_map(|(rows, cols)| {
+            proptest::collection::vec(
+                prop_oneof![7 => -1.0f64..3.0, 3 => Just(f64::INFINITY)],
+                rows * cols,
+            )
+            .prop_map(move |cost| CostMatrix { rows, cols, cost })
+        })
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(400))]
+
+        /// The most pairs, then the least cost, as brute force finds them.
+        #[test]
+        fn matches_brute_force_on_random_gated_matrices(m in gated_matrix()) {
             let (n, cost) = tally(&m, &solve(&m));
             let (bn, bc) = brute(&m);
-            assert_eq!(n, bn, "{m:?}");
-            assert!((cost - bc).abs() < 1e-9, "{cost} vs {bc}: {m:?}");
+            proptest::prop_assert_eq!(n, bn);
+            proptest::prop_assert!(n == 0 || (cost - bc).abs() < 1e-9, "{} vs {}", cost, bc);
         }
     }
 

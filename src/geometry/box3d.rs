@@ -77,9 +77,9 @@ impl GroundBox {
 /// about 2.2 m long whatever the length of its cargo box).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ShapePart {
-    /// Rear and front, fractions of the length.
+    /// From and to along the length, fractions of it.
     pub x: [f64; 2],
-    /// Right and left, fractions of the width.
+    /// From and to across the width, fractions of it.
     pub y: [f64; 2],
     /// Bottom and top, fractions of the height.
     pub z: [f64; 2],

@@ -259,7 +259,7 @@ pub struct Instance {
     pub class: Option<RoadUserClass>,
     /// The source's own label (`car`, `van`, `foreground`, a COCO category id).
     pub label: String,
-    /// The source's confidence, in [0, 1] (1 for the background model and files without scores).
+    /// The source's confidence, in [0, 1] (1 for the background model).
     pub score: f32,
     /// The instance's mask.
     pub mask: CropMask,
