@@ -33,14 +33,13 @@ impl Tracker {
         pred: Prediction,
         noise: MotionNoise,
         det: &Detection,
-        at: At,
-    ) -> Assignment {
-        let opts = &self.options;
-        let At {
+        At {
             camera,
             frame,
             time_s,
-        } = at;
+        }: At,
+    ) -> Assignment {
+        let opts = &self.options;
         let r = self.noise_of(det);
         let track = &mut self.live[t];
         track.estimate = pred.estimate;
@@ -115,13 +114,18 @@ impl Tracker {
     /// Live track `t` without a detection where the camera sees its prediction: a tentative
     /// track is dropped after `tentative_max_misses` (returns false), a confirmed one bridges
     /// the gap on its prediction (the smoother refines it later).
-    pub(super) fn coast(&mut self, t: usize, pred: Prediction, noise: MotionNoise, at: At) -> bool {
-        let opts = &self.options;
-        let At {
+    pub(super) fn coast(
+        &mut self,
+        t: usize,
+        pred: Prediction,
+        noise: MotionNoise,
+        At {
             camera,
             frame,
             time_s,
-        } = at;
+        }: At,
+    ) -> bool {
+        let opts = &self.options;
         let track = &mut self.live[t];
         track.misses += 1;
         match track.state {
@@ -149,13 +153,17 @@ impl Tracker {
 
     /// A tentative track from a detection left over (`far_start`: a partial view beyond the
     /// partial range, confirmed only once it lasts).
-    pub(super) fn spawn(&mut self, det: &Detection, far_start: bool, at: At) -> Assignment {
-        let opts = &self.options;
-        let At {
+    pub(super) fn spawn(
+        &mut self,
+        det: &Detection,
+        far_start: bool,
+        At {
             camera,
             frame,
             time_s,
-        } = at;
+        }: At,
+    ) -> Assignment {
+        let opts = &self.options;
         let settings = opts.settings(det.class);
         let r = self.noise_of(det);
         let psi = det.heading_rad.unwrap_or(0.0);
