@@ -23,7 +23,7 @@
 pub mod brno;
 pub mod file;
 mod load;
-pub mod overlay;
+pub(crate) mod overlay;
 pub mod pipeline;
 pub mod video;
 

@@ -18,9 +18,9 @@
 //! regions), minimum and maximum areas, a minimum score.
 
 pub mod background;
-pub mod debug;
+pub(crate) mod debug;
 pub mod decompose;
-pub mod edges;
+pub(crate) mod edges;
 pub mod files;
 pub mod mog2;
 pub mod onnx;

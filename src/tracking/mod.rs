@@ -70,7 +70,7 @@ mod association;
 pub mod filter;
 pub mod kinematics;
 mod lifecycle;
-pub mod linear;
+pub(crate) mod linear;
 mod noise;
 
 pub use association::KIND_GATE_MIN_VOTES;
