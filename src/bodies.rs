@@ -36,9 +36,8 @@ fn chamfered(cl: f64, cw: f64, z: [f64; 2]) -> [ShapePart; 2] {
 /// - **truck**: a rigid box truck: a 2.2 m cab in front up to 80 % of the height, the cargo box
 ///   from 30 % of the height behind it after a 0.2 m gap, the chassis under the box, and tyres
 ///   meeting the ground 1.2 m in from either end (a cab-over's front axle; the rear overhang is
-///   taken the same). With the tyres 8 % in from the ends, as before, the contact the lower
-///   tangents touch lay 0.6 m too far out on a 7-m truck: the boxes came out 10 % short and,
-///   through the length, 11 % wide (the box test's fit, before its scales).
+///   taken the same): with the tyres 8 % in from the ends, the contact the lower tangents
+///   touch lies 0.6 m too far out on a 7-m truck (boxes 10 % short, 11 % wide).
 /// - **pedestrian**: anthropometric proportions (Drillis & Contini): legs to the hip at 53 % of
 ///   the stature across 64 % of the box width (hips), trunk and arms to the shoulders at 82 %
 ///   across all of it, the head across 30 % and 66 % of the depth.

@@ -150,9 +150,7 @@ pub struct BoxOptions {
     /// (`cargo test --release --test boxes own_size -- --nocapture`: the length error of cut
     /// views 0.59 -> 0.28 m, their centre's offset moving 0.62 -> 0.48 m from view to view).
     /// 5 % of the length: on the tracking test (seeds 1-3) the 1-second speeds' RMSE 0.53 ->
-    /// 0.499 km/h, highway seed 1 0.75 -> 0.57 (`cargo test --release --test tracking --
-    /// --nocapture`; seeds 4-6 unchanged, 0.620); 10 % gave 0.509 where 5 % gave 0.504 on a
-    /// first version of this change.
+    /// 0.499 km/h (`cargo test --release --test tracking -- --nocapture`; seeds 4-6 unchanged).
     pub known_length_sigma_rel: f64,
     /// The width's sigma of a size known from the track's whole views, m.
     pub known_width_sigma_m: f64,

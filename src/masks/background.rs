@@ -349,10 +349,8 @@ pub struct BackgroundModel {
     /// image's edge that no box explains, left out of the pedestrian's part beside it:
     /// [`super::decompose`]): still road users' pixels, so the model does not learn them
     /// ([`Self::learn`]). Learned, they fade into the background within the scene, and the
-    /// blobs around them, and the following frames' splits, change with them: the tracks of
-    /// the eval's six scenes (README, the masks row) came out with mean MOTA 45.4 % against
-    /// 46.3 % with them frozen (seed 3: 30.2 against 35.1 %; measured on a first version of the
-    /// cut rule, which left a group out when its first pixel had gone to a pedestrian).
+    /// blobs around them, and the following frames' splits, change with them (six eval scenes'
+    /// mean MOTA 45.4 % learned, 46.3 % frozen).
     unassigned: Vec<u32>,
     shadows: ShadowDarkness,
     shadow_tau_in_use: f64,

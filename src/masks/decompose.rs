@@ -1340,12 +1340,10 @@ const CUT_GROUP_AREA_SCALE: f64 = 2.5;
 /// beside a vehicle cut by the image's edge (seed 3, first camera), outlined at IoU under 0.5
 /// in 25 of its 62 frames (found in 57 with this, from 37). The pixels go to no part: made parts
 /// of their own, the box stage boxed them metres off, and the six eval scenes' tracks
-/// (`tools/eval_scenes.sh`) had 1114 more false positives (mean MOTA 45.3 -> 35.9 %; seed 4
-/// 52.7 -> 1.7 %); left out of vehicles' parts too, 41.9 %; left out of pedestrians' parts alone
-/// (this), 44.7 % with 30 more false positives, within what any change of the masks moves them
-/// (a first version, which left a group out when its first pixel had gone to a pedestrian: 46.3 %,
-/// 152 fewer). The background model still keeps them out of what it learns
-/// ([`super::background::BackgroundModel`]).
+/// (`tools/eval_scenes.sh`) had 1114 more false positives (mean MOTA 45.3 -> 35.9 %); left out
+/// of vehicles' parts too, 41.9 %; left out of pedestrians' parts alone (this), 44.7 %, within
+/// what any change of the masks moves them. The background model still keeps them out of what
+/// it learns ([`super::background::BackgroundModel`]).
 fn unglue_cut_groups(
     owner: &mut [u32],
     blob: &Raster,

@@ -394,8 +394,7 @@ impl Track {
     }
 
     /// The track's size when its whole views measure it: at least [`ANCHOR_MIN_WHOLE_VIEWS`]
-    /// of them, agreeing on their length ([`whole_lengths_agree`]; a looser 5 % gave the
-    /// tracking test's speeds 0.515 km/h against 0.504, on a first version of the hint). The
+    /// of them, agreeing on their length ([`whole_lengths_agree`]). The
     /// length whole views are re-centred on ([`anchored_center`]) and the size the box stage
     /// fits a partly hidden silhouette of the road user with ([`crate::boxes::TrackHint`]).
     pub fn whole_size_m(&self) -> Option<[f64; 3]> {
