@@ -311,7 +311,7 @@ mod tests {
     #[test]
     fn timestamps_round_trip_and_count_days_and_leap_years() {
         let t = parse_timestamp_s("2022-10-07 17:52:13.500").unwrap();
-        // 2022-10-07 is day 19272 since 1970.
+        // That day is day 19272 since 1970-01-01.
         assert!((t - (19_272.0 * 86_400.0 + 17.0 * 3600.0 + 52.0 * 60.0 + 13.5)).abs() < 1e-6);
         assert_eq!(format_timestamp(t), "2022-10-07 17:52:13.500");
         let leap = parse_timestamp_s("2024-03-01T00:00:00").unwrap()
