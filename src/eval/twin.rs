@@ -940,10 +940,18 @@ impl Accuracy {
     /// The headline table: tracking, detection, speeds, then the paper's Tables 4 and 5 beside
     /// its figures, the error against distance and the checking points (Table 3).
     pub fn to_text(&self) -> String {
-        use std::fmt::Write;
         let mut s = String::new();
-        let m = &self.mot;
-        let lo = &self.left_out;
+        self.write_truth(&mut s);
+        self.write_headline(&mut s);
+        self.write_confusion(&mut s);
+        self.write_paper_tables(&mut s);
+        self.write_by_distance(&mut s);
+        s
+    }
+
+    /// Where the truth came from and how it was aligned.
+    fn write_truth(&self, s: &mut String) {
+        use std::fmt::Write;
         let t = &self.truth;
         if !t.file.is_empty() {
             let _ = writeln!(
@@ -982,6 +990,13 @@ impl Accuracy {
                 }
             );
         }
+    }
+
+    /// The objects, then tracking, detection and speeds in a line each.
+    fn write_headline(&self, s: &mut String) {
+        use std::fmt::Write;
+        let m = &self.mot;
+        let lo = &self.left_out;
         let _ = writeln!(
             s,
             "Accuracy against the ground truth over {} camera frames (objects: road users mostly visible, not truncated, within the tracker's range; left out: {} hidden, {} truncated, {} small, {} out of range, {} not in that camera's view; matched within {} m):",
@@ -1018,6 +1033,12 @@ impl Accuracy {
             "  speed (1-second samples, Chen et al.): RMSE {:.2} km/h, MAE {:.2} km/h, r {:.3} over {} samples",
             sp.rmse, sp.mae, sp.pearson_r, sp.n
         );
+    }
+
+    /// Detection by class (Fig. 18): the confusion matrix, misses, precision and recall.
+    fn write_confusion(&self, s: &mut String) {
+        use std::fmt::Write;
+        let d = &self.detection;
         let _ = writeln!(
             s,
             "  detection by class (Fig. 18): rows the truth, columns the twin's class"
@@ -1050,6 +1071,11 @@ impl Accuracy {
             let _ = write!(s, " {:>12}", d.false_positives[k]);
         }
         let _ = writeln!(s);
+    }
+
+    /// The paper's Tables 4 and 5 beside this twin's figures.
+    fn write_paper_tables(&self, s: &mut String) {
+        use std::fmt::Write;
         let _ = writeln!(
             s,
             "  localization error, cm (Table 4)          this twin               Lu & Dai 2023"
@@ -1100,6 +1126,11 @@ impl Accuracy {
                 ph
             );
         }
+    }
+
+    /// The error against the distance from the camera, and the checking points (Table 3).
+    fn write_by_distance(&self, s: &mut String) {
+        use std::fmt::Write;
         let _ = writeln!(
             s,
             "  localization error against ground distance from the camera, cm"
@@ -1133,7 +1164,6 @@ impl Accuracy {
                     .join(", ")
             );
         }
-        s
     }
 }
 
