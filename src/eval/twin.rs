@@ -691,20 +691,16 @@ fn read_check_points(path: &std::path::Path) -> Option<CheckPoints> {
     })
 }
 
-/// Evaluates `rows` (a `tracks.csv`) against `truth` over `frames`; `cameras_xy[c]`: camera
-/// `c`'s centre on the ground (scene CRS), for the error against distance; `no_corners`: road
-/// users whose truth has no heading or no size (tracked, but out of the localization and
-/// dimension errors).
-pub fn evaluate(
-    rows: &[TrackRow],
-    truth: &Truth,
+/// A frame's hypotheses: each track's id, class and footprint corners.
+type Hyps = Vec<(u64, RoadUserClass, [[f64; 2]; 4])>;
+
+/// Each camera frame as CLEAR MOT sees it (the truth's road users, "ignore" where the frame does
+/// not count them, and the tracks' footprint centres), with the tracks at that time.
+fn mot_frames_of(
     frames: &[FrameTruth],
-    left_out: LeftOut,
-    max_distance_m: f64,
-    cameras_xy: &[[f64; 2]],
-    no_corners: &[TrackId],
-) -> Accuracy {
-    let tracks = Tracks::new(rows);
+    truth: &Truth,
+    tracks: &Tracks,
+) -> (Vec<MotFrame>, Vec<Hyps>) {
     let mut mot_frames = Vec::with_capacity(frames.len());
     let mut hyps_at = Vec::with_capacity(frames.len());
     for f in frames {
@@ -734,15 +730,33 @@ pub fn evaluate(
         });
         hyps_at.push(hyps);
     }
-    let kept = remove_ignored(&mot_frames, max_distance_m);
-    let (mot, matches) = evaluate_kept(&kept, max_distance_m);
-    let hota = hota(&kept, max_distance_m);
-    // Localization and detection per match; per road user, its tracks by frames matched.
+    (mot_frames, hyps_at)
+}
+
+/// What the matches give: per class the localization errors, per road user its tracks by
+/// frames matched, the detection counts and every match's record.
+struct PerMatch {
+    loc: BTreeMap<usize, Vec<f64>>,
+    pairs: HashMap<u64, HashMap<u64, usize>>,
+    det: Detection,
+    records: Vec<MatchRecord>,
+}
+
+/// Localization and detection per match, over every frame's matches.
+fn per_match(
+    frames: &[FrameTruth],
+    matches: &[Vec<(u64, u64)>],
+    hyps_at: &[Hyps],
+    kept: &[MotFrame],
+    truth: &Truth,
+    cameras_xy: &[[f64; 2]],
+    no_corners: &[TrackId],
+) -> PerMatch {
     let mut loc: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
     let mut pairs: HashMap<u64, HashMap<u64, usize>> = HashMap::new();
     let mut det = Detection::default();
     let mut records = Vec::new();
-    for (((f, m), hyps), k) in frames.iter().zip(&matches).zip(&hyps_at).zip(&kept) {
+    for (((f, m), hyps), k) in frames.iter().zip(matches).zip(hyps_at).zip(kept) {
         let class_of_hyp = |h: u64| {
             hyps.iter()
                 .find(|x| x.0 == h)
@@ -788,21 +802,31 @@ pub fn evaluate(
             *pairs.entry(*g).or_default().entry(*h).or_default() += 1;
         }
     }
-    det.finish(mot.matches, mot.hypotheses, mot.objects);
-    let localization = loc
-        .into_iter()
-        .map(|(k, v)| {
-            let (mean_cm, std_cm, max_cm) = stats(&v);
-            Localization {
-                class: RoadUserClass::ALL[k],
-                n: v.len(),
-                mean_cm,
-                max_cm,
-                std_cm,
-            }
-        })
-        .collect();
-    // Dimensions and 1-second speeds of each road user's most-matched track.
+    PerMatch {
+        loc,
+        pairs,
+        det,
+        records,
+    }
+}
+
+/// Per road user, from its most-matched track: the relative size errors and the 1-second speeds.
+struct PerRoadUser {
+    /// Relative length, width, height errors, %, by class index.
+    dims: BTreeMap<usize, Vec<[f64; 3]>>,
+    /// (estimated, true) 1-second speeds, km/h.
+    speeds: Vec<(f64, f64)>,
+    /// (road user, its most-matched track, frames matched).
+    best_tracks: Vec<(u64, u64, usize)>,
+}
+
+/// [`PerRoadUser`] over the road users that were matched.
+fn per_road_user(
+    pairs: &HashMap<u64, HashMap<u64, usize>>,
+    tracks: &Tracks,
+    truth: &Truth,
+    no_corners: &[TrackId],
+) -> PerRoadUser {
     let mut dims: BTreeMap<usize, Vec<[f64; 3]>> = BTreeMap::new();
     let mut speeds = Vec::new();
     let mut gts: Vec<&u64> = pairs.keys().collect();
@@ -848,6 +872,58 @@ pub fn evaluate(
             }
         }
     }
+    PerRoadUser {
+        dims,
+        speeds,
+        best_tracks,
+    }
+}
+
+/// Evaluates `rows` (a `tracks.csv`) against `truth` over `frames`; `cameras_xy[c]`: camera
+/// `c`'s centre on the ground (scene CRS), for the error against distance; `no_corners`: road
+/// users whose truth has no heading or no size (tracked, but out of the localization and
+/// dimension errors).
+pub fn evaluate(
+    rows: &[TrackRow],
+    truth: &Truth,
+    frames: &[FrameTruth],
+    left_out: LeftOut,
+    max_distance_m: f64,
+    cameras_xy: &[[f64; 2]],
+    no_corners: &[TrackId],
+) -> Accuracy {
+    let tracks = Tracks::new(rows);
+    let (mot_frames, hyps_at) = mot_frames_of(frames, truth, &tracks);
+    let kept = remove_ignored(&mot_frames, max_distance_m);
+    let (mot, matches) = evaluate_kept(&kept, max_distance_m);
+    let hota = hota(&kept, max_distance_m);
+    let PerMatch {
+        loc,
+        pairs,
+        mut det,
+        records,
+    } = per_match(
+        frames, &matches, &hyps_at, &kept, truth, cameras_xy, no_corners,
+    );
+    det.finish(mot.matches, mot.hypotheses, mot.objects);
+    let localization = loc
+        .into_iter()
+        .map(|(k, v)| {
+            let (mean_cm, std_cm, max_cm) = stats(&v);
+            Localization {
+                class: RoadUserClass::ALL[k],
+                n: v.len(),
+                mean_cm,
+                max_cm,
+                std_cm,
+            }
+        })
+        .collect();
+    let PerRoadUser {
+        dims,
+        speeds,
+        best_tracks,
+    } = per_road_user(&pairs, &tracks, truth, no_corners);
     let dimensions = dims
         .into_iter()
         .map(|(k, v)| {
