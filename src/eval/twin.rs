@@ -488,6 +488,138 @@ pub fn estimate_time_offset(
     )
 }
 
+/// Every camera's calibration, as the run saved it, and its position on the ground (scene CRS).
+fn calibrations(
+    bundle: &crate::scene::SceneBundle,
+    root: &std::path::Path,
+) -> Result<(Vec<crate::calibration::Calibration>, Vec<[f64; 2]>), EvalError> {
+    let mut cals = Vec::new();
+    let mut cameras_xy = Vec::new();
+    for cam in &bundle.config.cameras {
+        let cal =
+            crate::calibration::load(bundle, root, &cam.name, &crate::calibration::Policy::Saved)?
+                .calibration;
+        let centre = cal.camera.center_in_world().coords + cal.world_offset;
+        cameras_xy.push([centre.x, centre.y]);
+        cals.push(cal);
+    }
+    Ok((cals, cameras_xy))
+}
+
+/// Each camera's clock as the run had it (first frame's time, rate, frames processed), and
+/// every camera frame's time, in order.
+fn camera_clocks(
+    bundle: &crate::scene::SceneBundle,
+    frames: &[u32],
+) -> (Vec<(f64, f64, u32)>, Vec<f64>) {
+    let clocks: Vec<(f64, f64, u32)> = bundle
+        .config
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(c, cam)| {
+            (
+                cam.start_s,
+                bundle.camera_fps(cam),
+                frames.get(c).copied().unwrap_or(0),
+            )
+        })
+        .collect();
+    let mut times: Vec<f64> = clocks
+        .iter()
+        .flat_map(|&(t0, fps, n)| (0..n).map(move |f| t0 + f as f64 / fps))
+        .collect();
+    times.sort_by(f64::total_cmp);
+    (clocks, times)
+}
+
+/// Every camera frame's truth ([`FrameTruth`]): from the simulator's exact masks when the
+/// truth is the bundle's own and every camera has them, else by projecting the truth's boxes.
+fn frame_truths(
+    bundle: &crate::scene::SceneBundle,
+    (cals, clocks): (&[crate::calibration::Calibration], &[(f64, f64, u32)]),
+    truth: &Truth,
+    use_masks: bool,
+    opts: &EvalOptions,
+) -> Result<(Vec<FrameTruth>, LeftOut), EvalError> {
+    let mut all = Vec::new();
+    let mut left_out = LeftOut::default();
+    for (c, ((cam, cal), &clock)) in bundle
+        .config
+        .cameras
+        .iter()
+        .zip(cals)
+        .zip(clocks)
+        .enumerate()
+    {
+        if use_masks {
+            let masks = cam.masks.as_ref().expect("checked");
+            let anns = crate::formats::coco::read(&bundle.resolve(masks))?;
+            all.extend(frames_from_masks(
+                c,
+                &anns,
+                cal,
+                truth,
+                clock,
+                &opts.tracker,
+                &ObjectRule::default(),
+                &mut left_out,
+            ));
+        } else {
+            all.extend(super::uav::frames_from_projection(
+                c,
+                cal,
+                truth,
+                clock,
+                &opts.tracker,
+                &ObjectRule::default(),
+                &mut left_out,
+            ));
+        }
+    }
+    Ok((all, left_out))
+}
+
+/// The offset that puts the truth on the scene clock (given, or estimated against the tracks
+/// over the camera frames' `times`), applied to `samples`.
+fn time_offset(
+    opts: &EvalOptions,
+    rows: &[TrackRow],
+    samples: &mut [crate::domain::FootprintSample],
+    times: &[f64],
+) -> (f64, Option<OffsetSearch>) {
+    let (offset, search) = match opts.time_offset {
+        TimeOffset::Fixed(dt) => (dt, None),
+        TimeOffset::Estimate { window_s } => {
+            let (dt, s) = estimate_time_offset(
+                rows,
+                &Truth::new(samples),
+                times,
+                window_s,
+                opts.max_distance_m,
+            );
+            (dt, Some(s))
+        }
+    };
+    for s in samples.iter_mut() {
+        s.time_s += offset;
+    }
+    (offset, search)
+}
+
+/// Keeps the camera frames within the truth's time span (a drone clip shorter than the video,
+/// or starting later, judges only its own); returns how many were outside.
+fn keep_within(all: &mut Vec<FrameTruth>, samples: &[crate::domain::FootprintSample]) -> usize {
+    let (t_min, t_max) = samples
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| {
+            (a.min(s.time_s), b.max(s.time_s))
+        });
+    let before = all.len();
+    all.retain(|f| f.time_s >= t_min - 1e-6 && f.time_s <= t_max + 1e-6);
+    before - all.len()
+}
+
 /// `<out>/tracks.csv` of a run against ground truth: the bundle's (`[ground_truth] tracks`) or
 /// `opts.gt`, with each camera's calibration under `<root>/calib/<scene>/`. Who counts as an
 /// object comes from each camera's exact masks (the simulator's: they carry the truth's
@@ -505,16 +637,7 @@ pub fn evaluate_bundle(
     let cfg = &bundle.config;
     let tracks_path = out.join("tracks.csv");
     let rows_all = crate::formats::tracks_csv::read(&tracks_path)?;
-    let mut cals = Vec::new();
-    let mut cameras_xy = Vec::new();
-    for cam in &cfg.cameras {
-        let cal =
-            crate::calibration::load(bundle, root, &cam.name, &crate::calibration::Policy::Saved)?
-                .calibration;
-        let centre = cal.camera.center_in_world().coords + cal.world_offset;
-        cameras_xy.push([centre.x, centre.y]);
-        cals.push(cal);
-    }
+    let (cals, cameras_xy) = calibrations(bundle, root)?;
     let bundle_gt = cfg
         .ground_truth
         .as_ref()
@@ -547,84 +670,16 @@ pub fn evaluate_bundle(
         .into_iter()
         .filter(|r| classes.contains(&r.class))
         .collect();
-    // Each camera's clock as the run had it: first frame's time, rate, frames processed.
-    let clocks: Vec<(f64, f64, u32)> = cfg
-        .cameras
-        .iter()
-        .enumerate()
-        .map(|(c, cam)| {
-            (
-                cam.start_s,
-                bundle.camera_fps(cam),
-                frames.get(c).copied().unwrap_or(0),
-            )
-        })
-        .collect();
-    let mut times: Vec<f64> = clocks
-        .iter()
-        .flat_map(|&(t0, fps, n)| (0..n).map(move |f| t0 + f as f64 / fps))
-        .collect();
-    times.sort_by(f64::total_cmp);
-    let (offset, search) = match opts.time_offset {
-        TimeOffset::Fixed(dt) => (dt, None),
-        TimeOffset::Estimate { window_s } => {
-            let (dt, s) = estimate_time_offset(
-                &rows,
-                &Truth::new(&samples),
-                &times,
-                window_s,
-                opts.max_distance_m,
-            );
-            (dt, Some(s))
-        }
-    };
-    for s in &mut samples {
-        s.time_s += offset;
-    }
+    let (clocks, times) = camera_clocks(bundle, frames);
+    let (offset, search) = time_offset(opts, &rows, &mut samples, &times);
     let truth = Truth::new(&samples);
     let same_as_bundle = bundle_gt
         .as_ref()
         .is_some_and(|b| std::fs::canonicalize(b).ok() == std::fs::canonicalize(&gt_path).ok());
     let use_masks = same_as_bundle && cfg.cameras.iter().all(|c| c.masks.is_some());
-    let mut all = Vec::new();
-    let mut left_out = LeftOut::default();
-    for (c, ((cam, cal), &clock)) in cfg.cameras.iter().zip(&cals).zip(&clocks).enumerate() {
-        if use_masks {
-            let masks = cam.masks.as_ref().expect("checked");
-            let anns = crate::formats::coco::read(&bundle.resolve(masks))?;
-            all.extend(frames_from_masks(
-                c,
-                &anns,
-                cal,
-                &truth,
-                clock,
-                &opts.tracker,
-                &ObjectRule::default(),
-                &mut left_out,
-            ));
-        } else {
-            all.extend(super::uav::frames_from_projection(
-                c,
-                cal,
-                &truth,
-                clock,
-                &opts.tracker,
-                &ObjectRule::default(),
-                &mut left_out,
-            ));
-        }
-    }
+    let (mut all, left_out) = frame_truths(bundle, (&cals, &clocks), &truth, use_masks, opts)?;
     all.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
-    // Camera frames outside the truth's time span (a drone clip shorter than the video, or
-    // starting later) are not judged.
-    let (t_min, t_max) = samples
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| {
-            (a.min(s.time_s), b.max(s.time_s))
-        });
-    let before = all.len();
-    all.retain(|f| f.time_s >= t_min - 1e-6 && f.time_s <= t_max + 1e-6);
-    let frames_outside = before - all.len();
+    let frames_outside = keep_within(&mut all, &samples);
     let objects = all
         .iter()
         .map(|f| f.shown.iter().filter(|s| s.1).count())
