@@ -107,11 +107,13 @@ struct CamJob {
 /// A camera's thread: its frames come through the receiver.
 pub(crate) type CameraThread = (mpsc::Receiver<CamMsg>, std::thread::JoinHandle<()>);
 
-/// Starts one thread per camera of `bundle` (calibrated by `cals`, in the bundle's order). The
-/// cameras run at once, so each background model's MOG2 gets its share of the cores.
+/// Starts one thread per camera of `bundle` (calibrated by `cals`, at `fps`, in the bundle's
+/// order). The cameras run at once, so each background model's MOG2 gets its share of the
+/// cores.
 pub(crate) fn spawn(
     bundle: &SceneBundle,
     cals: &[Calibration],
+    fps: &[f64],
     settings: &CameraSettings,
 ) -> Vec<CameraThread> {
     let cfg = &bundle.config;
@@ -126,7 +128,7 @@ pub(crate) fn spawn(
             index: k,
             bundle: bundle.clone(),
             video: bundle.resolve(&c.video),
-            fps: bundle.camera_fps(c),
+            fps: fps[k],
             calibration: cals[k].clone(),
             reference: settings
                 .seed_from_reference

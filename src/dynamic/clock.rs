@@ -46,10 +46,13 @@ impl SceneClock {
         cals: &[Calibration],
         settings: &CameraSettings,
     ) -> SceneClock {
-        let (rxs, handles) = cameras::spawn(bundle, cals, settings).into_iter().unzip();
         let cameras = &bundle.config.cameras;
+        // A camera's rate may come from its video's container: opened once, here.
+        let fps: Vec<f64> = cameras.iter().map(|c| bundle.camera_fps(c)).collect();
+        let (rxs, handles) = cameras::spawn(bundle, cals, &fps, settings)
+            .into_iter()
+            .unzip();
         let start_s = cameras.iter().map(|c| c.start_s).collect();
-        let fps = cameras.iter().map(|c| bundle.camera_fps(c)).collect();
         SceneClock::new(rxs, handles, start_s, fps)
     }
 
