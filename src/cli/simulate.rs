@@ -40,6 +40,10 @@ pub struct Args {
     /// No noise anywhere: observations are exact projections of the truth.
     #[arg(long)]
     pub noise_free: bool,
+    /// The catalogue of bodies: `standard`, or `varied` (SUVs, vans, pickups, tankers,
+    /// semi-trailers, coaches, bags, mirrors; not the shapes the box stage fits).
+    #[arg(long, value_enum)]
+    pub bodies: Option<roadtwin::sim::shapes::BodyFamily>,
 }
 
 impl Args {
@@ -81,6 +85,9 @@ impl Args {
         }
         if let Some(v) = self.traffic_density {
             cfg.traffic_density = v;
+        }
+        if let Some(v) = self.bodies {
+            cfg.bodies = v;
         }
         if self.noise_free {
             cfg = cfg.noise_free();

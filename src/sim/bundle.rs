@@ -366,6 +366,7 @@ pub fn write_bundle(
         "road_users": scene.traffic.trajectories.iter().enumerate().map(|(k, t)| json!({
             "id": scene.track_id(k).0,
             "class": t.class,
+            "body": t.body.kind,
             "length_m": t.body.length_m,
             "width_m": t.body.width_m,
             "height_m": t.body.height_m,

@@ -19,6 +19,7 @@ pub mod render;
 pub mod shapes;
 pub mod site;
 pub mod traffic;
+mod varied;
 
 use crate::domain::{FootprintSample, NamedPoint, RoadUserClass, TrackId};
 use crate::geometry::{Camera, Distortion, Intrinsics, Mesh, Similarity3};
@@ -124,6 +125,8 @@ pub struct SimConfig {
     pub uav_rate_hz: f64,
     /// Motion-JPEG quality of the videos, 1-100.
     pub video_quality: u8,
+    /// The catalogue the road users' bodies are drawn from.
+    pub bodies: shapes::BodyFamily,
 }
 
 impl Default for SimConfig {
@@ -149,6 +152,7 @@ impl Default for SimConfig {
             traffic_density: 1.0,
             uav_rate_hz: 25.0,
             video_quality: 90,
+            bodies: shapes::BodyFamily::Standard,
         }
     }
 }
@@ -277,7 +281,12 @@ impl SimConfig {
 
     /// The default name of the scene this config makes.
     pub fn scene_name(&self) -> String {
-        format!("sim-{}-{}", self.preset.name(), self.seed)
+        match self.bodies {
+            shapes::BodyFamily::Standard => format!("sim-{}-{}", self.preset.name(), self.seed),
+            shapes::BodyFamily::Varied => {
+                format!("sim-{}-varied-{}", self.preset.name(), self.seed)
+            }
+        }
     }
 }
 
@@ -687,6 +696,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<(SimScene, Vec<render::CameraView>), 
         cfg.preset,
         cfg.duration_s,
         cfg.traffic_density,
+        cfg.bodies,
         &mut stream(cfg.seed, STREAM_TRAFFIC),
     );
     Ok((

@@ -11,11 +11,38 @@ use crate::geometry::{ConvexPart, Mesh};
 use nalgebra::{Point3, Vector3};
 use rand::Rng;
 
+/// Which catalogue the simulator draws its bodies from.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum BodyFamily {
+    /// Sedans, rigid box trucks with a cab-over, city buses, plain pedestrians and riders.
+    #[default]
+    Standard,
+    /// A wider catalogue, independent of the fitting catalogue (`crate::bodies`): hatchbacks,
+    /// wagons with roof boxes, SUVs with bull bars, vans, pickups with open beds, fastbacks, all
+    /// with mirrors; box trucks with a separate cab, hooded tankers and flatbeds, semi-trailers;
+    /// low-floor city buses with roof pods, coaches; pedestrians with backpacks and shoulder
+    /// bags; riders with top cases; other paints ([`super::varied`]).
+    Varied,
+}
+
 /// A road user's body and its tight box.
 #[derive(Clone, Debug)]
 pub struct Body {
     /// The road user's class.
     pub class: RoadUserClass,
+    /// Its body type within the class (`sedan`, `suv`, `box_truck`, `coach`, ...).
+    pub kind: &'static str,
     /// Its body, body frame.
     pub mesh: Mesh,
     /// Its tight box's length, m.
@@ -33,11 +60,20 @@ pub struct Body {
     pub paint: [f32; 3],
 }
 
-const GLASS: [f32; 3] = [0.10, 0.13, 0.17];
-const TYRE: [f32; 3] = [0.05, 0.05, 0.05];
+/// What a body builder makes: the parts the tight box is taken of, details outside it (mirrors:
+/// a vehicle's width is quoted without them), the main paint and the body type.
+pub(super) struct Built {
+    pub parts: Vec<ConvexPart>,
+    pub details: Vec<ConvexPart>,
+    pub paint: [f32; 3],
+    pub kind: &'static str,
+}
+
+pub(super) const GLASS: [f32; 3] = [0.10, 0.13, 0.17];
+pub(super) const TYRE: [f32; 3] = [0.05, 0.05, 0.05];
 
 /// A rounded rectangle ring at height z: `[cx - hl, cx + hl] x [-hw, hw]`, corner radius `r`.
-fn rounded_ring(cx: f64, hl: f64, hw: f64, r: f64, z: f64) -> Vec<Point3<f64>> {
+pub(super) fn rounded_ring(cx: f64, hl: f64, hw: f64, r: f64, z: f64) -> Vec<Point3<f64>> {
     let r = r.min(hl).min(hw);
     let mut ring = Vec::with_capacity(16);
     let corners = [
@@ -55,7 +91,7 @@ fn rounded_ring(cx: f64, hl: f64, hw: f64, r: f64, z: f64) -> Vec<Point3<f64>> {
     ring
 }
 
-fn pick<R: Rng>(rng: &mut R, palette: &[[f32; 3]]) -> [f32; 3] {
+pub(super) fn pick<R: Rng>(rng: &mut R, palette: &[[f32; 3]]) -> [f32; 3] {
     palette[rng.gen_range(0..palette.len())]
 }
 
@@ -71,7 +107,7 @@ const CAR_PAINT: [[f32; 3]; 9] = [
     [0.82, 0.74, 0.20],
 ];
 
-const CLOTHES: [[f32; 3]; 7] = [
+pub(super) const CLOTHES: [[f32; 3]; 7] = [
     [0.10, 0.12, 0.25],
     [0.55, 0.10, 0.10],
     [0.15, 0.15, 0.15],
@@ -83,7 +119,7 @@ const CLOTHES: [[f32; 3]; 7] = [
 
 const SKIN: [[f32; 3]; 3] = [[0.80, 0.62, 0.50], [0.55, 0.38, 0.27], [0.35, 0.24, 0.17]];
 
-fn wheels(l: f64, w: f64, r: f64, inset_x: f64, parts: &mut Vec<ConvexPart>) {
+pub(super) fn wheels(l: f64, w: f64, r: f64, inset_x: f64, parts: &mut Vec<ConvexPart>) {
     for sx in [1.0, -1.0] {
         for sy in [1.0, -1.0] {
             parts.push(ConvexPart::wheel(
@@ -245,7 +281,7 @@ fn truck<R: Rng>(rng: &mut R) -> (Vec<ConvexPart>, [f32; 3]) {
 }
 
 /// Legs, torso, arms and head of a person standing at `x` (body frame), with overall height `h`.
-fn person<R: Rng>(
+pub(super) fn person<R: Rng>(
     rng: &mut R,
     x: f64,
     z0: f64,
@@ -390,34 +426,65 @@ fn two_wheeler<R: Rng>(rng: &mut R, motor: bool) -> (Vec<ConvexPart>, [f32; 3]) 
     (parts, top)
 }
 
-/// Builds a random body of `class`.
+/// Builds a random body of `class` from the standard family.
 pub fn body<R: Rng>(class: RoadUserClass, rng: &mut R) -> Body {
-    let (parts, paint) = match class {
-        RoadUserClass::Car => car(rng),
-        RoadUserClass::Bus => bus(rng),
-        RoadUserClass::Truck => truck(rng),
-        RoadUserClass::Pedestrian => pedestrian(rng),
-        RoadUserClass::Bicyclist => two_wheeler(rng, false),
-        RoadUserClass::Motorcyclist => two_wheeler(rng, true),
+    body_of(BodyFamily::Standard, class, rng)
+}
+
+/// Builds a random body of `class` from `family`.
+pub fn body_of<R: Rng>(family: BodyFamily, class: RoadUserClass, rng: &mut R) -> Body {
+    if family == BodyFamily::Varied {
+        return assemble(class, super::varied::build(class, rng));
+    }
+    let ((parts, paint), kind) = match class {
+        RoadUserClass::Car => (car(rng), "sedan"),
+        RoadUserClass::Bus => (bus(rng), "city_bus"),
+        RoadUserClass::Truck => (truck(rng), "box_truck"),
+        RoadUserClass::Pedestrian => (pedestrian(rng), "pedestrian"),
+        RoadUserClass::Bicyclist => (two_wheeler(rng, false), "bicyclist"),
+        RoadUserClass::Motorcyclist => (two_wheeler(rng, true), "motorcyclist"),
     };
-    let mut mesh = Mesh::from_parts(&parts);
-    let (min, max) = mesh.bounds();
-    // Re-centre so that the tight box is centred on the body origin (its footprint centre).
+    assemble(
+        class,
+        Built {
+            parts,
+            details: Vec::new(),
+            paint,
+            kind,
+        },
+    )
+}
+
+/// The body of built parts: re-centred so that the tight box of its parts (not its details)
+/// is centred on the body origin, its footprint centre.
+fn assemble(class: RoadUserClass, b: Built) -> Body {
+    let bare = b.details.is_empty();
+    let mut box_mesh = Mesh::from_parts(&b.parts);
+    let mut mesh = if bare {
+        box_mesh.clone()
+    } else {
+        let mut all = b.parts;
+        all.extend(b.details);
+        Mesh::from_parts(&all)
+    };
+    let (min, max) = box_mesh.bounds();
     let (ox, oy) = ((min.x + max.x) / 2.0, (min.y + max.y) / 2.0);
     if ox != 0.0 || oy != 0.0 {
         let shift = nalgebra::Isometry3::translation(-ox, -oy, 0.0);
         mesh = mesh.transformed(&shift);
+        box_mesh = box_mesh.transformed(&shift);
     }
-    let (min, max) = mesh.bounds();
+    let (min, max) = box_mesh.bounds();
     Body {
         class,
+        kind: b.kind,
         mesh,
         length_m: max.x - min.x,
         width_m: max.y - min.y,
         height_m: max.z - min.z.min(0.0),
         center_offset_x_m: (min.x + max.x) / 2.0,
         center_offset_y_m: (min.y + max.y) / 2.0,
-        paint,
+        paint: b.paint,
     }
 }
 

@@ -15,7 +15,7 @@
 //! any time is the path's pose at the linearly interpolated s, which the renderer and the ground
 //! truth both use, so they agree exactly.
 
-use super::shapes::{body, Body};
+use super::shapes::{body_of, Body, BodyFamily};
 use super::Preset;
 use crate::domain::RoadUserClass;
 use rand::Rng;
@@ -503,7 +503,13 @@ pub fn signal_program(preset: Preset) -> SignalProgram {
 }
 
 /// Runs the traffic from `-PREROLL_S` to `end_s` and returns every road user seen in `[0, end_s]`.
-pub fn simulate<R: Rng>(preset: Preset, end_s: f64, density: f64, rng: &mut R) -> Traffic {
+pub fn simulate<R: Rng>(
+    preset: Preset,
+    end_s: f64,
+    density: f64,
+    bodies: BodyFamily,
+    rng: &mut R,
+) -> Traffic {
     let signals = signal_program(preset);
     let mut entries = match preset {
         Preset::Intersection => intersection_entries(),
@@ -535,7 +541,7 @@ pub fn simulate<R: Rng>(preset: Preset, end_s: f64, density: f64, rng: &mut R) -
     let mut next_ped_s = t_start;
     let spawn_ped = |rng: &mut R, t: f64, s_start: Option<f64>| -> Agent {
         let (path, wait_at, cross_len) = pedestrian_routes(preset, rng);
-        let body = body(RoadUserClass::Pedestrian, rng);
+        let body = body_of(bodies, RoadUserClass::Pedestrian, rng);
         let v0 = desired_speed(rng, RoadUserClass::Pedestrian, preset);
         let s0 = s_start.map(|f| f * path.length_m()).unwrap_or(0.0);
         Agent {
@@ -605,7 +611,7 @@ pub fn simulate<R: Rng>(preset: Preset, end_s: f64, density: f64, rng: &mut R) -
             if turning && matches!(class, RoadUserClass::Bus | RoadUserClass::Truck) {
                 class = RoadUserClass::Car; // no tight turns for long vehicles
             }
-            let body = body(class, rng);
+            let body = body_of(bodies, class, rng);
             let v0 = desired_speed(rng, class, preset);
             agents.push(Agent {
                 traj: Trajectory {
@@ -802,7 +808,7 @@ mod tests {
     fn traffic_moves_stops_and_never_overlaps_in_a_lane() {
         for preset in [Preset::Intersection, Preset::Highway] {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-            let traffic = simulate(preset, 30.0, 1.0, &mut rng);
+            let traffic = simulate(preset, 30.0, 1.0, BodyFamily::Standard, &mut rng);
             let n = traffic.trajectories.len();
             assert!(n >= 15, "{preset:?}: {n} road users");
             let classes: std::collections::BTreeSet<_> =
