@@ -62,6 +62,7 @@ fn detections(t: &Traffic, frame: u32, rng: &mut impl Rng) -> Vec<Detection> {
                 quality: DetectionQuality::Clean,
                 instance: k,
                 embedding: None,
+                body_log_lik: None,
             }
         })
         .collect()

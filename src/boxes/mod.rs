@@ -15,7 +15,12 @@
 //!    track's, else the calibration's traffic direction) fitted to the six tangent lines. Without
 //!    a track heading, if the outline does not match the silhouette (a turning road user),
 //!    headings are searched.
-//! 3. **Class**: the instance's, or from the measured size ([`class_from_size`]).
+//! 3. **Class**: the instance's, or from the measured size ([`class_from_size`]). **Body type**:
+//!    while the road user's belief over its class's types (`crate::bodies::BodyBelief`, its
+//!    track's, else the catalogue's prior) is open, every type is fitted to a whole silhouette
+//!    (warm, from the first) and the most probable kept, with each type's log-likelihood
+//!    ([`body_log_likelihood`]) for the track to update its belief; once settled, only that
+//!    type is fitted. A partly hidden silhouette is fitted as the most likely type.
 //! 4. **Rectification** by the class's scales (Table 1 defaults).
 //! 5. **Lifting**: the footprint in the calibration's frame, its corners on the ground plane,
 //!    the world offset added back. The bottom is taken horizontal at the plane's height under the
@@ -25,7 +30,7 @@
 //!    mask of a road user nearer the camera or is a blob the mask source could not split
 //!    (occlusion), or no box explains the silhouette well.
 
-use crate::bodies::{default_prior, default_shape};
+use crate::bodies::{catalogue, BodyBelief, MAX_ENTRIES};
 use crate::calibration::Calibration;
 use crate::domain::RoadUserClass;
 use crate::geometry::box3d::{
@@ -106,14 +111,29 @@ pub fn default_scales(class: RoadUserClass) -> RectifyScales {
     RectifyScales { width, length }
 }
 
+/// One body type the box stage fits: its name, its prior log-probability among its class's
+/// types and its model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BodyModel {
+    /// The body type (`crate::bodies::BodyEntry::name`).
+    pub name: &'static str,
+    /// Log of its prior probability.
+    pub log_weight: f64,
+    /// What is fitted.
+    pub model: BoxModel,
+    /// Its rectification scales; `None`: the class's ([`BoxOptions::scales`]).
+    pub scales: Option<RectifyScales>,
+}
+
 /// Settings of the box stage.
 #[derive(Clone, Debug)]
 pub struct BoxOptions {
     /// Rectification scales per class, in [`RoadUserClass::ALL`] order.
     pub scales: [RectifyScales; 6],
-    /// What is fitted per class (shape inside the box, size prior, starting sizes), in
-    /// [`RoadUserClass::ALL`] order.
-    pub models: [BoxModel; 6],
+    /// What is fitted per class, in [`RoadUserClass::ALL`] order: its body types (shape inside
+    /// the box, size prior, starting sizes), the first the class's default; a road user's
+    /// type is chosen among them ([`BodyBelief`]).
+    pub bodies: [Vec<BodyModel>; 6],
     /// A road user of unknown class is first fitted as this (a plain cuboid) to find its class
     /// from its size.
     pub unknown: BoxModel,
@@ -162,10 +182,23 @@ impl Default for BoxOptions {
     fn default() -> Self {
         BoxOptions {
             scales: RoadUserClass::ALL.map(default_scales),
-            models: RoadUserClass::ALL.map(|c| BoxModel {
-                shape: default_shape(c),
-                prior: default_prior(c),
-                templates: TEMPLATES.to_vec(),
+            bodies: RoadUserClass::ALL.map(|c| {
+                catalogue(c)
+                    .iter()
+                    .map(|e| BodyModel {
+                        name: e.name,
+                        log_weight: e.weight.ln(),
+                        // The class's scales correct what the construction loses on every body
+                        // of the class (a car's rounded ends: each car type's fitted box comes
+                        // out 9-12 % short without them, `tests/boxes.rs` other_bodies).
+                        scales: None,
+                        model: BoxModel {
+                            shape: e.shape.clone(),
+                            prior: Some(e.prior),
+                            templates: TEMPLATES.to_vec(),
+                        },
+                    })
+                    .collect()
             }),
             unknown: BoxModel::cuboid(&TEMPLATES),
             max_outline_px: 2.0,
@@ -185,19 +218,55 @@ impl BoxOptions {
     pub fn paper() -> BoxOptions {
         BoxOptions {
             scales: RoadUserClass::ALL.map(table1_scales),
-            models: RoadUserClass::ALL.map(|_| BoxModel::cuboid(&TEMPLATES)),
+            bodies: RoadUserClass::ALL.map(|_| {
+                vec![BodyModel {
+                    name: "cuboid",
+                    log_weight: 0.0,
+                    scales: None,
+                    model: BoxModel::cuboid(&TEMPLATES),
+                }]
+            }),
             ..BoxOptions::default()
         }
+    }
+
+    /// These options with each class's default body only (no choice of body type).
+    pub fn one_body_per_class(mut self) -> BoxOptions {
+        for b in &mut self.bodies {
+            b.truncate(1);
+        }
+        self
+    }
+
+    /// The rectification scales of body type `entry` of class `class`.
+    pub fn scales_of(&self, class: RoadUserClass, entry: usize) -> RectifyScales {
+        self.bodies[class.index()]
+            .get(entry)
+            .and_then(|b| b.scales)
+            .unwrap_or(self.scales[class.index()])
+    }
+
+    /// Class `class`'s default model (its first body type).
+    pub fn model(&self, class: RoadUserClass) -> &BoxModel {
+        &self.bodies[class.index()][0].model
     }
 
     /// The size prior class `class` is fitted with; `partly_hidden`: for a silhouette with a
     /// hidden vertex, whose height prior is at most `partial_height_sigma_m` (a model without a
     /// prior keeps none).
     pub fn prior_of(&self, class: RoadUserClass, partly_hidden: bool) -> Option<SizePrior> {
-        let mut prior = self.models[class.index()].prior?;
         if partly_hidden {
-            prior.sigma_m[2] = prior.sigma_m[2].min(self.partial_height_sigma_m);
+            self.partial_prior(self.model(class).prior)
+        } else {
+            self.model(class).prior
         }
+    }
+
+    /// A body type's size prior for a partly hidden silhouette: its height's sigma at most
+    /// `partial_height_sigma_m`.
+    pub fn partial_prior(&self, prior: Option<SizePrior>) -> Option<SizePrior> {
+        let mut prior = prior?;
+        prior.sigma_m[2] = prior.sigma_m[2].min(self.partial_height_sigma_m);
         Some(prior)
     }
 
@@ -206,7 +275,17 @@ impl BoxOptions {
     /// `size_m`: the construction fits the box before rectification, so the length and width
     /// are divided by the class's scales; sigmas as `known_*` set them.
     pub fn known_size_prior(&self, class: RoadUserClass, size_m: [f64; 3]) -> SizePrior {
-        let sc = self.scales[class.index()];
+        self.known_size_prior_of(class, 0, size_m)
+    }
+
+    /// [`BoxOptions::known_size_prior`] for body type `entry` of the class.
+    pub fn known_size_prior_of(
+        &self,
+        class: RoadUserClass,
+        entry: usize,
+        size_m: [f64; 3],
+    ) -> SizePrior {
+        let sc = self.scales_of(class, entry);
         SizePrior {
             mean_m: [size_m[0] / sc.length, size_m[1] / sc.width, size_m[2]],
             sigma_m: [
@@ -289,6 +368,12 @@ pub struct RoadUserBox {
     /// silhouette of known class takes the partial-view one); what places a box whose ground
     /// contact is hidden.
     pub prior: Option<SizePrior>,
+    /// The body type the box was fitted as ([`BodyModel::name`]).
+    pub body: &'static str,
+    /// When the body type was chosen here (a whole silhouette, the track's belief open): each
+    /// type's log-likelihood ([`body_log_likelihood`]), in the class's catalogue order
+    /// (`NEG_INFINITY` past its types or where one could not be fitted).
+    pub body_log_lik: Option<[f64; MAX_ENTRIES]>,
     /// What may be wrong with the box (partial view, poor fit).
     pub flags: Vec<BoxFlag>,
 }
@@ -566,6 +651,9 @@ pub struct TrackHint {
     /// size itself (feeding the track's size back into whole views would let a track's error
     /// confirm itself).
     pub size_prior: Option<SizePrior>,
+    /// Its belief over its class's body types: the most likely is fitted first, and only it
+    /// once the belief is settled.
+    pub body: Option<BodyBelief>,
 }
 
 /// The box of instance `index` of a frame's `instances`. `heading_rad` is the road user's own
@@ -584,7 +672,7 @@ pub fn box_of(
 ) -> Result<RoadUserBox, BoxError> {
     let hint = TrackHint {
         heading_rad,
-        size_prior: None,
+        ..TrackHint::default()
     };
     box_of_hinted(instances, index, cal, scenery, hint, ground, opts)
 }
@@ -634,7 +722,7 @@ pub fn box_from_hull(
 ) -> Result<RoadUserBox, BoxError> {
     let hint = TrackHint {
         heading_rad,
-        size_prior: None,
+        ..TrackHint::default()
     };
     box_from_hull_hinted(hull, hidden, given_class, cal, hint, ground, opts)
 }
@@ -683,14 +771,23 @@ pub fn box_from_hull_hinted(
     // evidence for a person's height: on the background model's blobs this gave the demo
     // MOTA -8.2 % against -4.2 %). Only the given class's model is fitted then, with the road
     // user's own size when its track knows it.
-    let partial_model: Option<BoxModel> =
-        given_class.filter(|_| sil.any_hidden()).map(|c| BoxModel {
-            prior: hint.size_prior.or_else(|| opts.prior_of(c, true)),
-            ..opts.models[c.index()].clone()
-        });
+    // The body type fitted first: the track's most likely one, else the class's default.
+    let belief_of = |c: RoadUserClass| hint.body.filter(|b| b.class == c);
+    let entry_of = |c: RoadUserClass| {
+        belief_of(c)
+            .map_or(0, |b| b.best())
+            .min(opts.bodies[c.index()].len() - 1)
+    };
+    let partial_model: Option<BoxModel> = given_class.filter(|_| sil.any_hidden()).map(|c| {
+        let m = &opts.bodies[c.index()][entry_of(c)].model;
+        BoxModel {
+            prior: hint.size_prior.or_else(|| opts.partial_prior(m.prior)),
+            ..m.clone()
+        }
+    });
     let model_of = |class: Option<RoadUserClass>| match (class, &partial_model) {
         (Some(_), Some(m)) => m,
-        (Some(c), None) => &opts.models[c.index()],
+        (Some(c), None) => &opts.bodies[c.index()][entry_of(c)].model,
         (None, _) => &opts.unknown,
     };
     // `start`: a box to refine (the first fit's, warm) instead of constructing from the
@@ -828,8 +925,52 @@ pub fn box_from_hull_hinted(
     } else {
         fit_at(z0, model, None, None)?
     };
+    // While the road user's body type is open, every type of its class is fitted (warm, from
+    // this fit) to a whole silhouette and the most probable kept.
+    let open = !sil.any_hidden()
+        && opts.bodies[class.index()].len() > 1
+        && belief_of(class).and_then(|b| b.settled()).is_none();
+    let mut body = entry_of(class);
+    let mut body_log_lik = None;
+    let (fit, outline_px, model) = if open {
+        let sigma_outline_px = opts.max_outline_px / 2.0 + opts.search_outline_rel * diag;
+        let entries = &opts.bodies[class.index()];
+        let mut ll = [f64::NEG_INFINITY; MAX_ENTRIES];
+        let mut best: Option<(f64, BoxFit, f64)> = None;
+        let first = body;
+        for (j, e) in entries.iter().enumerate().take(MAX_ENTRIES) {
+            let (f, o) = if j == body {
+                (fit, outline_px)
+            } else {
+                match fit_at(z0, &e.model, Some(&fit.ground_box), None) {
+                    Ok((f, o, _)) => (f, o),
+                    Err(_) => continue,
+                }
+            };
+            ll[j] = body_log_likelihood(&f, o, sigma_outline_px);
+            let log_prior = belief_of(class).map_or(e.log_weight, |b| b.log_p[j]);
+            // The posterior after this view, the view's evidence tempered as the track's
+            // belief tempers it ([`crate::bodies::EVIDENCE_TEMPER`]).
+            let post = log_prior
+                + crate::bodies::EVIDENCE_TEMPER * ll[j]
+                + if j == first {
+                    BODY_SWITCH_MIN_NATS
+                } else {
+                    0.0
+                };
+            if best.as_ref().is_none_or(|(p, _, _)| post > *p) {
+                best = Some((post, f, o));
+                body = j;
+            }
+        }
+        body_log_lik = Some(ll);
+        let (_, f, o) = best.ok_or(BoxError::TooFewPoints)?;
+        (f, o, &entries[body].model)
+    } else {
+        (fit, outline_px, model)
+    };
     let gb = fit.ground_box;
-    let rect = rectify(&gb, opts.scales[class.index()]);
+    let rect = rectify(&gb, opts.scales_of(class, body));
     let corners = rect.corners();
     let footprint_world = [0, 1, 2, 3].map(|i| {
         let p = corners[i];
@@ -855,12 +996,32 @@ pub fn box_from_hull_hinted(
         // box's size is judged by ([`RoadUserBox::size_misfit_sigma`]) and what places a box
         // whose ground contact is hidden.
         prior: if hint.size_prior.is_some() && partial_model.is_some() {
-            opts.prior_of(class, true)
+            opts.partial_prior(opts.bodies[class.index()][body].model.prior)
         } else {
             model.prior
         },
+        body: opts.bodies[class.index()][body].name,
+        body_log_lik,
         flags,
     })
+}
+
+/// A body type other than the one fitted first (the track's most likely, else the class's
+/// default) is taken for a view only when it is this much more probable (log odds, 3 to 1):
+/// a wrong type costs more than staying with the likely one (its box misplaces the road user
+/// by up to half a metre where the view cannot tell the types apart, a box truck seen from
+/// behind against a hooded one), so the choice departs from it only on clear evidence.
+pub const BODY_SWITCH_MIN_NATS: f64 = 1.0986;
+
+/// How well one body type's fitted box explains a whole silhouette, as a log-likelihood: the
+/// fit's own cost (the six tangent residuals in pixels and the three size-prior residuals in
+/// sigmas, weighed one pixel to one sigma as the fit weighs them) and the outline's RMS distance
+/// from the silhouette counted as six residuals of `sigma_outline_px` (a right shape leaves its
+/// outline a few per cent of the silhouette's diagonal off: mirrors, rounded corners).
+pub fn body_log_likelihood(fit: &BoxFit, outline_px: f64, sigma_outline_px: f64) -> f64 {
+    -0.5 * (6.0 * fit.rms_px.powi(2)
+        + 3.0 * fit.prior_rms.powi(2)
+        + 6.0 * (outline_px / sigma_outline_px).powi(2))
 }
 
 #[cfg(test)]
@@ -957,7 +1118,9 @@ mod tests {
             heading_searched: false,
             ground_contact_hidden: false,
             silhouette_cut: false,
-            prior: default_prior(RoadUserClass::Car),
+            prior: crate::bodies::default_prior(RoadUserClass::Car),
+            body: "sedan",
+            body_log_lik: None,
             flags: Vec::new(),
         };
         // The rectified size is measured: a typical car is 0 sigma off.

@@ -65,6 +65,10 @@ pub struct Args {
     /// With --reid: weight of the cosine distance in the association cost.
     #[arg(long, default_value_t = 1.0, requires = "reid")]
     pub reid_weight: f64,
+    /// Fit each class's default body only, without choosing a body type per road user
+    /// (sedans, box trucks, city buses), for comparison.
+    #[arg(long)]
+    pub one_body_per_class: bool,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -132,6 +136,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         masks: args.source.spec()?,
         seed_from_reference: !args.no_seed,
         scenery: !args.no_scenery,
+        one_body_per_class: args.one_body_per_class,
         tracker,
         reid: args.reid.clone().map(|p| (p, Default::default())),
         max_frames: args.max_frames,

@@ -69,6 +69,7 @@ pub fn detection_of(
         quality,
         instance,
         embedding: None,
+        body_log_lik: None,
     }
 }
 

@@ -37,6 +37,8 @@ struct PredictedTrack {
     /// Its size when its whole views measure it ([`crate::tracking::Track::whole_size_m`]).
     whole_size_m: Option<[f64; 3]>,
     class: RoadUserClass,
+    /// Its belief over its class's body types.
+    body: Option<crate::bodies::BodyBelief>,
 }
 
 /// What the box stage should know of an instance's road user, from the confirmed track
@@ -59,7 +61,8 @@ fn track_hint(
         size_prior: t
             .whole_size_m
             .filter(|_| inst.class == Some(t.class))
-            .map(|s| opts.known_size_prior(t.class, s)),
+            .map(|s| opts.known_size_prior_of(t.class, t.body.map_or(0, |b| b.best()), s)),
+        body: t.body,
     }
 }
 
@@ -182,6 +185,7 @@ impl<'a> DynamicStage<'a> {
                     heading_rad: moving.then_some(x[PSI]),
                     whole_size_m: t.whole_size_m(),
                     class: t.class(),
+                    body: t.body_belief(),
                 }
             })
             .collect()

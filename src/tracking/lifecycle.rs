@@ -79,6 +79,7 @@ impl Tracker {
         track.misses = 0;
         track.class_votes[det.class.index()] += det.class_weight;
         track.add_size(det, camera);
+        track.add_body_evidence(det);
         if let (Some(a), Some(e)) = (&opts.appearance, &det.embedding) {
             track.appearance.update(e, a.ema_keep);
         }
@@ -201,6 +202,7 @@ impl Tracker {
             sizes_uncertain: Default::default(),
             size_median: [0.0; 3],
             appearance: Default::default(),
+            body: None,
             z: det.z,
             steps: vec![TrackStep {
                 time_s,
@@ -375,7 +377,7 @@ impl Tracker {
             keep[y] = false;
             // The younger's class votes and sizes count for the older (and its appearance,
             // when the older has none).
-            let (votes, sizes, uncertain, cams, looks) = {
+            let (votes, sizes, uncertain, cams, looks, body) = {
                 let t = &mut self.live[y];
                 t.state = TrackState::Tentative;
                 (
@@ -384,9 +386,14 @@ impl Tracker {
                     std::mem::take(&mut t.sizes_uncertain),
                     t.cameras.clone(),
                     std::mem::take(&mut t.appearance),
+                    t.body,
                 )
             };
             let t = &mut self.live[o];
+            // The belief of more views stands.
+            if body.is_some_and(|b| t.body.is_none_or(|a| b.views > a.views)) {
+                t.body = body;
+            }
             if t.appearance.mean().is_none() {
                 t.appearance = looks;
             }

@@ -76,6 +76,7 @@ mod noise;
 pub use association::KIND_GATE_MIN_VOTES;
 pub use noise::{hidden_contact_covariance, largest_sigma_m, position_covariance};
 
+use crate::bodies::BodyBelief;
 use crate::domain::{RoadUserClass, TrackId};
 use crate::geometry::polygon::convex_iou;
 use filter::{Estimate, FilteredStep, Measurement, Motion, MotionNoise, Prediction};
@@ -118,6 +119,10 @@ pub struct Detection {
     /// The instance's appearance embedding, unit length, when a re-identification model gave
     /// one ([`appearance`]).
     pub embedding: Option<std::sync::Arc<[f32]>>,
+    /// Each body type's log-likelihood when the box stage chose among them (a whole
+    /// silhouette; `crate::boxes::RoadUserBox::body_log_lik`): what updates the track's
+    /// [`BodyBelief`].
+    pub body_log_lik: Option<[f64; crate::bodies::MAX_ENTRIES]>,
 }
 
 /// How far a detection's box can be trusted, from the box stage's flags.
@@ -373,6 +378,8 @@ pub struct Track {
     /// Started by a partial view beyond the partial range (see
     /// [`TrackerOptions::far_partial_confirm_s`]).
     far_start: bool,
+    /// Its belief over its class's body types, from its whole views.
+    body: Option<BodyBelief>,
 }
 
 impl Track {
@@ -385,6 +392,27 @@ impl Track {
             }
         }
         RoadUserClass::ALL[best]
+    }
+
+    /// Its belief over its class's body types ([`BodyBelief`]), once a whole view has
+    /// updated it.
+    pub fn body_belief(&self) -> Option<BodyBelief> {
+        self.body.filter(|b| b.class == self.class())
+    }
+
+    /// Updates the body-type belief with a whole view of the track's class.
+    fn add_body_evidence(&mut self, det: &Detection) {
+        let Some(ll) = det.body_log_lik else {
+            return;
+        };
+        if det.class != self.class() {
+            return;
+        }
+        let b = match &mut self.body {
+            Some(b) if b.class == det.class => b,
+            other => other.insert(BodyBelief::prior(det.class)),
+        };
+        b.update(&ll);
     }
 
     /// Length, width, height: the median of the latest whole views' sizes (of the partial
@@ -807,6 +835,7 @@ mod tracker_tests {
             quality: DetectionQuality::Clean,
             instance,
             embedding: None,
+            body_log_lik: None,
         }
     }
 
@@ -1274,6 +1303,7 @@ mod motion_tests {
                 quality: DetectionQuality::Clean,
                 instance: 0,
                 embedding: None,
+                body_log_lik: None,
             };
             tracker.step(0, f, t, &[det], &|_| true);
         }

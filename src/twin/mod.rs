@@ -72,6 +72,8 @@ pub struct TwinOptions {
     pub seed_from_reference: bool,
     /// The box stage's settings (absent: the defaults with the scene's `[boxes.scales]`).
     pub boxes: Option<BoxOptions>,
+    /// Fit each class's default body only ([`BoxOptions::one_body_per_class`]).
+    pub one_body_per_class: bool,
     /// The tracker's settings.
     pub tracker: TrackerOptions,
     /// A re-identification model (ONNX) whose embeddings of each instance's crop enter the
@@ -108,6 +110,7 @@ impl Default for TwinOptions {
             filter: InstanceFilter::default(),
             seed_from_reference: true,
             boxes: None,
+            one_body_per_class: false,
             tracker: TrackerOptions::default(),
             reid: None,
             scenery: true,
@@ -461,6 +464,11 @@ fn dynamic(
         .boxes
         .clone()
         .unwrap_or_else(|| BoxOptions::default().with_scene(cfg));
+    let box_options = if cx.opts.one_body_per_class {
+        box_options.one_body_per_class()
+    } else {
+        box_options
+    };
     let scenery = scenery_of(cx, summary);
     let mut tracker_options = cx.opts.tracker.clone();
     if cx.opts.reid.is_some() && tracker_options.appearance.is_none() {
