@@ -4,12 +4,16 @@
 //!   Levenberg-Marquardt from the best of three starting sizes).
 //! - `silhouette_hull_car`: the convex hull of a mask's outline, undistorted.
 //! - `box_from_hull_car_track_heading`: construction with the class's shape model and size
-//!   prior, rectification and lifting, from the hull (issue 6's 20 us budget).
+//!   prior, rectification and lifting, from the hull, without a track's body-type belief (every
+//!   car type is fitted).
 //! - `box_of_*`: what the pipeline pays per road user: hull, box, and the mask's flags (border,
 //!   touching masks), on the simulator's exact masks of fully visible cars (1080p), over all of
 //!   them in turn. `track_heading`: the heading from the track and the class from the mask source (the
 //!   usual case); `unknown_class`: the background model's instances, fitted as a cuboid first to
-//!   find the class; `heading_search`: no heading at all (the search over a whole turn).
+//!   find the class; `heading_search`: no heading at all (the search over a whole turn);
+//!   `body_settled`: the track's body type settled, only it fitted; `body_open`: the belief
+//!   open, every car type fitted and the most probable kept (`box_from_hull_car_body_*` the
+//!   same from the hull: the budgets are 20 and 200 us).
 //!
 //!     cargo bench --bench boxes
 #![allow(clippy::unwrap_used)] // tests and benchmarks may panic on a failed step
@@ -18,7 +22,9 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector2;
 use roadtwin::boxes::truth::{heading, Truth};
-use roadtwin::boxes::{box_from_hull, box_of, BoxOptions, GroundHeight};
+use roadtwin::boxes::{
+    box_from_hull, box_from_hull_hinted, box_of, box_of_hinted, BoxOptions, GroundHeight, TrackHint,
+};
 use roadtwin::calibration::pipeline::{run as calibrate, PipelineOptions};
 use roadtwin::calibration::Calibration;
 use roadtwin::domain::RoadUserClass;
@@ -173,6 +179,47 @@ fn whole_stage(c: &mut Criterion) {
             box_of(inst, *i, &cal, None, Some(*h), GroundHeight::Plane, &opts).unwrap()
         })
     });
+    // The body type: settled (one type fitted) and open (every car type fitted, the most
+    // probable kept).
+    let mut settled = roadtwin::bodies::BodyBelief::prior(RoadUserClass::Car);
+    settled.log_p = [0.0, -20.0, -20.0, -20.0, -20.0, -20.0];
+    settled.views = 100;
+    assert_eq!(settled.settled(), Some(0));
+    for (name, body) in [
+        ("box_from_hull_car_body_settled", Some(settled)),
+        ("box_from_hull_car_body_open", None),
+    ] {
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                k = (k + 1) % hulls.len();
+                let (hull, class, h) = &hulls[k];
+                let hint = TrackHint {
+                    heading_rad: Some(*h),
+                    size_prior: None,
+                    body,
+                };
+                box_from_hull_hinted(hull, &[], *class, &cal, hint, GroundHeight::Plane, &opts)
+                    .unwrap()
+            })
+        });
+    }
+    for (name, body) in [
+        ("box_of_car_body_settled", Some(settled)),
+        ("box_of_car_body_open", None),
+    ] {
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                k = (k + 1) % cases.len();
+                let (inst, i, h) = &cases[k];
+                let hint = TrackHint {
+                    heading_rad: Some(*h),
+                    size_prior: None,
+                    body,
+                };
+                box_of_hinted(inst, *i, &cal, None, hint, GroundHeight::Plane, &opts).unwrap()
+            })
+        });
+    }
     let unknown: Cases = cases
         .iter()
         .map(|(inst, i, h)| {

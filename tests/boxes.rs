@@ -173,10 +173,14 @@ fn boxes_of_simulated_road_users_per_class() {
     let mut train = Vec::new();
     for preset in [Preset::Intersection, Preset::Highway] {
         let s = measure(preset, 1, (3.0, 30.0), 3, &opts);
+        // The class's scales are those of its first body type (they apply to all its types):
+        // fitted on the views boxed as it.
+        let first = |b: &roadtwin::boxes::RoadUserBox| opts.bodies[b.class.index()][0].name;
         train.extend(
             s.straight
                 .into_iter()
                 .filter(|(m, _)| m.range_m <= MAX_RANGE_M)
+                .filter(|(m, _)| m.result.as_ref().is_ok_and(|b| b.body == first(b)))
                 .map(|(m, _)| m),
         );
     }
@@ -692,6 +696,7 @@ fn partly_hidden_vehicles_boxed_with_their_own_size() {
         let hint = |h: f64, size_prior| TrackHint {
             heading_rad: Some(h),
             size_prior,
+            body: None,
         };
         // First the whole views' sizes of each road user (every frame), then its cut views.
         let mut whole: HashMap<u32, Vec<[f64; 3]>> = HashMap::new();
@@ -808,5 +813,168 @@ fn partly_hidden_vehicles_boxed_with_their_own_size() {
         "centre error with own size {:.3} m vs class prior {:.3} m",
         mean(1),
         mean(0)
+    );
+}
+
+/// Which catalogue entry the box stage should pick for each of the varied family's body types
+/// (`None`: several fit as well, no entry is wrong).
+fn expected_entry(kind: &str) -> Option<&'static str> {
+    Some(match kind {
+        "hatchback" => "hatchback",
+        "wagon" => "wagon",
+        "suv" => "suv",
+        "van" => "van",
+        "pickup" => "pickup",
+        "fastback" | "sedan" => "sedan",
+        "box_truck" => "box_truck",
+        "tanker" | "flatbed" => "hooded",
+        "semi_trailer" => "semi_trailer",
+        "city_bus" => "city_bus",
+        "coach" => "coach",
+        _ => return None,
+    })
+}
+
+/// Single whole views of the simulator's second body family (bodies the fitting catalogue was
+/// not drawn from: mirrors, roof boxes, bull bars, open beds), each boxed once with the
+/// catalogue's choice of body type (no track belief: the catalogue's prior) and once with each
+/// class's default body only, the truth's heading, within 40 m: per body type, the share of
+/// views whose chosen entry is the one expected, the vertex error both ways and the length and
+/// width bias. Held-out scenes: varied family, intersection seed 7 and highway seed 8 (and the
+/// standard family's intersection seed 7 beside them, not counted in the totals), 3 s at
+/// 30 fps, every third frame. Measured: a single view keeps the likely type unless another is
+/// clearly better ([`roadtwin::boxes::BODY_SWITCH_MIN_NATS`]): 59 % of 338 vehicle views on the
+/// expected type, vertex 24.0 cm against 22.7 cm with one body per class (pickup 26.6 / 28.9,
+/// SUV 22.1 / 18.8, tanker 70 / 49); the beliefs of all of a road user's views: 9 of 10 road
+/// users on the expected type. The car types come out 9-12 % short before the class's
+/// rectification, whatever the type, and the standard family's bodies all keep their type.
+///
+///     cargo test --release --test boxes other_bodies -- --nocapture
+#[test]
+fn boxes_of_other_bodies_per_body_type() {
+    use roadtwin::bodies::BodyBelief;
+    use roadtwin::sim::shapes::BodyFamily;
+    let chosen = BoxOptions::default();
+    let single = BoxOptions::default().one_body_per_class();
+    // Per body type: (views, right entry, vertex cm with the choice, vertex cm single, signed
+    // relative length and width errors with the choice).
+    type Tally = (usize, usize, Vec<f64>, Vec<f64>, Vec<[f64; 2]>);
+    let mut by_kind: BTreeMap<String, Tally> = BTreeMap::new();
+    // Per road user, its views' belief over the body types, as its track would gather it.
+    let mut beliefs: BTreeMap<(&str, u32), (&str, BodyBelief)> = BTreeMap::new();
+    for (family, preset, seed) in [
+        (BodyFamily::Varied, Preset::Intersection, 7),
+        (BodyFamily::Varied, Preset::Highway, 8),
+        (BodyFamily::Standard, Preset::Intersection, 7),
+    ] {
+        let cfg = roadtwin::sim::SimConfig {
+            seed,
+            preset,
+            duration_s: 3.0,
+            cloud_points: 100_000,
+            gcp_count: 16,
+            gcp_max_depth_m: 18.0,
+            bodies: family,
+            ..roadtwin::sim::SimConfig::default()
+        };
+        let sim = common::Simulated::new("other-bodies", &cfg);
+        let tag = if family == BodyFamily::Standard {
+            "standard "
+        } else {
+            ""
+        };
+        let cal_refs: Vec<_> = sim.cals.iter().map(|c| Some(&c.calibration)).collect();
+        let field = |x: f64, y: f64| sim.static_result.ground_height_in_crs(x, y);
+        let run = |opts: &BoxOptions| {
+            measure_bundle(
+                &sim.bundle,
+                &cal_refs,
+                &sim.truth,
+                3,
+                HeadingSource::Truth,
+                TURNING_RAD_S,
+                GroundSource::Field(&field),
+                opts,
+            )
+            .unwrap()
+        };
+        let (a, b) = (run(&chosen), run(&single));
+        assert_eq!(a.len(), b.len());
+        for (m, s) in a.iter().zip(&b) {
+            if m.range_m > MAX_RANGE_M {
+                continue;
+            }
+            let (Some(bx), Some(_)) = (m.clean_box(true), s.clean_box(true)) else {
+                continue;
+            };
+            let kind = sim.scene.traffic.trajectories[m.truth.id.0 as usize - 1]
+                .body
+                .kind;
+            if let Some(ll) = bx.body_log_lik {
+                beliefs
+                    .entry((tag, m.truth.id.0))
+                    .or_insert_with(|| (kind, BodyBelief::prior(bx.class)))
+                    .1
+                    .update(&ll);
+            }
+            let e = by_kind.entry(format!("{tag}{kind}")).or_default();
+            e.0 += 1;
+            e.1 += expected_entry(kind).is_none_or(|want| want == bx.body) as usize;
+            e.2.push(100.0 * m.vertex_error_m().unwrap());
+            e.3.push(100.0 * s.vertex_error_m().unwrap());
+            let (l, w) = size(&m.truth);
+            e.4.push([
+                bx.ground_box.length_m / l - 1.0,
+                bx.ground_box.width_m / w - 1.0,
+            ]);
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    println!("body type                   views  right entry  vertex cm: catalogue / one body per class   length, width bias %");
+    let (mut views, mut right, mut all_a, mut all_b) = (0, 0, Vec::new(), Vec::new());
+    for (kind, (n, ok, a, b, rel)) in &by_kind {
+        let bias = |k: usize| 100.0 * rel.iter().map(|r| r[k]).sum::<f64>() / rel.len() as f64;
+        println!(
+            "{kind:<26} {n:>6}  {:>9.0} %  {:>8.1} / {:>5.1}   {:>+6.1} {:>+6.1}",
+            100.0 * *ok as f64 / *n as f64,
+            mean(a),
+            mean(b),
+            bias(0),
+            bias(1)
+        );
+        if !kind.starts_with("standard") && expected_entry(kind).is_some() {
+            views += n;
+            right += ok;
+            all_a.extend(a);
+            all_b.extend(b);
+        }
+    }
+    println!(
+        "vehicles: {views} views, {:.0} % the expected entry; vertex {:.1} cm against {:.1} cm",
+        100.0 * right as f64 / views.max(1) as f64,
+        mean(&all_a),
+        mean(&all_b)
+    );
+    // Per road user: the type its views' belief settles on.
+    let (mut users, mut users_right) = (0, 0);
+    let mut per_kind: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+    for ((tag, _), (kind, b)) in &beliefs {
+        let Some(want) = expected_entry(kind).filter(|_| tag.is_empty()) else {
+            continue;
+        };
+        let e = per_kind.entry(kind).or_default();
+        e.0 += 1;
+        e.1 += (b.best_name() == want) as usize;
+        users += 1;
+        users_right += (b.best_name() == want) as usize;
+    }
+    println!("per road user, the belief of all its whole views: {per_kind:?}");
+    println!("vehicles: {users_right} of {users} road users' beliefs on the expected type");
+    assert!(views >= 100, "too few vehicle views: {views}");
+    // A single view departs from the likely type only on clear evidence
+    // (`BODY_SWITCH_MIN_NATS`); a road user's views together choose its type.
+    assert!(
+        users_right * 10 >= users * 6,
+        "{users_right} of {users} road users' beliefs on the expected type"
     );
 }
