@@ -57,6 +57,22 @@ pub fn write(
             .expect("json")
             .as_bytes(),
     )?;
+    let matches = dir.join("matches.csv");
+    let mut csv = String::from("time_s,camera,truth_id,track_id,class,error_cm,distance_m\n");
+    for m in &ev.accuracy.matches {
+        csv.push_str(&format!(
+            "{:.4},{},{},{},{},{:.2},{:.2}\n",
+            m.time_s,
+            m.camera,
+            m.truth_id,
+            m.track_id,
+            m.class.name(),
+            m.error_cm,
+            m.distance_m
+        ));
+    }
+    crate::formats::atomic::write_bytes(&matches, csv.as_bytes())?;
+    files.push(matches);
     let images: String = files
         .iter()
         .filter_map(|f| f.file_name()?.to_str().map(str::to_string))
