@@ -417,8 +417,8 @@ impl BodyBelief {
         if !best.is_finite() {
             return;
         }
-        for k in 0..n {
-            self.log_p[k] += EVIDENCE_TEMPER * (log_lik[k] - best).max(-1e3);
+        for (l, ll) in self.log_p[..n].iter_mut().zip(log_lik) {
+            *l += EVIDENCE_TEMPER * (ll - best).max(-1e3);
         }
         self.normalise();
         self.views += 1;

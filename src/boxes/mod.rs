@@ -933,39 +933,27 @@ pub fn box_from_hull_hinted(
     let mut body = entry_of(class);
     let mut body_log_lik = None;
     let (fit, outline_px, model) = if open {
+        let refit = |m: &BoxModel, start: &GroundBox| {
+            fit_at(z0, m, Some(start), None).map(|(f, o, _)| (f, o))
+        };
         let sigma_outline_px = opts.max_outline_px / 2.0 + opts.search_outline_rel * diag;
-        let entries = &opts.bodies[class.index()];
-        let mut ll = [f64::NEG_INFINITY; MAX_ENTRIES];
-        let mut best: Option<(f64, BoxFit, f64)> = None;
-        let first = body;
-        for (j, e) in entries.iter().enumerate().take(MAX_ENTRIES) {
-            let (f, o) = if j == body {
-                (fit, outline_px)
-            } else {
-                match fit_at(z0, &e.model, Some(&fit.ground_box), None) {
-                    Ok((f, o, _)) => (f, o),
-                    Err(_) => continue,
-                }
-            };
-            ll[j] = body_log_likelihood(&f, o, sigma_outline_px);
-            let log_prior = belief_of(class).map_or(e.log_weight, |b| b.log_p[j]);
-            // The posterior after this view, the view's evidence tempered as the track's
-            // belief tempers it ([`crate::bodies::EVIDENCE_TEMPER`]).
-            let post = log_prior
-                + crate::bodies::EVIDENCE_TEMPER * ll[j]
-                + if j == first {
-                    BODY_SWITCH_MIN_NATS
-                } else {
-                    0.0
-                };
-            if best.as_ref().is_none_or(|(p, _, _)| post > *p) {
-                best = Some((post, f, o));
-                body = j;
-            }
-        }
-        body_log_lik = Some(ll);
-        let (_, f, o) = best.ok_or(BoxError::TooFewPoints)?;
-        (f, o, &entries[body].model)
+        let log_prior =
+            |j: usize, e: &BodyModel| belief_of(class).map_or(e.log_weight, |b| b.log_p[j]);
+        let chosen = choose_body(
+            &opts.bodies[class.index()],
+            body,
+            (fit, outline_px),
+            sigma_outline_px,
+            &log_prior,
+            &refit,
+        )?;
+        body = chosen.body;
+        body_log_lik = Some(chosen.log_lik);
+        (
+            chosen.fit,
+            chosen.outline_px,
+            &opts.bodies[class.index()][body].model,
+        )
     } else {
         (fit, outline_px, model)
     };
@@ -1003,6 +991,62 @@ pub fn box_from_hull_hinted(
         body: opts.bodies[class.index()][body].name,
         body_log_lik,
         flags,
+    })
+}
+
+/// Refines a box as another body type: its fit and outline distance ([`choose_body`]).
+type Refit<'a> = dyn Fn(&BoxModel, &GroundBox) -> Result<(BoxFit, f64), BoxError> + 'a;
+
+/// What [`choose_body`] chose.
+struct ChosenBody {
+    body: usize,
+    fit: BoxFit,
+    outline_px: f64,
+    log_lik: [f64; MAX_ENTRIES],
+}
+
+/// Every body type of a class fitted to one whole silhouette, the most probable kept: `first`
+/// is the type already fitted (`fitted`: its fit and outline distance), the others are refined
+/// from its box by `refit`; each type's posterior is `log_prior` plus the view's tempered
+/// log-likelihood, and the first type keeps [`BODY_SWITCH_MIN_NATS`] in hand.
+fn choose_body(
+    entries: &[BodyModel],
+    first: usize,
+    fitted: (BoxFit, f64),
+    sigma_outline_px: f64,
+    log_prior: &dyn Fn(usize, &BodyModel) -> f64,
+    refit: &Refit,
+) -> Result<ChosenBody, BoxError> {
+    let mut log_lik = [f64::NEG_INFINITY; MAX_ENTRIES];
+    let mut best: Option<(f64, usize, BoxFit, f64)> = None;
+    for (j, e) in entries.iter().enumerate().take(MAX_ENTRIES) {
+        let (f, o) = if j == first {
+            fitted
+        } else {
+            match refit(&e.model, &fitted.0.ground_box) {
+                Ok(r) => r,
+                Err(_) => continue,
+            }
+        };
+        log_lik[j] = body_log_likelihood(&f, o, sigma_outline_px);
+        // The posterior after this view, its evidence tempered as the track's belief tempers
+        // it ([`crate::bodies::EVIDENCE_TEMPER`]).
+        let keep = if j == first {
+            BODY_SWITCH_MIN_NATS
+        } else {
+            0.0
+        };
+        let post = log_prior(j, e) + crate::bodies::EVIDENCE_TEMPER * log_lik[j] + keep;
+        if best.as_ref().is_none_or(|b| post > b.0) {
+            best = Some((post, j, f, o));
+        }
+    }
+    let (_, body, fit, outline_px) = best.ok_or(BoxError::TooFewPoints)?;
+    Ok(ChosenBody {
+        body,
+        fit,
+        outline_px,
+        log_lik,
     })
 }
 
