@@ -15,6 +15,7 @@
 
 pub mod bundle;
 pub mod cloud;
+mod parts;
 pub mod render;
 pub mod shapes;
 pub mod site;

@@ -7,7 +7,7 @@
 //!
 //! Body frame: x forward, y left, z up; the tight box is taken of the parts, not of the mirrors.
 
-use super::shapes::{person, pick, rounded_ring, wheels, Built, CLOTHES, GLASS, TYRE};
+use super::parts::{person, pick, rounded_ring, wheels, Built, CLOTHES, GLASS, TYRE};
 use crate::domain::RoadUserClass;
 use crate::geometry::ConvexPart;
 use nalgebra::Point3;
