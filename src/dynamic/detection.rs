@@ -69,7 +69,8 @@ pub fn detection_of(
         quality,
         instance,
         embedding: None,
-        body_log_lik: None,
+        // Only a whole, well-fitted view tells the body types apart.
+        body_log_lik: b.body_log_lik.filter(|_| quality == DetectionQuality::Clean),
     }
 }
 
