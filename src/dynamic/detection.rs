@@ -70,7 +70,9 @@ pub fn detection_of(
         instance,
         embedding: None,
         // Only a whole, well-fitted view tells the body types apart.
-        body_log_lik: b.body_log_lik.filter(|_| quality == DetectionQuality::Clean),
+        body_log_lik: b
+            .body_log_lik
+            .filter(|_| quality == DetectionQuality::Clean),
     }
 }
 
