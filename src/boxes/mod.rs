@@ -121,14 +121,14 @@ pub struct BodyModel {
     pub log_weight: f64,
     /// What is fitted.
     pub model: BoxModel,
-    /// Its rectification scales; `None`: the class's ([`BoxOptions::scales`]).
-    pub scales: Option<RectifyScales>,
 }
 
 /// Settings of the box stage.
 #[derive(Clone, Debug)]
 pub struct BoxOptions {
-    /// Rectification scales per class, in [`RoadUserClass::ALL`] order.
+    /// Rectification scales per class, in [`RoadUserClass::ALL`] order, for all its body types:
+    /// they correct what the construction loses on every body of the class (each car type's box
+    /// comes out 9-12 % short without them, `tests/boxes.rs` other_bodies).
     pub scales: [RectifyScales; 6],
     /// What is fitted per class, in [`RoadUserClass::ALL`] order: its body types (shape inside
     /// the box, size prior, starting sizes), the first the class's default; a road user's
@@ -188,10 +188,6 @@ impl Default for BoxOptions {
                     .map(|e| BodyModel {
                         name: e.name,
                         log_weight: e.weight.ln(),
-                        // The class's scales correct what the construction loses on every body
-                        // of the class (a car's rounded ends: each car type's fitted box comes
-                        // out 9-12 % short without them, `tests/boxes.rs` other_bodies).
-                        scales: None,
                         model: BoxModel {
                             shape: e.shape.clone(),
                             prior: Some(e.prior),
@@ -222,7 +218,6 @@ impl BoxOptions {
                 vec![BodyModel {
                     name: "cuboid",
                     log_weight: 0.0,
-                    scales: None,
                     model: BoxModel::cuboid(&TEMPLATES),
                 }]
             }),
@@ -236,14 +231,6 @@ impl BoxOptions {
             b.truncate(1);
         }
         self
-    }
-
-    /// The rectification scales of body type `entry` of class `class`.
-    pub fn scales_of(&self, class: RoadUserClass, entry: usize) -> RectifyScales {
-        self.bodies[class.index()]
-            .get(entry)
-            .and_then(|b| b.scales)
-            .unwrap_or(self.scales[class.index()])
     }
 
     /// Class `class`'s default model (its first body type).
@@ -275,17 +262,7 @@ impl BoxOptions {
     /// `size_m`: the construction fits the box before rectification, so the length and width
     /// are divided by the class's scales; sigmas as `known_*` set them.
     pub fn known_size_prior(&self, class: RoadUserClass, size_m: [f64; 3]) -> SizePrior {
-        self.known_size_prior_of(class, 0, size_m)
-    }
-
-    /// [`BoxOptions::known_size_prior`] for body type `entry` of the class.
-    pub fn known_size_prior_of(
-        &self,
-        class: RoadUserClass,
-        entry: usize,
-        size_m: [f64; 3],
-    ) -> SizePrior {
-        let sc = self.scales_of(class, entry);
+        let sc = self.scales[class.index()];
         SizePrior {
             mean_m: [size_m[0] / sc.length, size_m[1] / sc.width, size_m[2]],
             sigma_m: [
@@ -958,7 +935,7 @@ pub fn box_from_hull_hinted(
         (fit, outline_px, model)
     };
     let gb = fit.ground_box;
-    let rect = rectify(&gb, opts.scales_of(class, body));
+    let rect = rectify(&gb, opts.scales[class.index()]);
     let corners = rect.corners();
     let footprint_world = [0, 1, 2, 3].map(|i| {
         let p = corners[i];

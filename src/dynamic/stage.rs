@@ -61,7 +61,7 @@ fn track_hint(
         size_prior: t
             .whole_size_m
             .filter(|_| inst.class == Some(t.class))
-            .map(|s| opts.known_size_prior_of(t.class, t.body.map_or(0, |b| b.best()), s)),
+            .map(|s| opts.known_size_prior(t.class, s)),
         body: t.body,
     }
 }
