@@ -858,8 +858,8 @@ fn boxes_of_other_bodies_per_body_type() {
     let single = BoxOptions::default().one_body_per_class();
     // Per body type: (views, right entry, vertex cm with the choice, vertex cm single, signed
     // relative length and width errors with the choice).
-    type Tally = (usize, usize, Vec<f64>, Vec<f64>, Vec<[f64; 2]>);
-    let mut by_kind: BTreeMap<String, Tally> = BTreeMap::new();
+    type KindTally = (usize, usize, Vec<f64>, Vec<f64>, Vec<[f64; 2]>);
+    let mut by_kind: BTreeMap<String, KindTally> = BTreeMap::new();
     // Per road user, its views' belief over the body types, as its track would gather it.
     let mut beliefs: BTreeMap<(&str, u32), (&str, BodyBelief)> = BTreeMap::new();
     for (family, preset, seed) in [
